@@ -6,27 +6,27 @@ packages ``etsc_gym.assets`` and ``etsc_gym.env_specs`` (see ``pyproject.toml``)
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
-_REPO_ROOT = Path(__file__).resolve().parents[2]
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]
+_REPO_ROOT = _PACKAGE_DIR.parent
 
 
-def _data_dir(repo_name: str, package: str) -> Path:
+def _data_dir(repo_name: str, installed_name: str) -> Path:
     in_repo = _REPO_ROOT / repo_name
     if in_repo.is_dir() and (_REPO_ROOT / "pyproject.toml").is_file():
         return in_repo
-    return Path(str(resources.files(package)))
+    return _PACKAGE_DIR / installed_name
 
 
 def assets_dir() -> Path:
     """Directory holding the MJCF and the parameter table."""
-    return _data_dir("assets", "etsc_gym.assets")
+    return _data_dir("assets", "assets")
 
 
 def env_specs_dir() -> Path:
     """Directory holding the registered environments' specs (JSON)."""
-    return _data_dir("envs", "etsc_gym.env_specs")
+    return _data_dir("envs", "env_specs")
 
 
 def mjcf_path() -> Path:
