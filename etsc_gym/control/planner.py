@@ -1,0 +1,708 @@
+"""Reference planner for marching in place (paper Sec. 4.1, Fig. 4; DESIGN.md section 6).
+
+Timeline
+--------
+All times are in seconds from the reset, ``t = 0``::
+
+    | settle | D | S | D | S | ... | D | S | D (back to centre) | final standing ...|
+    0     t_settle                                                         duration
+
+* ``settle`` (``t_settle``, default 0.5 s): double support, ZMP at the centre between the feet.
+* ``n_steps`` cycles of a double support ``D`` (``T_D`` = 0.4 s) followed by a single support
+  ``S`` (``T_S`` = 0.1 s) on one foot while the other (swing) foot lifts off and lands. The swing
+  foot alternates, starting with ``first_swing`` (default ``"left"``, i.e. the first stance
+  foot is the right one). By default ``n_steps`` is the largest number that fits ``duration``.
+* A last double support ``D`` in which the ZMP returns to the centre, then the ``final``
+  standing phase (``t_final`` plus whatever is left of ``duration``), so the plan ends exactly
+  at ``duration``. After the end the final standing reference is held.
+
+ZMP plan (lateral y only)
+-------------------------
+Piecewise linear and continuous: at the centre ``y_c`` (midpoint of the two feet's y) during the
+settle and final phases; at ``y_c + zmp_fraction * (y_stance - y_c)`` during single support
+(``zmp_fraction = 1`` puts it at the stance foot centre); moving linearly during each double
+support from the previous target (stance foot or centre) to the next. The ZMP x is fixed at the
+initial CoM x.
+
+CoM (linear inverted pendulum, eq. (30))
+----------------------------------------
+``ÿ_G = ω² (y_G - y_zmp)``, ``ω² = g / h_z``, ``h_z`` the initial CoM height above the ground
+(the ground is at the mean z of the two sole frames). CoM x and z and the base orientation are
+held at their initial values. For a ZMP that is linear on segment ``k`` (start ``t_k``) the
+particular solution is the ZMP itself, so, with ``τ = t - t_k``::
+
+    y_G(t) = y_zmp(t) + A_k cosh(ω τ) + B_k sinh(ω τ)
+
+The coefficients make ``y_G`` and ``ẏ_G`` continuous at every segment boundary and satisfy the
+two-point boundary conditions ``y_G(0) = y_zmp(0)`` and ``y_G(T_end) = y_zmp(T_end)`` (CoM over
+the centre at both ends of the plan). This is the banded linear system of the continuity
+conditions; it is solved exactly and in O(N) by splitting it into its divergent component
+``ξ = y + ẏ/ω`` (``ξ̇ = ω (ξ - y_zmp)``, swept backward from ``T_end``) and convergent component
+``ζ = y - ẏ/ω`` (``ζ̇ = -ω (ζ - y_zmp)``, swept forward from 0): both sweeps are stable and the two
+boundary conditions reduce to a 2x2 system with determinant ``1 - exp(-2 ω T_end)``. Inside a
+segment the solution is evaluated as ``P_k exp(-ω (t_{k+1} - t)) + W_k exp(-ω (t - t_k))`` (both
+exponentials <= 1, no cancellation); ``A_k``, ``B_k`` are reported by :attr:`MarchPlanner.segments`.
+The acceleration is returned as exactly ``ω² (y_G - y_zmp)`` of the returned values.
+
+Because the ZMP is held at the centre during the standing phases, the CoM cannot be both at
+rest and centred at the ends (an LIPM at rest over its ZMP stays there): the two-point condition
+centres it, and the price is a small velocity at ``t = 0`` and ``t = T_end`` that decays like
+``exp(-ω t_settle)`` and ``exp(-ω t_final)``. With ``h_z = 0.8 m`` (``ω = 3.50 1/s``), feet at
+``y = ±0.05 m`` and the default timing (``t_settle = 0.5 s``, 9 steps, last standing 0.6 s)
+it is ``|ẏ_G(0)| ≈ 11.5 mm/s`` and ``|ẏ_G(T_end)| ≈ 8.1 mm/s``; with 1.0 s standing phases
+2.0 and 1.4 mm/s, with 1.5 s phases 0.35 and 0.24 mm/s (``tests/test_planner.py`` checks these
+numbers). The lateral CoM sway itself is about ±11 mm (20 mm in the first step). The reference
+holds ``y_G = y_c``, ``ẏ_G = 0`` after ``T_end`` (a velocity jump of that size).
+
+Swing foot
+----------
+Only z moves; x, y and orientation stay at the initial foot pose. During its single support
+(``τ`` in ``[0, T_S]``) ``z(τ) = c2 τ² + c3 τ³ + c4 τ⁴`` above its initial height with
+``z(0) = ż(0) = 0``, ``z(T_S) = 0`` and ``ż(T_S) = touchdown_velocity`` (default -0.5 m/s, the
+impact the paper uses to excite the contact-force residual δ_C). Written with ``s = τ / T_S``::
+
+    z = -v T_S s² (1 - s) + γ s² (1 - s)²,   v = touchdown_velocity < 0
+
+``γ = 0`` is the cubic ``z = a τ² + b τ³`` (``a = -v / T_S``, ``b = v / T_S²``) whose peak is
+``-4 v T_S / 27`` at ``τ = 2 T_S / 3``: 7.407 mm for the defaults. If ``lift_height`` is given,
+``γ`` (quartic) is solved by bisection so that the peak equals it; ``z >= 0`` on the whole
+swing requires ``γ >= v T_S``, i.e. ``lift_height >= -27 v T_S / 256`` (5.27 mm for the
+defaults; that extreme profile ``-v T_S s³ (1 - s)`` also starts with zero acceleration). The
+reference velocity jumps from ``v`` to 0 at touchdown: that is the intended impact. The stance
+foot and both hands are fixed in the world at their initial poses.
+
+Contacts
+--------
+``Reference.planned_contact`` is ``(left, right)``: a foot is planned in contact except during
+its own single-support swing. :func:`contact_mode` combines it with measured contact into the
+set of feet the controller's QP uses.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "FOOT_NAMES",
+    "PHASES",
+    "InitialPoses",
+    "MarchConfig",
+    "MarchPlanner",
+    "Reference",
+    "contact_mode",
+    "swing_polynomial",
+]
+
+FOOT_NAMES: tuple[str, str] = ("left", "right")
+"""Foot order used in every ``(left, right)`` pair of this module."""
+
+PHASES: tuple[str, ...] = ("settle", "double", "single_left_swing", "single_right_swing", "final")
+"""Phase names reported by :attr:`Reference.phase`."""
+
+_T_EPS = 1e-9  # [s] tolerance on time bookkeeping (fitting steps into the duration)
+_ROT_TOL = 1e-6  # tolerance on R^T R = I and det R = 1 of the initial rotations
+
+
+# --------------------------------------------------------------------------------------------
+# Validation helpers
+# --------------------------------------------------------------------------------------------
+def _real(owner: str, name: str, value: Any) -> float:
+    """``value`` as a finite float, or ValueError naming ``owner.name``."""
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(float(value)):
+        raise ValueError(f"{owner}.{name} must be a finite real number, got {value!r}")
+    return float(value)
+
+
+def _vector(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a read-only finite float array of ``shape``, or ValueError."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{owner}.{name} must be a finite float array of shape {shape}, got {value!r}"
+        ) from exc
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise ValueError(
+            f"{owner}.{name} must be a finite float array of shape {shape}, got {value!r}"
+        )
+    arr.flags.writeable = False
+    return arr
+
+
+def _rotation(owner: str, name: str, value: Any) -> np.ndarray:
+    """``value`` as a read-only rotation matrix (orthonormal, det +1), or ValueError."""
+    R = _vector(owner, name, value, (3, 3))
+    if not np.allclose(R.T @ R, np.eye(3), atol=_ROT_TOL) or abs(np.linalg.det(R) - 1.0) > _ROT_TOL:
+        raise ValueError(
+            f"{owner}.{name} must be a rotation matrix (R^T R = I, det R = +1 within "
+            f"{_ROT_TOL}), got {value!r}"
+        )
+    return R
+
+
+def _pair(owner: str, name: str, value: Any) -> tuple[Any, Any]:
+    """``value`` as a 2-tuple (left, right), or ValueError."""
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise ValueError(f"{owner}.{name} must be a (left, right) pair, got {value!r}")
+    return value[0], value[1]
+
+
+# --------------------------------------------------------------------------------------------
+# Swing profile
+# --------------------------------------------------------------------------------------------
+def _quartic_peak(c0: float, gamma: float) -> float:
+    """Max over s in [0, 1] of ``c0 s² (1 - s) + γ s² (1 - s)²`` (normalized swing height)."""
+    # f'(s) = s (a2 s² + a1 s + a0); the discriminant 9 c0² + 4 c0 γ + 4 γ² is always > 0.
+    a2, a1, a0 = 4.0 * gamma, -(3.0 * c0 + 6.0 * gamma), 2.0 * c0 + 2.0 * gamma
+    if abs(a2) < 1e-14 * c0:
+        roots = [-a0 / a1]
+    else:
+        sq = math.sqrt(a1 * a1 - 4.0 * a2 * a0)
+        roots = [(-a1 - sq) / (2.0 * a2), (-a1 + sq) / (2.0 * a2)]
+    peak = 0.0
+    for s in roots:
+        if 0.0 < s < 1.0:
+            peak = max(peak, s * s * (1.0 - s) * (c0 + gamma * (1.0 - s)))
+    return peak
+
+
+def swing_polynomial(
+    T_S: float, touchdown_velocity: float, lift_height: float | None = None
+) -> tuple[float, float, float]:
+    """Coefficients ``(c2, c3, c4)`` of the swing height ``z(τ) = c2 τ² + c3 τ³ + c4 τ⁴`` [m].
+
+    ``z(0) = ż(0) = 0``, ``z(T_S) = 0``, ``ż(T_S) = touchdown_velocity`` [m/s] (< 0). Without
+    ``lift_height`` [m] the cubic (``c4 = 0``); with it the quartic whose peak equals it, which
+    needs ``lift_height >= -27 touchdown_velocity T_S / 256`` for ``z >= 0`` (ValueError else).
+    """
+    T, v = float(T_S), float(touchdown_velocity)
+    if not (T > 0.0 and v < 0.0):
+        raise ValueError(f"swing_polynomial needs T_S > 0 and touchdown_velocity < 0, got {T}, {v}")
+    c0 = -v * T  # > 0 [m]
+    gamma = 0.0
+    if lift_height is not None:
+        h = float(lift_height)
+        h_min = 27.0 * c0 / 256.0
+        if not (math.isfinite(h) and h >= h_min * (1.0 - 1e-12)):
+            raise ValueError(
+                f"lift_height must be a finite height >= {h_min:.6g} m (= -27 v T_S / 256, the "
+                f"lowest peak with z >= 0), got {lift_height!r}"
+            )
+        lo, hi = -c0, 16.0 * max(h, c0)  # peak(lo) = h_min <= h <= z(1/2) at hi <= peak(hi)
+        for _ in range(200):  # the peak is strictly increasing in γ
+            mid = 0.5 * (lo + hi)
+            if _quartic_peak(c0, mid) < h:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-15 * max(1.0, abs(hi)):
+                break
+        gamma = 0.5 * (lo + hi)
+    # z = c0 (s² - s³) + γ (s² - 2 s³ + s⁴), s = τ / T
+    c2 = (c0 + gamma) / T**2
+    c3 = -(c0 + 2.0 * gamma) / T**3
+    c4 = gamma / T**4
+    return c2, c3, c4
+
+
+# --------------------------------------------------------------------------------------------
+# Data classes
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MarchConfig:
+    """Timing and shape of the marching-in-place plan (paper Sec. 4.1).
+
+    Attributes:
+        T_D: double support duration [s] (> 0).
+        T_S: single support (swing) duration [s] (> 0).
+        t_settle: initial standing duration [s] (>= 0).
+        t_final: minimum final standing duration [s] (>= 0); time left over in ``duration``
+            is added to it.
+        duration: total planned time [s], settle and final phases included; at least
+            ``t_settle + T_D + t_final`` (the plan without steps).
+        touchdown_velocity: swing foot z velocity at touchdown [m/s] (< 0).
+        lift_height: peak swing height [m], or None for the cubic profile (peak
+            ``-4 touchdown_velocity T_S / 27``); at least ``-27 touchdown_velocity T_S / 256``.
+        first_swing: ``"left"`` or ``"right"``, the first swing foot.
+        zmp_fraction: in [0, 1], how far from the centre toward the stance foot centre the ZMP
+            goes in single support (1 = foot centre).
+        g: gravity [m/s²] (> 0).
+        n_steps: number of single-support phases (>= 0), or None for as many as fit.
+    """
+
+    T_D: float = 0.4
+    T_S: float = 0.1
+    t_settle: float = 0.5
+    t_final: float = 0.5
+    duration: float = 6.0
+    touchdown_velocity: float = -0.5
+    lift_height: float | None = None
+    first_swing: str = "left"
+    zmp_fraction: float = 1.0
+    g: float = 9.81
+    n_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        o = "MarchConfig"
+        for name in ("T_D", "T_S", "g"):
+            if _real(o, name, getattr(self, name)) <= 0.0:
+                raise ValueError(f"{o}.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("t_settle", "t_final"):
+            if _real(o, name, getattr(self, name)) < 0.0:
+                raise ValueError(f"{o}.{name} must be >= 0 [s], got {getattr(self, name)!r}")
+        if _real(o, "touchdown_velocity", self.touchdown_velocity) >= 0.0:
+            raise ValueError(
+                f"{o}.touchdown_velocity must be < 0 [m/s] (downward at touchdown), "
+                f"got {self.touchdown_velocity!r}"
+            )
+        if not 0.0 <= _real(o, "zmp_fraction", self.zmp_fraction) <= 1.0:
+            raise ValueError(f"{o}.zmp_fraction must be in [0, 1], got {self.zmp_fraction!r}")
+        if self.first_swing not in FOOT_NAMES:
+            raise ValueError(
+                f"{o}.first_swing must be one of {FOOT_NAMES}, got {self.first_swing!r}"
+            )
+        t_min = self.t_settle + self.T_D + self.t_final
+        if _real(o, "duration", self.duration) < t_min - _T_EPS:
+            raise ValueError(
+                f"{o}.duration must be >= t_settle + T_D + t_final = {t_min:.6g} s, "
+                f"got {self.duration!r}"
+            )
+        if self.n_steps is not None:
+            if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, Integral):
+                raise ValueError(f"{o}.n_steps must be None or an int >= 0, got {self.n_steps!r}")
+            n_max = self.max_steps
+            if not 0 <= self.n_steps <= n_max:
+                raise ValueError(
+                    f"{o}.n_steps must be None or an int in [0, {n_max}] (the steps that fit "
+                    f"duration={self.duration!r} s), got {self.n_steps!r}"
+                )
+        if self.lift_height is not None:
+            h = _real(o, "lift_height", self.lift_height)
+            if h < self.min_lift_height * (1.0 - 1e-12):
+                raise ValueError(
+                    f"{o}.lift_height must be None or >= {self.min_lift_height:.6g} m "
+                    f"(= -27 touchdown_velocity T_S / 256, the lowest peak keeping z >= 0), "
+                    f"got {self.lift_height!r}"
+                )
+
+    @property
+    def step_period(self) -> float:
+        """``T_D + T_S`` [s]: one double plus one single support."""
+        return self.T_D + self.T_S
+
+    @property
+    def cycle_period(self) -> float:
+        """``2 (T_D + T_S)`` [s]: one left and one right step, the period of ``gait_phase``."""
+        return 2.0 * self.step_period
+
+    @property
+    def max_steps(self) -> int:
+        """The number of single-support phases that fit in ``duration``."""
+        free = self.duration - self.t_settle - self.T_D - self.t_final
+        return max(0, math.floor(free / self.step_period + _T_EPS))
+
+    @property
+    def resolved_n_steps(self) -> int:
+        """``n_steps``, or :attr:`max_steps` if it is None."""
+        return self.max_steps if self.n_steps is None else int(self.n_steps)
+
+    @property
+    def cubic_peak_height(self) -> float:
+        """Peak of the cubic swing profile, ``-4 touchdown_velocity T_S / 27`` [m]."""
+        return -4.0 * self.touchdown_velocity * self.T_S / 27.0
+
+    @property
+    def min_lift_height(self) -> float:
+        """Lowest ``lift_height`` keeping ``z >= 0``, ``-27 touchdown_velocity T_S / 256`` [m]."""
+        return -27.0 * self.touchdown_velocity * self.T_S / 256.0
+
+
+@dataclass(frozen=True, eq=False)
+class InitialPoses:
+    """Poses measured at reset from the robot, world frame; stored as read-only float copies.
+
+    Attributes:
+        com: CoM position (3,) [m].
+        base_rotation: base orientation (3, 3).
+        foot_positions: sole frame origins (left, right), (3,) each [m]; the ground is at their
+            mean z; the left foot must be on the +y side (robot facing +x).
+        foot_rotations: sole frame orientations (left, right), (3, 3) each.
+        hand_positions: hand positions (left, right), (3,) each [m].
+    """
+
+    com: np.ndarray
+    base_rotation: np.ndarray
+    foot_positions: tuple[np.ndarray, np.ndarray]
+    foot_rotations: tuple[np.ndarray, np.ndarray]
+    hand_positions: tuple[np.ndarray, np.ndarray]
+
+    def __post_init__(self) -> None:
+        o = "InitialPoses"
+        object.__setattr__(self, "com", _vector(o, "com", self.com, (3,)))
+        object.__setattr__(self, "base_rotation", _rotation(o, "base_rotation", self.base_rotation))
+        for name in ("foot_positions", "hand_positions"):
+            left, right = _pair(o, name, getattr(self, name))
+            value = (_vector(o, f"{name}[0]", left, (3,)), _vector(o, f"{name}[1]", right, (3,)))
+            object.__setattr__(self, name, value)
+        left, right = _pair(o, "foot_rotations", self.foot_rotations)
+        rots = (_rotation(o, "foot_rotations[0]", left), _rotation(o, "foot_rotations[1]", right))
+        object.__setattr__(self, "foot_rotations", rots)
+        fl, fr = self.foot_positions
+        if not fl[1] > fr[1]:
+            raise ValueError(
+                f"{o}.foot_positions: the left foot must be at larger y than the right one "
+                f"(robot facing +x), got y = {fl[1]!r} (left), {fr[1]!r} (right)"
+            )
+        ground = 0.5 * (fl[2] + fr[2])
+        if not self.com[2] > ground:
+            raise ValueError(
+                f"{o}.com: the CoM must be above the ground (mean foot z = {ground!r} m), "
+                f"got z = {self.com[2]!r}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """The plan at one time ``t`` [s], world frame. All arrays are read-only.
+
+    Attributes:
+        t: time [s].
+        com, com_vel, com_acc: CoM position [m], velocity [m/s], acceleration [m/s²], (3,).
+        base_rotation: (3, 3); base_ang_vel [rad/s], base_ang_acc [rad/s²]: (3,), zero.
+        foot_positions, foot_velocities, foot_accelerations: (left, right) sole origins,
+            (3,) each [m], [m/s], [m/s²].
+        foot_rotations: (left, right) (3, 3).
+        hand_positions, hand_velocities, hand_accelerations: (left, right) (3,) each; the
+            velocities and accelerations are zero.
+        zmp: (2,) x, y [m].
+        planned_contact: (left, right) feet planned in contact.
+        phase: one of :data:`PHASES`.
+        gait_phase: in [0, 1), position within the current ``2 (T_D + T_S)`` cycle counted
+            from the end of the settle phase; 0 during settle and final standing.
+    """
+
+    t: float
+    com: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    base_rotation: np.ndarray
+    base_ang_vel: np.ndarray
+    base_ang_acc: np.ndarray
+    foot_positions: tuple[np.ndarray, np.ndarray]
+    foot_velocities: tuple[np.ndarray, np.ndarray]
+    foot_accelerations: tuple[np.ndarray, np.ndarray]
+    foot_rotations: tuple[np.ndarray, np.ndarray]
+    hand_positions: tuple[np.ndarray, np.ndarray]
+    hand_velocities: tuple[np.ndarray, np.ndarray]
+    hand_accelerations: tuple[np.ndarray, np.ndarray]
+    zmp: np.ndarray
+    planned_contact: tuple[bool, bool]
+    phase: str
+    gait_phase: float
+
+    def __post_init__(self) -> None:
+        # Cheap checks only: a Reference is built at 500 Hz.
+        if self.phase not in PHASES:
+            raise ValueError(f"Reference.phase must be one of {PHASES}, got {self.phase!r}")
+        if not 0.0 <= self.gait_phase < 1.0:
+            raise ValueError(f"Reference.gait_phase must be in [0, 1), got {self.gait_phase!r}")
+        if len(self.planned_contact) != 2:
+            raise ValueError(
+                f"Reference.planned_contact must be a (left, right) pair, "
+                f"got {self.planned_contact!r}"
+            )
+
+
+def contact_mode(planned: tuple[bool, bool], measured: tuple[bool, bool]) -> tuple[bool, bool]:
+    """The feet ``(left, right)`` the controller's QP treats as in contact.
+
+    Rule: a foot is in the QP when it is planned in contact AND measured in contact (a foot
+    landing late stays out until it touches; a foot landing early is NOT added before its
+    planned touchdown). If that leaves no foot at all (e.g. the stance foot bounces), fall back
+    to the planned set; if the planned set is empty too, the result is empty.
+    """
+    pl, pr = _pair("contact_mode", "planned", planned)
+    ml, mr = _pair("contact_mode", "measured", measured)
+    pl, pr = bool(pl), bool(pr)
+    active = (pl and bool(ml), pr and bool(mr))
+    if active[0] or active[1]:
+        return active
+    return (pl, pr)
+
+
+# --------------------------------------------------------------------------------------------
+# Planner
+# --------------------------------------------------------------------------------------------
+def _ro(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+class MarchPlanner:
+    """The marching-in-place reference of paper Sec. 4.1 for one episode (see module doc).
+
+    The LIPM segment coefficients are computed once here; :meth:`reference` is O(log N).
+    """
+
+    def __init__(self, config: MarchConfig, initial: InitialPoses) -> None:
+        if not isinstance(config, MarchConfig):
+            raise ValueError(f"config must be a MarchConfig, got {type(config).__name__}")
+        if not isinstance(initial, InitialPoses):
+            raise ValueError(f"initial must be an InitialPoses, got {type(initial).__name__}")
+        self.config = config
+        self.initial = initial
+        cfg = config
+        fl, fr = initial.foot_positions
+        self._x0 = float(initial.com[0])
+        self._z0 = float(initial.com[2])
+        self._ground_z = 0.5 * float(fl[2] + fr[2])
+        self._h_z = self._z0 - self._ground_z
+        self._omega = math.sqrt(cfg.g / self._h_z)
+        self._w2 = self._omega * self._omega
+        self._yc = 0.5 * float(fl[1] + fr[1])
+        f = float(cfg.zmp_fraction)
+        yc = self._yc
+        target = (yc + f * (float(fl[1]) - yc), yc + f * (float(fr[1]) - yc))
+        self._swing_coeffs = swing_polynomial(cfg.T_S, cfg.touchdown_velocity, cfg.lift_height)
+        self._n_steps = cfg.resolved_n_steps
+
+        # ---- timeline: (t0, t1, zmp0, zmp1, phase, swing foot index or -1)
+        segs: list[tuple[float, float, float, float, str, int]] = []
+        step = cfg.step_period
+        ts = float(cfg.t_settle) if cfg.t_settle > _T_EPS else 0.0
+        if ts > _T_EPS:
+            segs.append((0.0, ts, yc, yc, "settle", -1))
+        first = FOOT_NAMES.index(cfg.first_swing)
+        prev = yc
+        touchdowns: list[tuple[float, str]] = []
+        liftoffs: list[tuple[float, str]] = []
+        for i in range(self._n_steps):
+            swing = (first + i) % 2
+            p = target[1 - swing]
+            t_i, t_lo, t_td = ts + i * step, ts + i * step + cfg.T_D, ts + (i + 1) * step
+            segs.append((t_i, t_lo, prev, p, "double", -1))
+            segs.append((t_lo, t_td, p, p, f"single_{FOOT_NAMES[swing]}_swing", swing))
+            liftoffs.append((t_lo, FOOT_NAMES[swing]))
+            touchdowns.append((t_td, FOOT_NAMES[swing]))
+            prev = p
+        t_f = ts + self._n_steps * step
+        segs.append((t_f, t_f + cfg.T_D, prev, yc, "double", -1))
+        if cfg.duration - (t_f + cfg.T_D) > _T_EPS:
+            segs.append((t_f + cfg.T_D, float(cfg.duration), yc, yc, "final", -1))
+        self._touchdowns = tuple(touchdowns)
+        self._liftoffs = tuple(liftoffs)
+        self._T_end = segs[-1][1]
+
+        # ---- LIPM two-point BVP, exact, via the divergent/convergent split (module doc)
+        w = self._omega
+        n = len(segs)
+        t0 = [s[0] for s in segs]
+        p0 = [s[2] for s in segs]
+        p1 = [s[3] for s in segs]
+        dt = [s[1] - s[0] for s in segs]
+        slope = [(p1[k] - p0[k]) / dt[k] for k in range(n)]
+        decay = [math.exp(-w * dt[k]) for k in range(n)]
+        # ξ(t_k) = xi0[k] + E[k] ξ(T_end);  ζ(t_k) = ze0[k] + F[k] ζ(0); k = 0..n (n = T_end)
+        xi0, E = [0.0] * (n + 1), [1.0] * (n + 1)
+        for k in range(n - 1, -1, -1):
+            off = slope[k] / w
+            xi0[k] = p0[k] + off + (xi0[k + 1] - p1[k] - off) * decay[k]
+            E[k] = E[k + 1] * decay[k]
+        ze0, F = [0.0] * (n + 1), [1.0] * (n + 1)
+        for k in range(n):
+            off = slope[k] / w
+            ze0[k + 1] = p1[k] - off + (ze0[k] - p0[k] + off) * decay[k]
+            F[k + 1] = F[k] * decay[k]
+        # y(0) = p(0): xi(0) + ze(0) = 2 p(0); y(T) = p(T): xi(T) + ze(T) = 2 p(T)
+        e = E[0]  # = F[n] = exp(-ω T_end)
+        r1 = 2.0 * p0[0] - xi0[0]
+        r2 = 2.0 * p1[-1] - ze0[n]
+        xi_T = (r2 - e * r1) / (1.0 - e * e)
+        ze_0 = (r1 - e * r2) / (1.0 - e * e)
+        xi = [xi0[k] + E[k] * xi_T for k in range(n + 1)]
+        ze = [ze0[k] + F[k] * ze_0 for k in range(n + 1)]
+        # y - zmp = P_k exp(-ω (t_{k+1} - t)) + W_k exp(-ω (t - t_k))
+        self._P = [0.5 * (xi[k + 1] - p1[k] - slope[k] / w) for k in range(n)]
+        self._W = [0.5 * (ze[k] - p0[k] + slope[k] / w) for k in range(n)]
+        self._segments = []
+        for k in range(n):
+            u = self._P[k] * decay[k]
+            self._segments.append((t0[k], segs[k][1], p0[k], p1[k], u + self._W[k], u - self._W[k]))
+        self._t0 = t0
+        self._t1 = [s[1] for s in segs]
+        self._p0 = p0
+        self._slope = slope
+        self._phase = [s[4] for s in segs]
+        self._swing = [s[5] for s in segs]
+        self._gait_ref = ts
+        self._cycle = cfg.cycle_period
+
+        # ---- constant, read-only output arrays shared by every Reference
+        self._zero3 = _ro(np.zeros(3))
+        self._zero_pair = (self._zero3, self._zero3)
+        self._feet = initial.foot_positions
+        self._foot_rot = initial.foot_rotations
+        self._hands = initial.hand_positions
+        self._base_rot = initial.base_rotation
+        self._contact = {-1: (True, True), 0: (False, True), 1: (True, False)}
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def duration(self) -> float:
+        """End of the plan ``T_end`` [s] (= ``config.duration``); held after it."""
+        return self._T_end
+
+    @property
+    def omega(self) -> float:
+        """LIPM natural frequency ``ω = sqrt(g / h_z)`` [1/s]."""
+        return self._omega
+
+    @property
+    def h_z(self) -> float:
+        """CoM height above the ground used in (30) [m]."""
+        return self._h_z
+
+    @property
+    def centre_y(self) -> float:
+        """ZMP y of the standing phases, the midpoint of the feet [m]."""
+        return self._yc
+
+    @property
+    def n_steps(self) -> int:
+        """Number of single-support phases in the plan."""
+        return self._n_steps
+
+    @property
+    def segments(self) -> list[tuple[float, float, float, float, float, float]]:
+        """``(t_start, t_end, zmp_y_start, zmp_y_end, A, B)`` per ZMP segment.
+
+        On a segment ``y_G = y_zmp + A cosh(ω (t - t_start)) + B sinh(ω (t - t_start))``.
+        """
+        return list(self._segments)
+
+    @property
+    def touchdown_times(self) -> tuple[tuple[float, str], ...]:
+        """``(t [s], foot)`` of each planned touchdown, foot in :data:`FOOT_NAMES`."""
+        return self._touchdowns
+
+    @property
+    def liftoff_times(self) -> tuple[tuple[float, str], ...]:
+        """``(t [s], foot)`` of each planned lift-off, foot in :data:`FOOT_NAMES`."""
+        return self._liftoffs
+
+    @property
+    def swing_coefficients(self) -> tuple[float, float, float]:
+        """``(c2, c3, c4)`` of the swing height ``z(τ) = c2 τ² + c3 τ³ + c4 τ⁴`` [m]."""
+        return self._swing_coeffs
+
+    @property
+    def swing_peak_height(self) -> float:
+        """Peak height of the swing foot above its initial height [m]."""
+        gamma = self._swing_coeffs[2] * float(self.config.T_S) ** 4
+        return _quartic_peak(-self.config.touchdown_velocity * self.config.T_S, gamma)
+
+    # ---------------------------------------------------------------- evaluation
+    def _segment(self, t: float) -> int:
+        """Index of the segment containing ``t`` (``t < T_end``), or -1 at/after the end."""
+        if t >= self._T_end:
+            return -1
+        return max(0, bisect_right(self._t0, t) - 1)
+
+    def _com_y(self, k: int, t: float) -> tuple[float, float, float, float]:
+        """(zmp_y, y, ẏ, ÿ) on segment ``k`` at time ``t``."""
+        if k < 0:
+            return self._yc, self._yc, 0.0, 0.0
+        tau = t - self._t0[k]
+        s = self._slope[k]
+        e_div = math.exp(-self._omega * (self._t1[k] - t))
+        e_conv = math.exp(-self._omega * tau)
+        P, W = self._P[k], self._W[k]
+        p = self._p0[k] + s * tau
+        y = p + (P * e_div + W * e_conv)
+        yd = s + self._omega * (P * e_div - W * e_conv)
+        return p, y, yd, self._w2 * (y - p)
+
+    @staticmethod
+    def _time(t: float) -> float:
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"t must be a finite time [s], got {t!r}")
+        return max(t, 0.0)
+
+    def zmp_y(self, t: float) -> float:
+        """Planned ZMP y at ``t`` [m] (``t < 0`` is treated as 0; held after the end)."""
+        t = self._time(t)
+        k = self._segment(t)
+        return self._yc if k < 0 else self._p0[k] + self._slope[k] * (t - self._t0[k])
+
+    def com_y(self, t: float) -> tuple[float, float, float]:
+        """CoM ``(y [m], ẏ [m/s], ÿ [m/s²])`` at ``t``, ``ÿ = ω² (y - y_zmp)`` exactly."""
+        t = self._time(t)
+        _, y, yd, ydd = self._com_y(self._segment(t), t)
+        return y, yd, ydd
+
+    def swing_profile(self, tau: float) -> tuple[float, float, float]:
+        """Swing height above the ground ``(z [m], ż [m/s], z̈ [m/s²])`` at ``τ`` in [0, T_S] [s]."""
+        tau = min(max(float(tau), 0.0), float(self.config.T_S))
+        c2, c3, c4 = self._swing_coeffs
+        z = ((c4 * tau + c3) * tau + c2) * tau * tau
+        zd = ((4.0 * c4 * tau + 3.0 * c3) * tau + 2.0 * c2) * tau
+        zdd = (12.0 * c4 * tau + 6.0 * c3) * tau + 2.0 * c2
+        return z, zd, zdd
+
+    def reference(self, t: float) -> Reference:
+        """The plan at time ``t`` [s] (``t < 0`` is treated as 0; held after the end)."""
+        t_in = float(t)
+        t = self._time(t_in)
+        k = self._segment(t)
+        p, y, yd, ydd = self._com_y(k, t)
+        if k < 0:
+            phase, swing = "final", -1
+        else:
+            phase, swing = self._phase[k], self._swing[k]
+        gait = 0.0
+        if phase in ("double", "single_left_swing", "single_right_swing"):
+            x = (t - self._gait_ref) / self._cycle
+            gait = x - math.floor(x)
+            if not 0.0 <= gait < 1.0:
+                gait = 0.0
+        feet_p: tuple[np.ndarray, np.ndarray] = self._feet
+        feet_v: tuple[np.ndarray, np.ndarray] = self._zero_pair
+        feet_a: tuple[np.ndarray, np.ndarray] = self._zero_pair
+        if swing >= 0:
+            z, zd, zdd = self.swing_profile(t - self._t0[k])
+            f0 = self._feet[swing]
+            pos = _ro(np.array((f0[0], f0[1], f0[2] + z)))
+            vel = _ro(np.array((0.0, 0.0, zd)))
+            acc = _ro(np.array((0.0, 0.0, zdd)))
+            z3 = self._zero3
+            if swing == 0:
+                feet_p, feet_v, feet_a = (pos, self._feet[1]), (vel, z3), (acc, z3)
+            else:
+                feet_p, feet_v, feet_a = (self._feet[0], pos), (z3, vel), (z3, acc)
+        return Reference(
+            t=t_in,
+            com=_ro(np.array((self._x0, y, self._z0))),
+            com_vel=_ro(np.array((0.0, yd, 0.0))),
+            com_acc=_ro(np.array((0.0, ydd, 0.0))),
+            base_rotation=self._base_rot,
+            base_ang_vel=self._zero3,
+            base_ang_acc=self._zero3,
+            foot_positions=feet_p,
+            foot_velocities=feet_v,
+            foot_accelerations=feet_a,
+            foot_rotations=self._foot_rot,
+            hand_positions=self._hands,
+            hand_velocities=self._zero_pair,
+            hand_accelerations=self._zero_pair,
+            zmp=_ro(np.array((self._x0, p))),
+            planned_contact=self._contact[swing],
+            phase=phase,
+            gait_phase=gait,
+        )
