@@ -3,6 +3,7 @@
        Masses, inertias and link lengths come from assets/humanoid_params.json (Table 1),
        and tests/test_model.py checks this file against that table. Units: m, kg, kg m^2, rad, N m. -->
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <!-- Hard contacts (solref time constant 5 ms = 5 timesteps): the feet sink 0.08 mm standing. -->
   <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler" cone="pyramidal"/>
   <size memory="4M"/>
   <visual>
@@ -14,7 +15,7 @@
     <geom contype="0" conaffinity="0" rgba="0.7 0.7 0.75 1" group="1"/>
     <motor ctrllimited="true"/>
     <default class="contact_point">
-      <geom type="sphere" size="0.005" contype="1" conaffinity="0" condim="3" friction="1.0 0.005 0.0001" rgba="0.9 0.2 0.2 1" group="3"/>
+      <geom type="sphere" size="0.005" contype="1" conaffinity="0" condim="3" friction="1.0 0.005 0.0001" solref="0.005 1" rgba="0.9 0.2 0.2 1" group="3"/>
     </default>
   </default>
   <asset>
@@ -23,7 +24,7 @@
   </asset>
   <worldbody>
     <light name="top" pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="10 10 0.1" material="grid" contype="1" conaffinity="1" condim="3" friction="1.0 0.005 0.0001" group="0"/>
+    <geom name="floor" type="plane" size="10 10 0.1" material="grid" contype="1" conaffinity="1" condim="3" friction="1.0 0.005 0.0001" solref="0.005 1" group="0"/>
     <body name="pelvis" pos="0 0 0.75">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="5" diaginertia="0.0135 0.0135 0.0083"/>

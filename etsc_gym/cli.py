@@ -32,6 +32,34 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from etsc_gym.study.compare import StudyConfig, run_study
+    from etsc_gym.study.report import claim_verdicts
+
+    config = StudyConfig(
+        controllers=tuple(args.controllers),
+        duration=args.duration,
+        touchdown_velocity=args.touchdown_velocity,
+        log_coupling=not args.no_coupling,
+        jobs=args.jobs,
+    )
+    out = Path(args.out)
+    summary = run_study(config, out, show_progress=not args.quiet)
+    for kind, m in summary["controllers"].items():
+        print(
+            f"{kind.upper()}: fell={m['fell']} CoM RMS {1000 * m['com_error_rms_m']:.3f} mm, "
+            f"null ‖V̂ė_N‖ RMS {m['null_error_rms']:.4f} rad/s, landing peak "
+            f"{m['null_error_peak_after_landing']:.4f} rad/s, slip {1000 * m['foot_slip_max_m']:.3f} mm, "
+            f"QP failures {m['qp_failures']}"
+        )
+    for where, holds in claim_verdicts(summary):
+        print(f"paper {where}: {'holds' if holds else 'does not hold' if holds is False else 'n/a'}")
+    print(f"wrote {out / 'metrics.json'}, {out / 'metrics.md'} and figures in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``etsc-gym``."""
     parser = argparse.ArgumentParser(
@@ -42,6 +70,20 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="print the robot model summary")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=_cmd_info)
+
+    cmp_ = sub.add_parser("compare", help="run the paper's comparison study (KDC, IDC, OSC)")
+    cmp_.add_argument(
+        "--controllers", nargs="+", default=["kdc", "idc", "osc"], choices=["kdc", "idc", "osc"]
+    )
+    cmp_.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
+    cmp_.add_argument(
+        "--touchdown-velocity", type=float, default=-0.5, help="swing-foot impact speed [m/s]"
+    )
+    cmp_.add_argument("--out", default="results", help="output directory")
+    cmp_.add_argument("--jobs", type=int, default=2, help="parallel processes")
+    cmp_.add_argument("--no-coupling", action="store_true", help="skip logging ‖Λ̃_N‖, ‖Γ̃_N‖")
+    cmp_.add_argument("--quiet", action="store_true", help="no progress bar")
+    cmp_.set_defaults(func=_cmd_compare)
     return parser
 
 

@@ -237,3 +237,21 @@ def test_idc_null_jacobian_identity(robot: Robot) -> None:
         V = np.vstack([np.zeros((6, 4)), space.V_hat])
         lhs = space.J_N @ np.linalg.inv(s.M_xi)
         np.testing.assert_allclose(lhs, np.linalg.solve(Lambda_NN, V.T), atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_gamma_matrix_matches_vector_form(robot: Robot, kind: str) -> None:
+    """C_ξ ξ equals the state's C ξ, and the matrix Γ_E times ẋ_E equals the vector Γ_E ẋ_E (9)."""
+    from etsc_gym.dynamics import coupling as cp
+
+    data = robot.model.createData()
+    for s in _states(robot):
+        C = cp.coriolis_matrix_xi(robot, data, s)
+        np.testing.assert_allclose(C @ s.xi, s.C_xi, atol=1e-5 * max(1.0, np.abs(s.C_xi).max()))
+        space = ext.extended_space(robot, s, kind, data)
+        G = cp.Gamma_E(space.T_E_inv, s.M_xi, C, cp.T_E_rate(robot, data, s, kind))
+        vec = ext.Gamma_E_xdot(space.T_E_inv, s.M_xi, s.C_xi, space.T_E_dot_xi)
+        np.testing.assert_allclose(G @ space.xdot_E, vec, atol=1e-4 * max(1.0, np.abs(vec).max()))
+        c = cp.coupling(robot, data, s, space)
+        assert c.Lambda_N_tilde.shape == (4, 24) and c.Gamma_N_tilde.shape == (4, 24)
+        assert c.Gamma_norm > 0

@@ -1,0 +1,141 @@
+"""Controller configuration: every gain, weight and constant used for the paper study, in one place.
+
+All dataclasses are frozen and validated on construction; a bad value raises a ValueError that
+names the field and what is valid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from etsc_gym.control.contact_qp import ContactQPConfig
+from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
+
+CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+
+#: Gain blocks of the task rows of x_E, in row order (sizes 3, 3, 6, 6, 3, 3).
+GAIN_BLOCKS: tuple[str, ...] = ("com", "base", "foot", "hand")
+
+
+def _check_positive(obj: object) -> None:
+    for f in fields(obj):  # type: ignore[arg-type]
+        value = getattr(obj, f.name)
+        if isinstance(value, (int, float)) and (not math.isfinite(value) or value <= 0):
+            raise ValueError(
+                f"{type(obj).__name__}.{f.name} must be a finite number > 0, got {value!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of the reference accelerations (14) and (17) [1/s^2, 1/s].
+
+    Task rows: ẍ^ref = ẍ_d + kd ė + kp e per block. Null rows: ẍ_N^ref = ẍ_N,d + kd_null ė_N +
+    ki_null ∫ė_N dt. Defaults are critically damped: ω_n = 10 rad/s for CoM, base, hands and the
+    null space, ω_n = 20 rad/s for the feet (which must hold the contact and land cleanly).
+    """
+
+    kp_com: float = 100.0
+    kd_com: float = 20.0
+    kp_base: float = 100.0
+    kd_base: float = 20.0
+    kp_foot: float = 400.0
+    kd_foot: float = 40.0
+    kp_hand: float = 100.0
+    kd_hand: float = 20.0
+    kd_null: float = 20.0
+    ki_null: float = 100.0
+
+    def __post_init__(self) -> None:
+        _check_positive(self)
+
+    def K_P(self) -> np.ndarray:
+        """Diagonal of K_P for the 24 task rows of x_E."""
+        return np.repeat(
+            [self.kp_com, self.kp_base, self.kp_foot, self.kp_foot, self.kp_hand, self.kp_hand],
+            [3, 3, 6, 6, 3, 3],
+        ).astype(float)
+
+    def K_D(self) -> np.ndarray:
+        """Diagonal of K_D for the 24 task rows of x_E."""
+        return np.repeat(
+            [self.kd_com, self.kd_base, self.kd_foot, self.kd_foot, self.kd_hand, self.kd_hand],
+            [3, 3, 6, 6, 3, 3],
+        ).astype(float)
+
+    def scaled(self, multipliers: dict[str, float]) -> Gains:
+        """Gains with each named field multiplied, e.g. ``{"kp_com": 2.0}``."""
+        unknown = set(multipliers) - {f.name for f in fields(self)}
+        if unknown:
+            valid = [f.name for f in fields(self)]
+            raise ValueError(f"unknown gain names {sorted(unknown)}; valid: {valid}")
+        return replace(self, **{k: getattr(self, k) * m for k, m in multipliers.items()})
+
+
+def _default_eta() -> tuple[float, ...]:
+    eta = [0.0] * N_JOINTS
+    for k in POSTURE_JOINTS_PAPER:
+        eta[k - 1] = 1.0
+    return tuple(eta)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A whole-body controller of the study (Sec. 3, 4).
+
+    Attributes:
+        kind: "kdc", "idc" (both (28)-(29), differing in W_T, W_N) or "osc" ((20)-(22)).
+        gains: task and null-space gains.
+        eta: η_i of the potential U of (26) per joint, paper order [N m / rad]. Sec. 4.1: 1 on
+            joints 13, 14, 16, 20, else 0.
+        q_d: desired joint angles of U [rad]; Sec. 4.1: 0.
+        kappa: the OSC scalar gain κ of Sec. 3.2 (K_N = κ diag(η), D_N = κ M_22) [1/s]; None
+            means kd_null, which makes (27) the same null damping as KDC/IDC.
+        control_dt: controller period [s] (500 Hz), used by the integrator and ẍ_N,d.
+        null_integral_limit: anti-windup bound on each component of ∫ė_N dt.
+        fd_step: time step of the finite difference of J_N along the velocity [s].
+        qp: the contact-force QP (15).
+        clip_torque: clip τ to the motor limits of the MJCF (saturation is counted).
+    """
+
+    kind: str = "idc"
+    gains: Gains = field(default_factory=Gains)
+    eta: tuple[float, ...] = field(default_factory=_default_eta)
+    q_d: tuple[float, ...] = (0.0,) * N_JOINTS
+    kappa: float | None = None
+    control_dt: float = 0.002
+    null_integral_limit: float = 0.5
+    fd_step: float = 1e-6
+    qp: ContactQPConfig = field(default_factory=ContactQPConfig)
+    clip_torque: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in CONTROLLERS:
+            raise ValueError(f"ControllerConfig.kind must be one of {CONTROLLERS}, got {self.kind!r}")
+        for name in ("eta", "q_d"):
+            value = getattr(self, name)
+            if len(value) != N_JOINTS or not all(math.isfinite(x) for x in value):
+                raise ValueError(
+                    f"ControllerConfig.{name} must be {N_JOINTS} finite numbers (paper joint order)"
+                )
+        if any(x < 0 for x in self.eta):
+            raise ValueError("ControllerConfig.eta must be >= 0")
+        for name in ("control_dt", "null_integral_limit", "fd_step"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"ControllerConfig.{name} must be > 0, got {value!r}")
+        if self.kappa is not None and (not math.isfinite(self.kappa) or self.kappa <= 0):
+            raise ValueError(f"ControllerConfig.kappa must be None or > 0, got {self.kappa!r}")
+
+    @property
+    def kappa_value(self) -> float:
+        """κ actually used by OSC."""
+        return self.gains.kd_null if self.kappa is None else self.kappa
+
+    @property
+    def weighting(self) -> str:
+        """The W_T, W_N weighting: KDC's identities, or IDC's inertia (also used by OSC)."""
+        return "kdc" if self.kind == "kdc" else "idc"
