@@ -20,9 +20,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     print(f"MJCF            {summary['mjcf']}")
-    print(f"nq, nv          {summary['nq']}, {summary['nv']}  (6 floating + {summary['n_joints']} joints)")
     print(
-        f"total mass      {summary['total_mass']:.2f} kg   (paper text: {summary['paper_total_mass']:.0f} kg; "
+        f"nq, nv          {summary['nq']}, {summary['nv']}  "
+        f"(6 floating + {summary['n_joints']} joints)"
+    )
+    print(
+        f"total mass      {summary['total_mass']:.2f} kg   "
+        f"(paper text: {summary['paper_total_mass']:.0f} kg; "
         "Table 1 sums to more)"
     )
     print(f"standing height {summary['height']:.3f} m    (paper: {summary['paper_height']} m)")
@@ -51,11 +55,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         print(
             f"{kind.upper()}: fell={m['fell']} CoM RMS {1000 * m['com_error_rms_m']:.3f} mm, "
             f"null ‖V̂ė_N‖ RMS {m['null_error_rms']:.4f} rad/s, landing peak "
-            f"{m['null_error_peak_after_landing']:.4f} rad/s, slip {1000 * m['foot_slip_max_m']:.3f} mm, "
+            f"{m['null_error_peak_after_landing']:.4f} rad/s, "
+            f"slip {1000 * m['foot_slip_max_m']:.3f} mm, "
             f"QP failures {m['qp_failures']}"
         )
     for where, holds in claim_verdicts(summary):
-        print(f"paper {where}: {'holds' if holds else 'does not hold' if holds is False else 'n/a'}")
+        print(
+            f"paper {where}: {'holds' if holds else 'does not hold' if holds is False else 'n/a'}"
+        )
     print(f"wrote {out / 'metrics.json'}, {out / 'metrics.md'} and figures in {out}")
     return 0
 

@@ -1,4 +1,4 @@
-"""Closed-loop behaviour in MuJoCo against the predicted error dynamics (16) and the study's scenario."""
+"""Closed-loop behaviour in MuJoCo: the predicted error dynamics (16) and the study's scenario."""
 
 from __future__ import annotations
 

@@ -53,8 +53,14 @@ def test_link_lengths_follow_table_1(robot: Robot) -> None:
     model = mujoco.MjModel.from_xml_path(str(mjcf_path()))
     length = {link["symbol"]: link["length"] for link in robot.params["links"]}
     chain = {
-        "hip_roll_link": "L_l1", "thigh": "L_l2", "shank": "L_l3", "ankle_link": "L_l4",
-        "foot": "L_l5", "shoulder_roll_link": "L_a3", "upper_arm": "L_a4", "forearm": "L_a5",
+        "hip_roll_link": "L_l1",
+        "thigh": "L_l2",
+        "shank": "L_l3",
+        "ankle_link": "L_l4",
+        "foot": "L_l5",
+        "shoulder_roll_link": "L_a3",
+        "upper_arm": "L_a4",
+        "forearm": "L_a5",
     }
     for side in ("left", "right"):
         for body, symbol in chain.items():
@@ -108,11 +114,22 @@ def test_info_json(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_wheel_ships_the_data(tmp_path: Path) -> None:
-    """A built wheel contains the MJCF, Table 1 and the env specs, and loads the model outside the repo."""
+    """A built wheel contains the MJCF and Table 1 and loads the model outside the repository."""
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(tmp_path), str(REPO)],
-        check=True, capture_output=True,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(REPO),
+        ],
+        check=True,
+        capture_output=True,
     )
     wheel = next(tmp_path.glob("etsc_gym-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
@@ -122,10 +139,14 @@ def test_wheel_ships_the_data(tmp_path: Path) -> None:
     zipfile.ZipFile(wheel).extractall(site)
     code = (
         "import etsc_gym, etsc_gym.model as m; r = m.load_robot(); "
-        "assert str(r.mjcf).startswith(%r), r.mjcf; print(r.nv)" % str(site)
+        f"assert str(r.mjcf).startswith({str(site)!r}), r.mjcf; print(r.nv)"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], cwd=tmp_path, env={"PYTHONPATH": str(site), "PATH": ""},
-        capture_output=True, text=True, check=True,
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(site), "PATH": ""},
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert out.stdout.strip() == "28"

@@ -76,8 +76,9 @@ def test_com_matches_numerical_integration_of_lipm(planner: MarchPlanner) -> Non
     for ta, tb in windows:
         y0, yd0, _ = planner.com_y(ta)
         t_eval = np.linspace(ta, tb - 1e-9, 25)
-        sol = solve_ivp(rhs, (ta, tb - 1e-9), [y0, yd0], method="RK45", rtol=1e-11, atol=1e-13,
-                        t_eval=t_eval)
+        sol = solve_ivp(
+            rhs, (ta, tb - 1e-9), [y0, yd0], method="RK45", rtol=1e-11, atol=1e-13, t_eval=t_eval
+        )
         assert sol.success
         y_ref = np.array([planner.com_y(t)[0] for t in t_eval])
         yd_ref = np.array([planner.com_y(t)[1] for t in t_eval])
@@ -190,11 +191,15 @@ def test_com_between_feet_and_centred_at_ends(planner: MarchPlanner) -> None:
 
 @pytest.mark.parametrize(
     ("kwargs", "v_start", "v_end"),
-    [({}, 0.0116, 0.0082), ({"t_settle": 1.0, "t_final": 1.0, "duration": 7.0}, 2.1e-3, 1.5e-3),
-     (LONG_STANDING, 1e-3, 1e-3)],
+    [
+        ({}, 0.0116, 0.0082),
+        ({"t_settle": 1.0, "t_final": 1.0, "duration": 7.0}, 2.1e-3, 1.5e-3),
+        (LONG_STANDING, 1e-3, 1e-3),
+    ],
 )
-def test_com_velocity_at_plan_ends(initial: InitialPoses, kwargs: dict[str, Any], v_start: float,
-                                   v_end: float) -> None:
+def test_com_velocity_at_plan_ends(
+    initial: InitialPoses, kwargs: dict[str, Any], v_start: float, v_end: float
+) -> None:
     """|ẏ_G| at t=0 and T_end is as documented (11.5/8.1 mm/s default; < 1 mm/s with 1.5 s)."""
     p = MarchPlanner(MarchConfig(**kwargs), initial)
     assert abs(p.com_y(0.0)[1]) < v_start
@@ -252,8 +257,9 @@ def test_swing_polynomial_rejects_too_low_lift() -> None:
 def test_swing_foot_in_reference(planner: MarchPlanner, initial: InitialPoses) -> None:
     """Only the swing foot's z moves; lift-off/touchdown values; stance foot and hands fixed."""
     v = planner.config.touchdown_velocity
-    for (t_lo, foot), (t_td, foot_td) in zip(planner.liftoff_times, planner.touchdown_times,
-                                             strict=True):
+    for (t_lo, foot), (t_td, foot_td) in zip(
+        planner.liftoff_times, planner.touchdown_times, strict=True
+    ):
         j = FOOT_NAMES.index(foot)
         assert foot_td == foot
         r = planner.reference(t_lo)
@@ -351,8 +357,9 @@ def test_n_steps_and_short_plans(initial: InitialPoses) -> None:
         ((False, False), (False, False), (False, False)),
     ],
 )
-def test_contact_mode(planned: tuple[bool, bool], measured: tuple[bool, bool],
-                      expected: tuple[bool, bool]) -> None:
+def test_contact_mode(
+    planned: tuple[bool, bool], measured: tuple[bool, bool], expected: tuple[bool, bool]
+) -> None:
     """contact_mode = planned AND measured, falling back to planned when that is empty."""
     out = contact_mode(planned, measured)
     assert out == expected and all(type(b) is bool for b in out)
@@ -370,15 +377,31 @@ def test_contact_mode_accepts_numpy_bools_and_rejects_bad_shapes() -> None:
 @pytest.mark.parametrize(
     ("field", "value"),
     [
-        ("T_D", 0.0), ("T_D", -0.4), ("T_D", float("nan")), ("T_S", 0.0), ("T_S", "0.1"),
-        ("t_settle", -0.1), ("t_final", -1.0), ("t_settle", float("inf")),
-        ("duration", 1.0), ("duration", float("nan")),
-        ("touchdown_velocity", 0.0), ("touchdown_velocity", 0.5),
-        ("lift_height", 0.001), ("lift_height", -0.01), ("lift_height", float("nan")),
-        ("first_swing", "both"), ("first_swing", 0),
-        ("zmp_fraction", 1.1), ("zmp_fraction", -0.1),
-        ("g", 0.0), ("g", True),
-        ("n_steps", -1), ("n_steps", 10), ("n_steps", 2.0), ("n_steps", True),
+        ("T_D", 0.0),
+        ("T_D", -0.4),
+        ("T_D", float("nan")),
+        ("T_S", 0.0),
+        ("T_S", "0.1"),
+        ("t_settle", -0.1),
+        ("t_final", -1.0),
+        ("t_settle", float("inf")),
+        ("duration", 1.0),
+        ("duration", float("nan")),
+        ("touchdown_velocity", 0.0),
+        ("touchdown_velocity", 0.5),
+        ("lift_height", 0.001),
+        ("lift_height", -0.01),
+        ("lift_height", float("nan")),
+        ("first_swing", "both"),
+        ("first_swing", 0),
+        ("zmp_fraction", 1.1),
+        ("zmp_fraction", -0.1),
+        ("g", 0.0),
+        ("g", True),
+        ("n_steps", -1),
+        ("n_steps", 10),
+        ("n_steps", 2.0),
+        ("n_steps", True),
     ],
 )
 def test_bad_config_raises(field: str, value: object) -> None:
@@ -390,12 +413,18 @@ def test_bad_config_raises(field: str, value: object) -> None:
 def test_bad_initial_poses_raise() -> None:
     """Bad InitialPoses (shape, non-rotation, feet swapped, CoM below ground) raise ValueError."""
     good = make_initial()
-    base: dict[str, Any] = {"com": good.com, "base_rotation": good.base_rotation,
-            "foot_positions": good.foot_positions, "foot_rotations": good.foot_rotations,
-            "hand_positions": good.hand_positions}
+    base: dict[str, Any] = {
+        "com": good.com,
+        "base_rotation": good.base_rotation,
+        "foot_positions": good.foot_positions,
+        "foot_rotations": good.foot_rotations,
+        "hand_positions": good.hand_positions,
+    }
     bad = [
-        ("com", np.zeros(2)), ("com", np.array([0.0, np.nan, 0.8])),
-        ("base_rotation", 2 * np.eye(3)), ("base_rotation", np.diag([1.0, 1.0, -1.0])),
+        ("com", np.zeros(2)),
+        ("com", np.array([0.0, np.nan, 0.8])),
+        ("base_rotation", 2 * np.eye(3)),
+        ("base_rotation", np.diag([1.0, 1.0, -1.0])),
         ("foot_positions", (good.foot_positions[1], good.foot_positions[0])),
         ("foot_positions", (good.foot_positions[0],)),
         ("hand_positions", (np.zeros(3), np.zeros(4))),
@@ -411,13 +440,24 @@ def test_initial_poses_are_copied_read_only(initial: InitialPoses, planner: Marc
     """InitialPoses and Reference arrays are read-only, so sharing them is safe."""
     r = planner.reference(1.45)
     assert isinstance(r, Reference)
-    for arr in (initial.com, initial.foot_positions[0], r.com, r.zmp, r.foot_positions[0],
-                r.hand_velocities[1], r.base_rotation):
+    for arr in (
+        initial.com,
+        initial.foot_positions[0],
+        r.com,
+        r.zmp,
+        r.foot_positions[0],
+        r.hand_velocities[1],
+        r.base_rotation,
+    ):
         assert not arr.flags.writeable
     src = np.array([0.01, 0.0, 0.8])
-    poses = InitialPoses(com=src, base_rotation=np.eye(3), foot_positions=initial.foot_positions,
-                         foot_rotations=initial.foot_rotations,
-                         hand_positions=initial.hand_positions)
+    poses = InitialPoses(
+        com=src,
+        base_rotation=np.eye(3),
+        foot_positions=initial.foot_positions,
+        foot_rotations=initial.foot_rotations,
+        hand_positions=initial.hand_positions,
+    )
     src[2] = 5.0
     assert poses.com[2] == 0.8
 

@@ -114,7 +114,9 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         if self.kind not in CONTROLLERS:
-            raise ValueError(f"ControllerConfig.kind must be one of {CONTROLLERS}, got {self.kind!r}")
+            raise ValueError(
+                f"ControllerConfig.kind must be one of {CONTROLLERS}, got {self.kind!r}"
+            )
         for name in ("eta", "q_d"):
             value = getattr(self, name)
             if len(value) != N_JOINTS or not all(math.isfinite(x) for x in value):

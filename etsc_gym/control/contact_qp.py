@@ -52,11 +52,12 @@ Numerics
   always still optimal: one 24 × 24 Cholesky solve), then the one read off the OSQP
   solution, and a candidate is accepted only if it is feasible and satisfies the KKT sign
   conditions, i.e. it is the optimum. If no candidate is certified the plain OSQP solution
-  is returned (counted in ``ContactQP.unpolished``). OSQP's own polishing is not used: it
-  prints "Polishing not needed" on stdout, even with verbose=False, whenever no constraint
-  is active. What remains unresolved, for both backends, is only what double precision
-  cannot resolve: directions weighted by ε alone (the corner split within a foot) to
-  ~0.01 N.
+  is returned (counted in ``ContactQP.unpolished``). The certificate also rescues the rare
+  cold solve that hits max_iter (status "refined:maximum iterations reached"). OSQP's own
+  polishing is not used: it prints "Polishing not needed" on stdout, even with
+  verbose=False, whenever no constraint is active. What remains unresolved, for both
+  backends, is only what double precision cannot resolve: directions weighted by ε alone
+  (the corner split within a foot) to ~1e-5 N.
 * daqp backend (optional): a dense dual active-set solver; exact, warm started from the
   previous active set, and several times faster than OSQP here.
 * Finally the forces are projected onto the constraints (clip f_z into [0, f_max], then f_x,
@@ -84,8 +85,6 @@ FloatArray = NDArray[np.float64]
 
 #: Contact points (sole corners) per foot.
 N_POINTS_PER_FOOT: int = 4
-#: Rows of ``friction_constraints`` per contact point.
-ROWS_PER_POINT: int = 5
 #: The valid ``feet`` tuples (contact modes), 0 = left, 1 = right, () = no contact.
 CONTACT_MODES: tuple[tuple[int, ...], ...] = ((), (0,), (1,), (0, 1))
 #: The valid ``ContactQPConfig.backend`` values.
@@ -175,11 +174,15 @@ class ContactQPConfig:
         Iteration limit of OSQP (ADMM iterations) or daqp (active-set changes), >= 1.
     accept_inaccurate : bool
         Whether OSQP's "solved inaccurate" (max_iter reached with residuals within 10× the
-        tolerances) counts as success. Accepted results are refined and projected like
-        solved ones and counted in ``ContactQP.inaccurate``; if False they use the fallback.
+        tolerances) counts as success as it is. Accepted results are refined and projected
+        like solved ones and counted in ``ContactQP.inaccurate``; if False they are treated
+        like any unconverged OSQP result (see ``polish``).
     polish : bool
-        Refine OSQP solutions on their active set (exact, KKT-verified; see the module
-        docstring). Ignored by daqp, which is exact anyway.
+        Refine OSQP solutions with the KKT-certified active-set method (see the module
+        docstring). An unconverged OSQP result (e.g. "maximum iterations reached") whose
+        refinement is certified optimal is returned as solved, with status
+        "refined:<OSQP status>" (counted in ``ContactQP.rescued``); only uncertified ones use
+        the fallback. Ignored by daqp, which is exact anyway.
     backend : str
         "osqp" (ADMM, core dependency) or "daqp" (dense dual active set; optional,
         ``pip install etsc-gym[fast]``, imported when the ContactQP is constructed).
@@ -259,7 +262,9 @@ class ContactQPResult:
     delta_G : ndarray, shape (6,)
         Residual of the base dynamics b - Q_c λ̃ [N, N m].
     status : str
-        "solved", "solved inaccurate", "no_contact", or "fallback:<reason>".
+        "solved", "solved inaccurate", "refined:<OSQP status>" (OSQP did not converge but
+        the refinement of its last iterate is certified optimal), "no_contact", or
+        "fallback:<reason>".
     solved : bool
         False when the fallback was used.
     iterations : int
@@ -674,11 +679,8 @@ class _ModeWorkspace:
         self.daqp_bl = np.maximum(self.l, -_DAQP_INF)
         self.daqp_sense = np.zeros(A.shape[0], dtype=np.int32)
 
-    def build(
-        self, b: FloatArray, Q_c: FloatArray, offsets: Sequence[FloatArray], force_scale: float
-    ) -> None:
-        """Fill G, P and q of the scaled QP for this tick."""
-        p = offsets[0] if self.k == 1 else np.concatenate(offsets)
+    def build(self, b: FloatArray, Q_c: FloatArray, p: FloatArray, force_scale: float) -> None:
+        """Fill G, P and q of the scaled QP for this tick (p: stacked offsets, (4k, 3))."""
         self.G.reshape(-1)[self.skew_flat] = (p[:, _SKEW_SRC] * _SKEW_SIGN).reshape(-1)
         K_G = self.K[:6]
         np.matmul(Q_c, self.G, out=K_G)
@@ -708,8 +710,10 @@ class ContactQP:
     -----
     Counters (lifetime statistics): ``solves`` counts calls with at least one foot in contact;
     ``failures`` those that ended in the fallback (per reason in ``failure_reasons``);
-    ``inaccurate`` accepted OSQP "solved inaccurate" results; ``unpolished`` OSQP results
-    whose active-set refinement was rejected (the plain OSQP solution was returned).
+    ``inaccurate`` accepted OSQP "solved inaccurate" results; ``rescued`` unconverged OSQP
+    results whose refinement was certified optimal (status "refined:..."); ``unpolished``
+    converged OSQP results whose refinement found no certified optimum (the plain, projected
+    OSQP solution was returned).
     ``reset()`` (e.g. at an episode reset) forgets the solvers, warm starts and last
     solutions, so the next solve is a cold one, but keeps the counters; ``reset_counters()``
     zeroes them.
@@ -737,6 +741,7 @@ class ContactQP:
         self._failures = 0
         self._inaccurate = 0
         self._unpolished = 0
+        self._rescued = 0
 
     # ---- counters --------------------------------------------------------------------------
 
@@ -756,6 +761,11 @@ class ContactQP:
         return self._inaccurate
 
     @property
+    def rescued(self) -> int:
+        """Number of unconverged OSQP solves whose refinement was certified optimal."""
+        return self._rescued
+
+    @property
     def unpolished(self) -> int:
         """Number of OSQP results returned without a successful active-set refinement."""
         return self._unpolished
@@ -765,8 +775,8 @@ class ContactQP:
         self._modes.clear()
 
     def reset_counters(self) -> None:
-        """Zero ``solves``, ``failures``, ``inaccurate``, ``unpolished``, ``failure_reasons``."""
-        self._solves = self._failures = self._inaccurate = self._unpolished = 0
+        """Zero all counters and ``failure_reasons``."""
+        self._solves = self._failures = self._inaccurate = self._unpolished = self._rescued = 0
         self.failure_reasons.clear()
 
     # ---- solve -----------------------------------------------------------------------------
@@ -811,7 +821,8 @@ class ContactQP:
         Fallback (never raises; counted in ``failures`` and ``failure_reasons``; status
         "fallback:<reason>", ``solved`` False). It is used for non-finite b, Q_c or offsets,
         for any solver status other than "solved" (and "solved inaccurate" if
-        ``accept_inaccurate``), for a non-finite solution and when the solver raises. It
+        ``accept_inaccurate``) unless the refinement certifies OSQP's last iterate (see
+        ``ContactQPConfig.polish``), for a non-finite solution and when the solver raises. It
         returns the last successful point forces of the same contact mode (one control
         period old in the 500 Hz loop), else a static distribution: the unconstrained
         minimiser of (15) projected onto the constraints (f_z clipped to [0, f_max], then
@@ -853,10 +864,12 @@ class ContactQP:
         ws = self._modes.get(feet)
         if ws is None:
             ws = self._modes[feet] = _ModeWorkspace(feet, self.config)
-        ws.build(b_arr, Q_arr, offsets, self.config.force_scale)
-        # Non-finite b, Q_c or offsets always reach P or q (NaN·0 = NaN).
-        if not (np.isfinite(ws.q).all() and np.isfinite(ws.P).all()):
-            return self._fallback(ws, "non-finite input", b_arr, Q_arr, offsets, 0)
+        p = offsets[0] if k == 1 else np.concatenate(offsets)
+        if not (np.isfinite(b_arr).all() and np.isfinite(Q_arr).all() and np.isfinite(p).all()):
+            return self._fallback(ws, "non-finite input", b_arr, Q_arr, p, 0)
+        ws.build(b_arr, Q_arr, p, self.config.force_scale)
+        if not (np.isfinite(ws.q).all() and np.isfinite(ws.P).all()):  # overflow
+            return self._fallback(ws, "non-finite QP data", b_arr, Q_arr, p, 0)
         try:
             if self.config.backend == "osqp":
                 x, status, ok, iters = self._solve_osqp(ws)
@@ -865,9 +878,9 @@ class ContactQP:
         except Exception as exc:  # a solver error must not stop the control loop
             ws.solver = None  # set the solver up again on the next tick
             reason = f"solver error: {type(exc).__name__}"
-            return self._fallback(ws, reason, b_arr, Q_arr, offsets, 0)
+            return self._fallback(ws, reason, b_arr, Q_arr, p, 0)
         if not ok:
-            return self._fallback(ws, status, b_arr, Q_arr, offsets, iters)
+            return self._fallback(ws, status, b_arr, Q_arr, p, iters)
 
         forces = (x * self.config.force_scale).reshape(ws.n_points, 3)
         _project_onto_constraints(forces, self.config.mu, self.config.f_max)
@@ -881,8 +894,6 @@ class ContactQP:
         valid = "a sorted tuple of distinct foot ids (0 = left, 1 = right): (), (0,), (1,), (0, 1)"
         if not isinstance(feet, tuple):
             raise ValueError(f"feet must be {valid}; got {feet!r} of type {type(feet).__name__}")
-        if feet in CONTACT_MODES and not any(isinstance(f, bool) for f in feet):
-            return feet
         if any(isinstance(f, bool) or not isinstance(f, (int, np.integer)) for f in feet):
             raise ValueError(f"feet must be {valid}; got {feet!r}")
         mode = tuple(int(f) for f in feet)
@@ -929,27 +940,28 @@ class ContactQP:
         reason: str,
         b: FloatArray,
         Q_c: FloatArray,
-        offsets: Sequence[FloatArray],
+        p: FloatArray,
         iters: int,
     ) -> ContactQPResult:
         self._failures += 1
         self.failure_reasons[reason] += 1
         b = np.nan_to_num(b, nan=0.0, posinf=0.0, neginf=0.0)
         Q_c = np.nan_to_num(Q_c, nan=0.0, posinf=0.0, neginf=0.0)
-        offsets = [np.nan_to_num(p, nan=0.0, posinf=0.0, neginf=0.0) for p in offsets]
-        ws.build(b, Q_c, offsets, self.config.force_scale)  # G, P, q of the sanitised data
-        if ws.last_forces is not None:
-            forces = ws.last_forces.copy()
-        else:
-            x: FloatArray = np.zeros(ws.n)
-            if np.isfinite(ws.P).all() and np.isfinite(ws.q).all():
-                with contextlib.suppress(np.linalg.LinAlgError):
-                    x = np.asarray(np.linalg.solve(ws.P, -ws.q), dtype=float)
-                if not np.isfinite(x).all():
-                    x = np.zeros(ws.n)
-            forces = (x * self.config.force_scale).reshape(ws.n_points, 3)
-            _project_onto_constraints(forces, self.config.mu, self.config.f_max)
-        return self._result(ws, forces, b, Q_c, f"fallback:{reason}", False, iters)
+        p = np.nan_to_num(p, nan=0.0, posinf=0.0, neginf=0.0)
+        with np.errstate(all="ignore"):  # absurdly large inputs may still overflow
+            ws.build(b, Q_c, p, self.config.force_scale)  # G, P, q of the sanitised data
+            if ws.last_forces is not None:
+                forces = ws.last_forces.copy()
+            else:
+                x: FloatArray = np.zeros(ws.n)
+                if np.isfinite(ws.P).all() and np.isfinite(ws.q).all():
+                    with contextlib.suppress(np.linalg.LinAlgError):
+                        x = np.asarray(np.linalg.solve(ws.P, -ws.q), dtype=float)
+                    if not np.isfinite(x).all():
+                        x = np.zeros(ws.n)
+                forces = (x * self.config.force_scale).reshape(ws.n_points, 3)
+                _project_onto_constraints(forces, self.config.mu, self.config.f_max)
+            return self._result(ws, forces, b, Q_c, f"fallback:{reason}", False, iters)
 
     def _solve_osqp(self, ws: _ModeWorkspace) -> tuple[FloatArray, str, bool, int]:
         osqp = self._backend
@@ -987,29 +999,35 @@ class ContactQP:
         x = np.asarray(res.x, dtype=float)
         solved = status_val == int(osqp.SolverStatus.OSQP_SOLVED)
         inaccurate = status_val == int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-        ok = (solved or (inaccurate and self.config.accept_inaccurate)) and bool(
-            np.isfinite(x).all()
-        )
-        if not ok:
-            if solved or inaccurate:
-                status = "non-finite solution"
-            # Do not continue from a diverged or unconverged iterate.
-            if ws.last_x is not None and ws.last_y is not None:
-                ws.solver.warm_start(x=ws.last_x, y=ws.last_y)
-            else:
-                ws.solver.warm_start(x=np.zeros(ws.n), y=np.zeros(ws.A.shape[0]))
-            return x, status, False, iters
-        if inaccurate:
-            self._inaccurate += 1
-        ws.last_x = x
-        ws.last_y = np.asarray(res.y, dtype=float)
-        if self.config.polish:
+        finite = bool(np.isfinite(x).all())
+        if finite and (solved or (inaccurate and self.config.accept_inaccurate)):
+            if inaccurate:
+                self._inaccurate += 1
+            ws.last_x = x
+            ws.last_y = np.asarray(res.y, dtype=float)
+            if self.config.polish:
+                refined = ws.refiner.refine(x, ws.P, ws.q)
+                if refined is None:
+                    self._unpolished += 1
+                else:
+                    x = refined
+                    ws.solver.warm_start(x=x)
+            return x, status, True, iters
+        if finite and self.config.polish:
+            # OSQP did not converge, but a KKT-certified refinement of its last iterate is
+            # the exact optimum all the same.
             refined = ws.refiner.refine(x, ws.P, ws.q)
-            if refined is None:
-                self._unpolished += 1
-            else:
-                x = refined
-        return x, status, True, iters
+            if refined is not None:
+                self._rescued += 1
+                return refined, f"refined:{status}", True, iters
+        if not finite:
+            status = "non-finite solution"
+        # Do not continue from a diverged or unconverged iterate.
+        if ws.last_x is not None and ws.last_y is not None:
+            ws.solver.warm_start(x=ws.last_x, y=ws.last_y)
+        else:
+            ws.solver.warm_start(x=np.zeros(ws.n), y=np.zeros(ws.A.shape[0]))
+        return x, status, False, iters
 
     def _solve_daqp(self, ws: _ModeWorkspace) -> tuple[FloatArray, str, bool, int]:
         ws.daqp_H[...] = ws.P

@@ -76,7 +76,7 @@ class WholeBodyController:
 
     @property
     def kind(self) -> str:
-        """"kdc", "idc" or "osc"."""
+        """The controller: kdc, idc or osc."""
         return self.config.kind
 
     def reset(self) -> None:
@@ -101,7 +101,8 @@ class WholeBodyController:
         """One control tick: joint torques for the measured state (pinocchio q, v).
 
         Args:
-            q, v: measured pinocchio configuration and velocity (base from the estimator).
+            q: measured pinocchio configuration (base pose from the estimator).
+            v: measured pinocchio velocity.
             ref: the planner's reference at this tick.
             contact_feet: feet whose forces the QP distributes, (0,) left, (1,) right, (0, 1).
             xdd_residual: optional residual δẍ_E (n + 6) added to ẍ_E^ref.

@@ -29,7 +29,9 @@ def _rms_norm(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(flat**2, axis=1))))
 
 
-def landing_mask(t: np.ndarray, touchdowns: list[float], window: float = LANDING_WINDOW) -> np.ndarray:
+def landing_mask(
+    t: np.ndarray, touchdowns: list[float], window: float = LANDING_WINDOW
+) -> np.ndarray:
     """Ticks within `window` after a planned touchdown."""
     mask = np.zeros(t.shape, dtype=bool)
     for td in touchdowns:
@@ -38,7 +40,7 @@ def landing_mask(t: np.ndarray, touchdowns: list[float], window: float = LANDING
 
 
 def foot_slip(arrays: dict[str, np.ndarray]) -> np.ndarray:
-    """Per tick and foot, the horizontal distance of the foot from its reference while in contact [m].
+    """Per tick and foot, the horizontal distance [m] of a foot in contact from its reference.
 
     A foot counts as in contact when it is both planned and measured in contact; elsewhere 0.
     """

@@ -75,6 +75,7 @@ class TickLog:
     records: dict[str, list[np.ndarray | float | str]] = field(default_factory=dict)
 
     def append(self, **values: np.ndarray | float | str) -> None:
+        """Append one value to each named record."""
         for key, value in values.items():
             self.records.setdefault(key, []).append(value)
 
@@ -299,7 +300,7 @@ class MarchSimulation:
             progress: optional callable ``progress(n_ticks_done)`` for a progress bar.
         """
         end = self.planner.duration if duration is None else duration
-        n_ticks = int(round(end / self.dt))
+        n_ticks = round(end / self.dt)
         for _ in range(n_ticks):
             if self.control_step() is None:
                 break

@@ -26,10 +26,28 @@ from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 
 #: Logged series kept for the figures and written to logs/<controller>.npz.
 LOG_KEYS = (
-    "t", "com", "com_ref", "com_error", "zmp_ref", "xdot_N", "xdot_N_d", "e_N_dot",
-    "null_velocity_error_joint", "e_N_dot_idc", "posture_error", "foot_pos", "foot_ref", "planned_contact",
-    "measured_contact", "planned_wrench", "measured_wrench", "delta_C", "delta_G", "tau",
-    "Lambda_N_norm", "Gamma_N_norm",
+    "t",
+    "com",
+    "com_ref",
+    "com_error",
+    "zmp_ref",
+    "xdot_N",
+    "xdot_N_d",
+    "e_N_dot",
+    "null_velocity_error_joint",
+    "e_N_dot_idc",
+    "posture_error",
+    "foot_pos",
+    "foot_ref",
+    "planned_contact",
+    "measured_contact",
+    "planned_wrench",
+    "measured_wrench",
+    "delta_C",
+    "delta_G",
+    "tau",
+    "Lambda_N_norm",
+    "Gamma_N_norm",
 )
 
 
@@ -86,8 +104,10 @@ def simulate_controller(
     kind: str, config: StudyConfig, progress: Any = None
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Run one controller on the scenario; returns (metrics, logged arrays)."""
-    sim = MarchSimulation(ControllerConfig(kind=kind), config.march(), log_coupling=config.log_coupling)
-    n_ticks = int(round(config.duration / sim.dt))
+    sim = MarchSimulation(
+        ControllerConfig(kind=kind), config.march(), log_coupling=config.log_coupling
+    )
+    n_ticks = round(config.duration / sim.dt)
     for k in range(n_ticks):
         if sim.control_step() is None:
             break
@@ -118,15 +138,20 @@ def _progress_bar(done: int, total: int, started: float, width: int = 30) -> str
 def run_study(config: StudyConfig, out_dir: Path, show_progress: bool = True) -> dict[str, Any]:
     """Run the comparison and write metrics.json, metrics.md, logs/*.npz and the figures."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    ticks_each = int(round(config.duration / 0.002))
+    ticks_each = round(config.duration / 0.002)
     total = ticks_each * len(config.controllers)
     ctx = mp.get_context("spawn")
     manager = ctx.Manager()
     queue = manager.Queue()
     started = time.perf_counter()
     results: dict[str, tuple[dict[str, Any], dict[str, np.ndarray]]] = {}
-    with ProcessPoolExecutor(max_workers=min(config.jobs, len(config.controllers)), mp_context=ctx) as pool:
-        futures = {kind: pool.submit(simulate_controller, kind, config, queue) for kind in config.controllers}
+    with ProcessPoolExecutor(
+        max_workers=min(config.jobs, len(config.controllers)), mp_context=ctx
+    ) as pool:
+        futures = {
+            kind: pool.submit(simulate_controller, kind, config, queue)
+            for kind in config.controllers
+        }
         done, shown = 0, -1
         # On a terminal the bar redraws in place; in a log it is printed every 10 %.
         step = 1 if sys.stderr.isatty() else 10
@@ -137,7 +162,12 @@ def run_study(config: StudyConfig, out_dir: Path, show_progress: bool = True) ->
             if show_progress and percent // step != shown:
                 shown = percent // step
                 end = "" if step == 1 else "\n"
-                print(_progress_bar(min(done, total), total, started), end=end, file=sys.stderr, flush=True)
+                print(
+                    _progress_bar(min(done, total), total, started),
+                    end=end,
+                    file=sys.stderr,
+                    flush=True,
+                )
             time.sleep(0.2)
         for kind, future in futures.items():
             results[kind] = future.result()
@@ -148,7 +178,7 @@ def run_study(config: StudyConfig, out_dir: Path, show_progress: bool = True) ->
     logs_dir = out_dir / "logs"
     logs_dir.mkdir(exist_ok=True)
     for kind, (_, arrays) in results.items():
-        np.savez_compressed(logs_dir / f"{kind}.npz", **arrays)
+        np.savez_compressed(logs_dir / f"{kind}.npz", **arrays)  # type: ignore[arg-type]
     summary = {
         "scenario": scenario_summary(config),
         "controllers": {kind: results[kind][0] for kind in config.controllers},
@@ -163,7 +193,9 @@ def run_study(config: StudyConfig, out_dir: Path, show_progress: bool = True) ->
     except ImportError as exc:  # matplotlib is the "plots" extra
         print(f"figures skipped: {exc} (pip install 'etsc-gym[plots]')", file=sys.stderr)
     else:
-        summary["figures"] = [str(p) for p in write_figures({k: v[1] for k, v in results.items()}, out_dir)]
+        summary["figures"] = [
+            str(p) for p in write_figures({k: v[1] for k, v in results.items()}, out_dir)
+        ]
     return summary
 
 

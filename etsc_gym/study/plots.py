@@ -7,8 +7,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 COLORS = {"kdc": "tab:orange", "idc": "tab:green", "osc": "tab:purple"}
 NAMES = {"kdc": "KDC", "idc": "IDC", "osc": "OSC"}
@@ -57,8 +57,13 @@ def fig_null_common(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
     """Joint-space null velocity error ‖V̂ ė_N‖ and posture-joint errors, for all controllers."""
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for kind, a in runs.items():
-        ax.plot(a["t"], np.linalg.norm(a["null_velocity_error_joint"], axis=1), color=COLORS[kind],
-                lw=0.8, label=NAMES[kind])
+        ax.plot(
+            a["t"],
+            np.linalg.norm(a["null_velocity_error_joint"], axis=1),
+            color=COLORS[kind],
+            lw=0.8,
+            label=NAMES[kind],
+        )
         ax2.plot(a["t"], np.linalg.norm(a["posture_error"], axis=1), color=COLORS[kind], lw=0.8)
     ax.set_ylabel("‖V̂ ė_N‖ [rad/s]")
     ax.set_title("Null-space error in joint space (common to all controllers)")
@@ -74,7 +79,9 @@ def fig8_com_error(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     for kind, a in runs.items():
         for i, ax in enumerate(axes):
-            ax.plot(a["t"], 1000 * a["com_error"][:, i], color=COLORS[kind], lw=0.8, label=NAMES[kind])
+            ax.plot(
+                a["t"], 1000 * a["com_error"][:, i], color=COLORS[kind], lw=0.8, label=NAMES[kind]
+            )
     for i, ax in enumerate(axes):
         ax.set_ylabel(f"e_G,{'xyz'[i]} [mm]")
     axes[0].legend(fontsize=8, loc="upper right")
@@ -88,7 +95,9 @@ def fig9_right_foot(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     for kind, a in runs.items():
         p, r = a["foot_pos"][:, 1], a["foot_ref"][:, 1]
-        axes[0].plot(a["t"], 1000 * (p[:, 0] - r[0, 0]), color=COLORS[kind], lw=0.8, label=NAMES[kind])
+        axes[0].plot(
+            a["t"], 1000 * (p[:, 0] - r[0, 0]), color=COLORS[kind], lw=0.8, label=NAMES[kind]
+        )
         axes[1].plot(a["t"], 1000 * (p[:, 1] - r[0, 1]), color=COLORS[kind], lw=0.8)
         axes[2].plot(a["t"], 1000 * p[:, 2], color=COLORS[kind], lw=0.8)
     first = next(iter(runs.values()))
@@ -108,7 +117,9 @@ def write_figures(runs: dict[str, dict[str, np.ndarray]], out_dir: Path) -> list
     paths = [fig4_plan(next(iter(runs.values())), out_dir / "fig4_zmp_com_plan.png")]
     for number, kind in ((5, "kdc"), (6, "idc"), (7, "osc")):
         if kind in runs:
-            paths.append(fig_null(kind, runs[kind], out_dir / f"fig{number}_null_{kind}.png", number))
+            paths.append(
+                fig_null(kind, runs[kind], out_dir / f"fig{number}_null_{kind}.png", number)
+            )
     paths.append(fig_null_common(runs, out_dir / "null_error_common.png"))
     paths.append(fig8_com_error(runs, out_dir / "fig8_com_error.png"))
     paths.append(fig9_right_foot(runs, out_dir / "fig9_right_foot.png"))

@@ -89,7 +89,8 @@ CLAIMS: tuple[Claim, ...] = (
     ),
     (
         "Fig. 7",
-        "OSC's null motion shows neither damping nor convergence, and a larger effect of δ_C than IDC.",
+        "OSC's null motion shows neither damping nor convergence, and a larger effect of δ_C "
+        "than IDC.",
         _null_osc_vs_idc,
     ),
     (
@@ -122,8 +123,16 @@ def markdown_report(summary: dict[str, Any]) -> str:
     for key, title, fmt in TABLE:
         if not any(key in ctrl[k] for k in kinds):
             continue
-        lines.append(f"| {title} | " + " | ".join(_fmt(ctrl[k].get(key), fmt) for k in kinds) + " |")
-    lines += ["", "## The paper's claims against our numbers", "", "| paper | claim | ours | holds |", "|---|---|---|---|"]
+        lines.append(
+            f"| {title} | " + " | ".join(_fmt(ctrl[k].get(key), fmt) for k in kinds) + " |"
+        )
+    lines += [
+        "",
+        "## The paper's claims against our numbers",
+        "",
+        "| paper | claim | ours | holds |",
+        "|---|---|---|---|",
+    ]
     for where, claim, check in CLAIMS:
         holds, evidence = check(ctrl)
         verdict = {True: "yes", False: "**no**", None: "n/a"}[holds]

@@ -1,0 +1,650 @@
+"""Tests of the contact-force QP (15) in etsc_gym.control.contact_qp."""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize, nnls
+
+from etsc_gym.control import contact_qp
+from etsc_gym.control.contact_qp import (
+    ContactQP,
+    ContactQPConfig,
+    ContactQPResult,
+    foot_wrench_map,
+    friction_constraints,
+)
+
+MASS = 46.0
+GRAVITY = 9.81
+WEIGHT = MASS * GRAVITY
+#: Sole corners relative to the foot frame [m].
+CORNERS = np.array([[0.08, 0.04, 0.0], [0.08, -0.04, 0.0], [-0.08, -0.04, 0.0], [-0.08, 0.04, 0.0]])
+P_LEFT = np.array([0.0, 0.05, 0.0])
+P_RIGHT = np.array([0.0, -0.05, 0.0])
+FEET_POS = {0: P_LEFT, 1: P_RIGHT}
+MODES = [(0,), (1,), (0, 1)]
+TOL_FEASIBLE = 1e-6  # [N]
+
+HAS_DAQP = importlib.util.find_spec("daqp") is not None
+BACKENDS = ["osqp", pytest.param("daqp", marks=pytest.mark.skipif(not HAS_DAQP, reason="no daqp"))]
+
+
+# ---- helpers -------------------------------------------------------------------------------
+
+
+def skew(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def base_rows(p_foot: np.ndarray, p_com: np.ndarray) -> np.ndarray:
+    """Base rows of the transposed task Jacobian for one foot wrench: moment about the CoM."""
+    return np.block([[np.eye(3), np.zeros((3, 3))], [skew(p_foot - p_com), np.eye(3)]])
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wrenches_of(forces: np.ndarray, offsets: list[np.ndarray]) -> np.ndarray:
+    """Foot wrenches from point forces (k, 4, 3) by explicit cross products (not G)."""
+    return np.array(
+        [
+            np.r_[f.sum(axis=0), np.cross(p, f).sum(axis=0)]
+            for f, p in zip(forces, offsets, strict=True)
+        ]
+    ).reshape(-1)
+
+
+def objective(cfg: ContactQPConfig, b, Q_c, offsets, forces: np.ndarray) -> float:
+    """J = δ_Gᵀ W_G δ_G + λ̃ᵀ W_C λ̃ + ε ‖f‖², recomputed from the point forces."""
+    lam = wrenches_of(forces, offsets)
+    delta = b - Q_c @ lam
+    w_c = np.tile(np.broadcast_to(np.asarray(cfg.W_C, dtype=float), (6,)), len(offsets))
+    return float(
+        delta @ (np.asarray(cfg.W_G) * delta)
+        + lam @ (w_c * lam)
+        + cfg.regularization * np.sum(forces**2)
+    )
+
+
+def assert_feasible(res: ContactQPResult, mu: float, f_max: float | None = None) -> None:
+    f = res.point_forces
+    assert np.isfinite(f).all()
+    assert (f[..., 2] >= -TOL_FEASIBLE).all()
+    assert (np.abs(f[..., 0]) <= mu * f[..., 2] + TOL_FEASIBLE).all()
+    assert (np.abs(f[..., 1]) <= mu * f[..., 2] + TOL_FEASIBLE).all()
+    if f_max is not None:
+        assert (f[..., 2] <= f_max + TOL_FEASIBLE).all()
+
+
+def assert_consistent(res: ContactQPResult, b, Q_c, offsets) -> None:
+    """λ̃, the per-foot wrenches and δ_G agree with the point forces."""
+    lam = wrenches_of(res.point_forces, offsets)
+    np.testing.assert_allclose(res.lambda_tilde, lam, atol=1e-9)
+    np.testing.assert_allclose(res.wrenches.reshape(-1), lam, atol=1e-9)
+    np.testing.assert_allclose(res.delta_G, b - Q_c @ lam, atol=1e-9)
+
+
+def random_problem(rng: np.random.Generator, feet: tuple[int, ...], hard: bool = False):
+    """b, Q_c, offsets near standing; ``hard`` adds demands that activate constraints."""
+    p_com = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.08, 0.08), 0.8])
+    pos = {
+        0: np.array([rng.uniform(-0.05, 0.05), 0.05 + rng.uniform(0.0, 0.05), 0.0]),
+        1: np.array([rng.uniform(-0.05, 0.05), -0.05 - rng.uniform(0.0, 0.05), 0.0]),
+    }
+    Q_c = np.hstack([base_rows(pos[f], p_com) for f in feet])
+    offsets = [CORNERS @ rot_z(rng.uniform(-0.3, 0.3)).T for _ in feet]
+    spread = 3.0 if hard else 1.0
+    b = np.r_[
+        rng.normal(0.0, 30.0 * spread, 2),
+        WEIGHT * rng.uniform(0.8, 1.2),
+        rng.normal(0.0, 10.0 * spread, 3),
+    ]
+    return b, Q_c, offsets
+
+
+def slsqp_objective(cfg: ContactQPConfig, b, Q_c, offsets) -> float:
+    """Optimal J of (15) from scipy's SLSQP, built independently of the module."""
+    k = len(offsets)
+    n = 12 * k
+    s = 100.0  # solve in hectonewtons
+    G = np.zeros((6 * k, n))  # explicit [I; [p_i]x] blocks
+    for j, p in enumerate(offsets):
+        for i in range(4):
+            cols = slice(12 * j + 3 * i, 12 * j + 3 * i + 3)
+            G[6 * j : 6 * j + 3, cols] = np.eye(3)
+            G[6 * j + 3 : 6 * j + 6, cols] = skew(p[i])
+    M = Q_c @ G
+    w_g = np.asarray(cfg.W_G)
+    w_c = np.tile(np.broadcast_to(np.asarray(cfg.W_C, dtype=float), (6,)), k)
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        f = s * x
+        delta, lam = b - M @ f, G @ f
+        J = delta @ (w_g * delta) + lam @ (w_c * lam) + cfg.regularization * f @ f
+        grad = -2 * M.T @ (w_g * delta) + 2 * G.T @ (w_c * lam) + 2 * cfg.regularization * f
+        return J / s**2, grad / s
+
+    rows = []
+    for i in range(4 * k):  # A x + c0 >= 0
+        for a in ([0, 0, 1], [-1, 0, cfg.mu], [1, 0, cfg.mu], [0, -1, cfg.mu], [0, 1, cfg.mu]):
+            row = np.zeros(n)
+            row[3 * i : 3 * i + 3] = a
+            rows.append(row)
+    A = np.array(rows)
+    c0 = np.zeros(len(rows))
+    if cfg.f_max is not None:  # f_max / s - x_z >= 0
+        A = np.vstack([A, -np.eye(n)[2::3]])
+        c0 = np.r_[c0, np.full(4 * k, cfg.f_max / s)]
+    x0 = np.zeros(n)
+    x0[2::3] = min(max(b[2], 1.0) / (4 * k), cfg.f_max or np.inf) / s
+    res = minimize(
+        fun,
+        x0,
+        jac=True,
+        method="SLSQP",
+        constraints=[{"type": "ineq", "fun": lambda x: A @ x + c0, "jac": lambda x: A}],
+        options={"ftol": 1e-15, "maxiter": 1000},
+    )
+    assert res.success, res.message
+    return float(res.fun) * s**2
+
+
+def symmetric_double_stance():
+    p_com = np.array([0.0, 0.0, 0.8])
+    Q_c = np.hstack([base_rows(P_LEFT, p_com), base_rows(P_RIGHT, p_com)])
+    b = np.array([0.0, 0.0, WEIGHT, 0.0, 0.0, 0.0])
+    return b, Q_c, [CORNERS.copy(), CORNERS.copy()]
+
+
+# ---- building blocks -----------------------------------------------------------------------
+
+
+def test_foot_wrench_map_matches_cross_products():
+    """G_foot f gives Σ f_i and Σ p_i × f_i for random offsets and forces."""
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        p = rng.normal(size=(4, 3))
+        f = rng.normal(size=(4, 3))
+        w = foot_wrench_map(p) @ f.reshape(-1)
+        np.testing.assert_allclose(w[:3], f.sum(axis=0), atol=1e-12)
+        np.testing.assert_allclose(w[3:], np.cross(p, f).sum(axis=0), atol=1e-12)
+    assert foot_wrench_map(CORNERS).shape == (6, 12)
+    with pytest.raises(ValueError, match="point_offsets"):
+        foot_wrench_map(np.zeros((4, 2)))
+
+
+def test_friction_constraints_describe_the_pyramid():
+    """l <= A f <= u holds exactly for forces inside the pyramid and fails outside."""
+    A, lower, upper = friction_constraints(2, 0.5, f_max=100.0)
+    assert A.shape == (10, 6) and lower.shape == upper.shape == (10,)
+
+    def inside(f: np.ndarray) -> bool:
+        v = A @ f
+        return bool(np.all(v >= lower) and np.all(v <= upper))
+
+    assert inside(np.array([0.0, 0.0, 10.0, 5.0, -5.0, 10.0]))  # on the edge
+    assert not inside(np.array([0.0, 0.0, 10.0, 5.1, 0.0, 10.0]))  # friction
+    assert not inside(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 1.0]))  # pulling
+    assert not inside(np.array([0.0, 0.0, 101.0, 0.0, 0.0, 1.0]))  # f_max
+    _, _, u_free = friction_constraints(1, 0.5)
+    assert u_free[0] == np.inf
+
+
+# ---- 1-3: known solutions ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_symmetric_double_stance_known_solution(backend):
+    """Symmetric stance: equal feet, 8 equal corners, no tangential force, tiny δ_G."""
+    cfg = ContactQPConfig(backend=backend)
+    b, Q_c, offsets = symmetric_double_stance()
+    res = ContactQP(cfg).solve(b, Q_c, offsets, (0, 1))
+    assert res.solved and res.status == "solved"
+    assert res.point_forces.shape == (2, 4, 3) and res.wrenches.shape == (2, 6)
+    # Per foot F minimises (mg - 2F)² + 2 W_C F² + ε·8 (F/4)²: F = mg / (2 + W_C + ε/4).
+    w_c = float(np.asarray(cfg.W_C))
+    f_expected = WEIGHT / (2.0 + w_c + cfg.regularization / 4.0)
+    np.testing.assert_allclose(res.wrenches[:, 2], f_expected, atol=1e-6)
+    assert abs(res.wrenches[0, 2] - res.wrenches[1, 2]) < 1e-6
+    assert abs(res.wrenches[:, 2].sum() - WEIGHT) < 1e-4 * WEIGHT
+    np.testing.assert_allclose(res.point_forces[..., 2], f_expected / 4.0, atol=1e-4)
+    assert np.abs(res.point_forces[..., :2]).max() < 1e-6
+    assert np.abs(res.wrenches[:, 3:]).max() < 1e-6
+    np.testing.assert_allclose(res.delta_G, [0, 0, WEIGHT - 2 * f_expected, 0, 0, 0], atol=1e-6)
+    assert np.abs(res.delta_G).max() < 1e-4 * WEIGHT
+    assert_consistent(res, b, Q_c, offsets)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("foot", [0, 1])
+def test_single_stance_takes_all_weight(backend, foot):
+    """Single stance with the CoM above the stance foot: the foot carries the whole weight."""
+    cfg = ContactQPConfig(backend=backend)
+    p_com = FEET_POS[foot] + np.array([0.0, 0.0, 0.8])
+    Q_c = base_rows(FEET_POS[foot], p_com)
+    b = np.array([0.0, 0.0, WEIGHT, 0.0, 0.0, 0.0])
+    res = ContactQP(cfg).solve(b, Q_c, [CORNERS], (foot,))
+    assert res.solved
+    w_c = float(np.asarray(cfg.W_C))
+    f_expected = WEIGHT / (1.0 + w_c + cfg.regularization / 4.0)
+    np.testing.assert_allclose(res.wrenches[0], [0, 0, f_expected, 0, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(res.point_forces[0, :, 2], f_expected / 4.0, atol=1e-4)
+    assert abs(res.wrenches[0, 2] - WEIGHT) < 1e-3 * WEIGHT
+    assert np.abs(res.delta_G).max() < 1e-3 * WEIGHT
+    assert_consistent(res, b, Q_c, [CORNERS])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lateral_demand_beyond_friction_saturates_the_cone(backend):
+    """|F_x| > μ F_z demanded: Σ f_x = μ Σ f_z, δ_G > 0 in x, constraints hold."""
+    cfg = ContactQPConfig(backend=backend)
+    p_com = np.array([0.0, 0.0, 0.8])
+    Q_c = np.hstack([base_rows(P_LEFT, p_com), base_rows(P_RIGHT, p_com)])
+    # The base wrench of feet pushing with F_x = 0.9 m g (consistent moment about the CoM).
+    wanted = np.array([0.45 * WEIGHT, 0.0, 0.5 * WEIGHT, 0.0, 0.0, 0.0] * 2)
+    b = Q_c @ wanted
+    assert abs(b[0]) > cfg.mu * b[2]
+    offsets = [CORNERS, CORNERS]
+    res = ContactQP(cfg).solve(b, Q_c, offsets, (0, 1))
+    assert res.solved
+    assert_feasible(res, cfg.mu)
+    f = res.point_forces.reshape(-1, 3)
+    assert abs(f[:, 0].sum() - cfg.mu * f[:, 2].sum()) < 1e-6 * f[:, 2].sum()
+    np.testing.assert_allclose(f[:, 0], cfg.mu * f[:, 2], atol=1e-6)  # every corner saturated
+    assert res.delta_G[0] > 0.1 * WEIGHT
+    assert_consistent(res, b, Q_c, offsets)
+
+
+# ---- 4: random problems vs an independent solver -------------------------------------------
+
+
+@pytest.mark.parametrize("f_max", [None, 150.0])
+def test_random_problems_are_feasible_and_optimal(f_max):
+    """24 random problems: feasible, KKT certified by NNLS, J equals SLSQP's to 1e-6."""
+    cfg = ContactQPConfig(f_max=f_max)
+    qp = ContactQP(cfg)
+    rng = np.random.default_rng(42)
+    for trial in range(24):
+        feet = MODES[trial % 3]
+        b, Q_c, offsets = random_problem(rng, feet, hard=trial % 2 == 1)
+        qp.reset()
+        res = qp.solve(b, Q_c, offsets, feet)
+        assert res.solved, res.status
+        assert_feasible(res, cfg.mu, f_max)
+        assert_consistent(res, b, Q_c, offsets)
+        J = objective(cfg, b, Q_c, offsets, res.point_forces)
+        J_ref = slsqp_objective(cfg, b, Q_c, offsets)
+        assert J_ref * (1 + 1e-6) >= J, (trial, J, J_ref)
+        assert abs(J - J_ref) <= 1e-6 * J_ref, (trial, J, J_ref)
+        # KKT: ∇J = A_actᵀ ν with ν >= 0 for the active rows of A f >= 0 (upper bounds as -f).
+        f = res.point_forces.reshape(-1)
+        n = f.size
+        A, lower, upper = friction_constraints(n // 3, cfg.mu, f_max)
+        G = np.zeros((6 * len(feet), n))
+        for j, p in enumerate(offsets):
+            G[6 * j : 6 * j + 6, 12 * j : 12 * j + 12] = foot_wrench_map(p)
+        w_c = np.tile(cfg.W_C_diag, len(feet))
+        lam = G @ f
+        grad = (
+            -2 * (Q_c @ G).T @ (cfg.W_G_diag * (b - Q_c @ lam))
+            + 2 * G.T @ (w_c * lam)
+            + 2 * cfg.regularization * f
+        )
+        v = A @ f
+        rows = [A[(v - lower) < 1e-6], -A[(upper - v) < 1e-6]]
+        A_act = np.vstack(rows)
+        _, residual = nnls(A_act.T, grad) if A_act.size else (None, np.linalg.norm(grad))
+        assert residual <= 1e-6 * max(1.0, np.linalg.norm(grad)), (trial, residual)
+    assert qp.failures == 0
+
+
+# ---- 5: warm starts ------------------------------------------------------------------------
+
+
+def test_warm_started_sequence_matches_cold_solves():
+    """50 ticks of a drifting b: warm-started solutions equal fresh cold solves."""
+    rng = np.random.default_rng(7)
+    b0, Q_c, offsets = random_problem(rng, (0, 1))
+    warm = ContactQP()
+    for tick in range(50):
+        t = tick * 0.02
+        b = b0 + np.array(
+            [40 * math.sin(t), 30 * math.cos(t), 50 * math.sin(2 * t), 5 * math.sin(t), 8, 2]
+        )
+        res_w = warm.solve(b, Q_c, offsets, (0, 1))
+        res_c = ContactQP().solve(b, Q_c, offsets, (0, 1))
+        assert res_w.solved and res_c.solved
+        np.testing.assert_allclose(res_w.lambda_tilde, res_c.lambda_tilde, atol=1e-6)
+        np.testing.assert_allclose(res_w.delta_G, res_c.delta_G, atol=1e-6)
+        np.testing.assert_allclose(res_w.point_forces, res_c.point_forces, atol=1e-4)
+        cfg = warm.config
+        J_w = objective(cfg, b, Q_c, offsets, res_w.point_forces)
+        J_c = objective(cfg, b, Q_c, offsets, res_c.point_forces)
+        assert abs(J_w - J_c) <= 1e-9 * J_c
+    assert warm.solves == 50 and warm.failures == 0 and warm.unpolished == 0
+
+
+def test_plain_osqp_warm_starts_stay_near_optimal():
+    """polish=False: the warm-started OSQP updates (P values, q) track the optimum (J ±1e-3)."""
+    rng = np.random.default_rng(7)
+    b0, Q_c, offsets = random_problem(rng, (0, 1))
+    plain, exact = ContactQP(ContactQPConfig(polish=False)), ContactQP()
+    for tick in range(50):
+        t = tick * 0.02
+        b = b0 + np.array([40 * math.sin(t), 30 * math.cos(t), 50 * math.sin(2 * t), 0, 8, 2])
+        res = plain.solve(b, Q_c, offsets, (0, 1))
+        assert res.solved and res.status == "solved"
+        assert_feasible(res, plain.config.mu)
+        J = objective(plain.config, b, Q_c, offsets, res.point_forces)
+        J_opt = objective(
+            plain.config, b, Q_c, offsets, exact.solve(b, Q_c, offsets, (0, 1)).point_forces
+        )
+        assert J_opt <= J * (1 + 1e-12)
+        assert J - J_opt <= 1e-3 * J_opt
+
+
+def test_upper_triangle_values_are_in_csc_order():
+    """The Px index puts P's upper triangle in the CSC slots of the fixed OSQP pattern."""
+    import scipy.sparse as sp
+
+    qp = ContactQP()
+    b, Q_c, offsets = random_problem(np.random.default_rng(1), (0, 1))
+    qp.solve(b, Q_c, offsets, (0, 1))
+    ws = qp._modes[(0, 1)]
+    P_csc = sp.csc_matrix((ws.Px, ws.triu_csc_rows, ws.triu_csc_indptr), shape=ws.P.shape)
+    assert P_csc.nnz == ws.P.shape[0] * (ws.P.shape[0] + 1) // 2
+    np.testing.assert_array_equal(P_csc.toarray(), np.triu(ws.P))
+    np.testing.assert_allclose(ws.P, ws.P.T, atol=1e-12)
+
+
+def test_contact_modes_keep_separate_solvers():
+    """Switching contact modes back and forth gives the same answers as fresh solvers."""
+    rng = np.random.default_rng(3)
+    problems = {feet: random_problem(rng, feet) for feet in MODES}
+    qp = ContactQP()
+    for feet in [(0, 1), (0,), (0, 1), (1,), (0,), (0, 1)]:
+        b, Q_c, offsets = problems[feet]
+        res = qp.solve(b, Q_c, offsets, feet)
+        ref = ContactQP().solve(b, Q_c, offsets, feet)
+        np.testing.assert_allclose(res.lambda_tilde, ref.lambda_tilde, atol=1e-6)
+    assert qp.solves == 6
+
+
+def test_no_contact_returns_empty_result():
+    """feet=(): empty arrays, δ_G = b, solved, status "no_contact"."""
+    b = np.arange(6.0)
+    res = ContactQP().solve(b, np.zeros((6, 0)), [], ())
+    assert res.solved and res.status == "no_contact" and res.iterations == 0
+    assert res.point_forces.shape == (0, 4, 3) and res.wrenches.shape == (0, 6)
+    assert res.lambda_tilde.shape == (0,)
+    np.testing.assert_array_equal(res.delta_G, b)
+
+
+def test_f_max_bounds_the_normal_forces():
+    """With f_max the corner normal forces stay below it and the residual takes the rest."""
+    cfg = ContactQPConfig(f_max=40.0)
+    b, Q_c, offsets = symmetric_double_stance()
+    res = ContactQP(cfg).solve(b, Q_c, offsets, (0, 1))
+    assert res.solved
+    assert_feasible(res, cfg.mu, cfg.f_max)
+    np.testing.assert_allclose(res.point_forces[..., 2], 40.0, atol=1e-6)
+    np.testing.assert_allclose(res.delta_G[2], WEIGHT - 8 * 40.0, atol=1e-6)
+
+
+# ---- 6: silence ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_solver_prints_nothing(backend, capfd):
+    """Setup and solves (with and without active constraints) write nothing to stdout/stderr."""
+    qp = ContactQP(ContactQPConfig(backend=backend))
+    b, Q_c, offsets = symmetric_double_stance()
+    qp.solve(b, Q_c, offsets, (0, 1))  # nothing active
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        feet = MODES[trial % 3]
+        qp.solve(*random_problem(rng, feet, hard=True), feet)
+    qp.solve(np.full(6, np.nan), Q_c, offsets, (0, 1))  # fallback
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+# ---- 7: fallback ---------------------------------------------------------------------------
+
+
+def test_fallback_on_nan_without_history_is_static_and_feasible():
+    """NaN in b before any good solve: finite, feasible static forces, counted, no raise."""
+    qp = ContactQP()
+    b, Q_c, offsets = symmetric_double_stance()
+    b[3] = np.nan
+    res = qp.solve(b, Q_c, offsets, (0, 1))
+    assert not res.solved and res.status.startswith("fallback")
+    assert res.status == "fallback:non-finite input"
+    assert qp.failures == 1 and qp.failure_reasons["non-finite input"] == 1
+    assert_feasible(res, qp.config.mu)
+    for arr in (res.wrenches, res.lambda_tilde, res.delta_G):
+        assert np.isfinite(arr).all()
+    assert res.wrenches[:, 2].sum() > 0.5 * WEIGHT  # the static split still carries weight
+
+
+def test_fallback_reuses_the_last_solution_of_the_mode():
+    """After a good solve, NaN in Q_c or in the offsets returns the last point forces."""
+    qp = ContactQP()
+    b, Q_c, offsets = symmetric_double_stance()
+    good = qp.solve(b, Q_c, offsets, (0, 1))
+    Q_bad = Q_c.copy()
+    Q_bad[0, 0] = np.inf
+    res = qp.solve(b, Q_bad, offsets, (0, 1))
+    assert not res.solved and res.status.startswith("fallback")
+    np.testing.assert_array_equal(res.point_forces, good.point_forces)
+    bad_offsets = [offsets[0], np.full((4, 3), np.nan)]
+    res = qp.solve(b, Q_c, bad_offsets, (0, 1))
+    np.testing.assert_array_equal(res.point_forces, good.point_forces)
+    assert np.isfinite(res.lambda_tilde).all() and np.isfinite(res.delta_G).all()
+    # A mode without history falls back to the static distribution.
+    single = qp.solve(np.full(6, np.nan), Q_c[:, :6], offsets[:1], (0,))
+    assert not single.solved and np.isfinite(single.point_forces).all()
+    assert qp.failures == 3 and qp.solves == 4
+    # The next good tick solves normally again.
+    assert qp.solve(b, Q_c, offsets, (0, 1)).solved
+
+
+def test_fallback_on_max_iter_is_counted():
+    """max_iter=1 without refinement: no raise, feasible forces, status names the reason."""
+    cfg = ContactQPConfig(max_iter=1, eps_abs=1e-12, eps_rel=1e-12, polish=False)
+    qp = ContactQP(cfg)
+    rng = np.random.default_rng(11)
+    b, Q_c, offsets = random_problem(rng, (0, 1), hard=True)
+    res = qp.solve(b, Q_c, offsets, (0, 1))
+    assert not res.solved
+    assert res.status == "fallback:maximum iterations reached"
+    assert qp.failures == 1 and qp.failure_reasons["maximum iterations reached"] == 1
+    assert_feasible(res, cfg.mu)
+    assert np.isfinite(res.lambda_tilde).all() and np.isfinite(res.delta_G).all()
+    qp.reset_counters()
+    assert qp.failures == 0 and qp.solves == 0 and not qp.failure_reasons
+
+
+def test_unconverged_osqp_is_rescued_by_certified_refinement():
+    """max_iter=1 with refinement: the certified optimum is returned as "refined:...", solved."""
+    cfg = ContactQPConfig(max_iter=1, eps_abs=1e-12, eps_rel=1e-12)
+    qp = ContactQP(cfg)
+    b, Q_c, offsets = symmetric_double_stance()
+    res = qp.solve(b, Q_c, offsets, (0, 1))
+    assert res.solved and res.status == "refined:maximum iterations reached"
+    assert qp.rescued == 1 and qp.failures == 0
+    ref = ContactQP().solve(b, Q_c, offsets, (0, 1))
+    np.testing.assert_allclose(res.lambda_tilde, ref.lambda_tilde, atol=1e-6)
+
+
+@pytest.mark.parametrize(("accept", "polish"), [(True, True), (False, True), (False, False)])
+def test_solved_inaccurate_is_accepted_or_refused(accept, polish, monkeypatch):
+    """OSQP "solved inaccurate": counted success, else certified refinement, else fallback."""
+    import osqp
+
+    real_solve = osqp.OSQP.solve
+
+    def inaccurate_solve(self, *args, **kwargs):
+        res = real_solve(self, *args, **kwargs)
+        res.info.status = "solved inaccurate"
+        res.info.status_val = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        return res
+
+    monkeypatch.setattr(osqp.OSQP, "solve", inaccurate_solve)
+    qp = ContactQP(ContactQPConfig(accept_inaccurate=accept, polish=polish))
+    b, Q_c, offsets = symmetric_double_stance()
+    res = qp.solve(b, Q_c, offsets, (0, 1))
+    if accept:
+        assert res.solved and res.status == "solved inaccurate"
+        assert qp.inaccurate == 1 and qp.failures == 0
+        np.testing.assert_allclose(res.wrenches[:, 2].sum(), WEIGHT, rtol=1e-4)
+    elif polish:
+        assert res.solved and res.status == "refined:solved inaccurate"
+        assert qp.rescued == 1 and qp.inaccurate == 0 and qp.failures == 0
+    else:
+        assert not res.solved and res.status == "fallback:solved inaccurate"
+        assert qp.inaccurate == 0 and qp.failures == 1
+        assert_feasible(res, qp.config.mu)
+
+
+def test_solver_exception_uses_fallback(monkeypatch):
+    """An exception inside the solver is caught, counted, and the solver set up again."""
+    qp = ContactQP()
+    b, Q_c, offsets = symmetric_double_stance()
+    good = qp.solve(b, Q_c, offsets, (0, 1))
+
+    def boom(self, ws):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(ContactQP, "_solve_osqp", boom)
+    res = qp.solve(b, Q_c, offsets, (0, 1))
+    assert res.status == "fallback:solver error: RuntimeError" and not res.solved
+    np.testing.assert_array_equal(res.point_forces, good.point_forces)
+    monkeypatch.undo()
+    assert qp.solve(b, Q_c, offsets, (0, 1)).solved
+
+
+def test_reset_forgets_solutions_but_keeps_counters():
+    """reset() drops warm starts and last solutions; solves/failures survive it."""
+    qp = ContactQP()
+    b, Q_c, offsets = symmetric_double_stance()
+    qp.solve(b, Q_c, offsets, (0, 1))
+    qp.solve(b * np.nan, Q_c, offsets, (0, 1))
+    qp.reset()
+    assert qp.solves == 2 and qp.failures == 1
+    res = qp.solve(b * np.nan, Q_c, offsets, (0, 1))  # no history: static distribution
+    assert res.status == "fallback:non-finite input"
+    assert qp.failures == 2
+
+
+# ---- 8: daqp agrees with osqp --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("f_max", [None, 150.0])
+def test_daqp_agrees_with_osqp(f_max):
+    """On random problems and a warm-started sequence daqp and OSQP give the same solution."""
+    pytest.importorskip("daqp")
+    cfg_o = ContactQPConfig(f_max=f_max)
+    cfg_d = ContactQPConfig(f_max=f_max, backend="daqp")
+    osqp_qp, daqp_qp = ContactQP(cfg_o), ContactQP(cfg_d)
+    rng = np.random.default_rng(99)
+    for trial in range(30):
+        feet = MODES[trial % 3]
+        b, Q_c, offsets = random_problem(rng, feet, hard=trial % 2 == 0)
+        r_o = osqp_qp.solve(b, Q_c, offsets, feet)
+        r_d = daqp_qp.solve(b, Q_c, offsets, feet)
+        assert r_o.solved and r_d.solved and r_d.status == "solved"
+        assert_feasible(r_d, cfg_d.mu, f_max)
+        np.testing.assert_allclose(r_o.lambda_tilde, r_d.lambda_tilde, atol=1e-5)
+        np.testing.assert_allclose(r_o.delta_G, r_d.delta_G, atol=1e-5)
+        np.testing.assert_allclose(r_o.point_forces, r_d.point_forces, atol=1e-3)
+        J_o = objective(cfg_o, b, Q_c, offsets, r_o.point_forces)
+        J_d = objective(cfg_o, b, Q_c, offsets, r_d.point_forces)
+        assert abs(J_o - J_d) <= 1e-9 * J_d
+
+
+def test_missing_daqp_raises_at_construction(monkeypatch):
+    """backend="daqp" without daqp installed raises a clear ImportError in ContactQP()."""
+    real_import = importlib.import_module
+
+    def fake_import(name: str, *args, **kwargs):
+        if name == "daqp":
+            raise ImportError("No module named 'daqp'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(contact_qp.importlib, "import_module", fake_import)
+    with pytest.raises(ImportError, match="daqp"):
+        ContactQP(ContactQPConfig(backend="daqp"))
+
+
+# ---- 9: bad input --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"b": np.zeros(5)}, "b must have shape"),
+        ({"b": "heavy"}, "b must be a real array"),
+        ({"Q_c": np.zeros((6, 6))}, "Q_c must have shape"),
+        ({"point_offsets": [CORNERS]}, "point_offsets must hold one"),
+        ({"point_offsets": [CORNERS, np.zeros((3, 3))]}, r"point_offsets\[1\]"),
+        ({"point_offsets": np.zeros((8, 3))}, "point_offsets must be a sequence"),
+        ({"feet": [0, 1]}, "feet must be"),
+        ({"feet": (1, 0)}, "feet must be"),
+        ({"feet": (0, 0)}, "feet must be"),
+        ({"feet": (0, 2)}, "feet must be"),
+        ({"feet": (True,)}, "feet must be"),
+    ],
+)
+def test_bad_input_raises_value_error(kwargs, match):
+    """Wrong shapes or feet raise ValueError naming the argument and what is valid."""
+    b, Q_c, offsets = symmetric_double_stance()
+    args = {"b": b, "Q_c": Q_c, "point_offsets": offsets, "feet": (0, 1)} | kwargs
+    with pytest.raises(ValueError, match=match):
+        ContactQP().solve(**args)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("mu", 0.0),
+        ("mu", float("nan")),
+        ("mu", "0.7"),
+        ("W_G", (1.0,) * 5),
+        ("W_G", (1.0, 1.0, 1.0, 1.0, 1.0, -1.0)),
+        ("W_G", 1.0),
+        ("W_C", -1e-4),
+        ("W_C", (1e-4,) * 3),
+        ("regularization", 0.0),
+        ("f_max", -1.0),
+        ("f_max", float("inf")),
+        ("force_scale", 0.0),
+        ("eps_abs", 0.0),
+        ("eps_rel", -1.0),
+        ("max_iter", 0),
+        ("max_iter", 10.5),
+        ("accept_inaccurate", 1),
+        ("polish", "yes"),
+        ("backend", "cvxpy"),
+    ],
+)
+def test_bad_config_raises_value_error(field, value):
+    """Invalid ContactQPConfig values raise ValueError naming the field and the bad value."""
+    with pytest.raises(ValueError, match=f"ContactQPConfig.{field}") as info:
+        ContactQPConfig(**{field: value})
+    assert repr(value) in str(info.value) or str(value) in str(info.value)
+
+
+def test_config_normalises_weights():
+    """Lists and arrays are accepted for the weights and stored as tuples of floats."""
+    cfg = ContactQPConfig(W_G=[1, 2, 3, 4, 5, 6], W_C=np.full(6, 1e-3))
+    assert cfg.W_G == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    assert cfg.W_C == (1e-3,) * 6
+    np.testing.assert_array_equal(ContactQPConfig().W_C_diag, np.full(6, 1e-4))
+    hash(cfg)  # frozen and hashable
