@@ -91,6 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--no-coupling", action="store_true", help="skip logging ‖Λ̃_N‖, ‖Γ̃_N‖")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bar")
     cmp_.set_defaults(func=_cmd_compare)
+
+    from etsc_gym.envs.evaluate import add_evaluate_parser
+
+    add_evaluate_parser(sub)
     return parser
 
 

@@ -1,0 +1,815 @@
+"""``ETSCMarch-v0``: the marching-in-place scenario of the paper as a Gymnasium environment.
+
+See :class:`ETSCMarchEnv` for the full documentation (action and observation spaces, rewards,
+episode end, arguments).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+import weakref
+from dataclasses import dataclass, fields
+from numbers import Integral, Real
+from typing import Any, ClassVar
+
+import gymnasium
+import mujoco
+import numpy as np
+import pinocchio as pin
+from gymnasium import spaces
+
+from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
+from etsc_gym.control.controller import ControlOutput, WholeBodyController
+from etsc_gym.control.planner import MarchConfig, Reference, contact_mode
+from etsc_gym.dynamics import extended as ext
+from etsc_gym.model.robot import FOOT_FRAMES, load_robot
+from etsc_gym.sim.simulation import MarchSimulation, SimConfig
+
+__all__ = [
+    "ACTION_MODES",
+    "GAIN_NAMES",
+    "OBSERVATION_FIELDS",
+    "RESIDUAL_BLOCKS",
+    "REWARD_TERMS",
+    "ETSCMarchEnv",
+]
+
+#: The three action modes.
+ACTION_MODES: tuple[str, ...] = ("residual", "gains", "select")
+#: Render modes.
+RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
+
+#: Residual blocks of δẍ_E in row order of x_E: (name, size, scale per unit action, unit).
+RESIDUAL_BLOCKS: tuple[tuple[str, int, float, str], ...] = (
+    ("com", 3, 2.0, "m/s²"),
+    ("base_orientation", 3, 5.0, "rad/s²"),
+    ("left_foot_linear", 3, 10.0, "m/s²"),
+    ("left_foot_angular", 3, 10.0, "rad/s²"),
+    ("right_foot_linear", 3, 10.0, "m/s²"),
+    ("right_foot_angular", 3, 10.0, "rad/s²"),
+    ("left_hand", 3, 5.0, "m/s²"),
+    ("right_hand", 3, 5.0, "m/s²"),
+    ("null", 4, 5.0, "1/s² (x_N is unitless)"),
+)
+_RESIDUAL_SCALES = np.repeat(
+    [b[2] for b in RESIDUAL_BLOCKS], [b[1] for b in RESIDUAL_BLOCKS]
+).astype(np.float64)
+
+#: Gain multipliers of the gains / select actions, in action order (the fields of ``Gains``).
+GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Gains))
+
+#: Reward terms, in the order they are summed.
+REWARD_TERMS: tuple[str, ...] = ("com", "slip", "null", "torque", "healthy")
+
+# Scales of the reward terms (one unit of each normalized quantity).
+COM_ERROR_SCALE = 0.01  # [m]
+SLIP_SPEED_SCALE = 0.05  # [m/s]
+NULL_ERROR_SCALE = 0.1  # [1/s] ė_N (x_N unitless)
+
+# Observation scales of the 24 task rows (e, ė): CoM 3, base orientation 3, each foot 3 + 3,
+# each hand 3.
+_E_SCALE = np.repeat(
+    [0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.01], [3, 3, 3, 3, 3, 3, 3, 3]
+).astype(np.float64)
+_E_DOT_SCALE = np.repeat([0.1, 0.5, 0.5, 0.5, 0.5, 0.5, 0.1, 0.1], [3] * 8).astype(np.float64)
+_OBS_LIMIT = 100.0  # bound of the scaled unbounded fields
+
+#: Observation fields in order: (name, size, scale, low, high, description).
+#: The observation is (raw value) / scale, clipped to [low, high].
+OBSERVATION_FIELDS: tuple[tuple[str, int, str, float, float, str], ...] = (
+    ("task_error", 24, "0.01 m | 0.05 rad", -_OBS_LIMIT, _OBS_LIMIT, "e = x_d - x"),
+    ("task_error_rate", 24, "0.1 m/s | 0.5 m/s | 0.5 rad/s", -_OBS_LIMIT, _OBS_LIMIT, "ė"),
+    ("null_error_rate", 4, "0.1 1/s", -_OBS_LIMIT, _OBS_LIMIT, "ė_N"),
+    ("null_error_integral", 4, "0.01", -_OBS_LIMIT, _OBS_LIMIT, "∫ė_N dt"),
+    ("joint_positions", 22, "1 rad", -_OBS_LIMIT, _OBS_LIMIT, "q (paper order)"),
+    ("joint_velocities", 22, "2 rad/s", -_OBS_LIMIT, _OBS_LIMIT, "q̇"),
+    ("gravity_in_base", 3, "1", -1.0, 1.0, "R_B^T (0, 0, -1)"),
+    ("base_angular_velocity", 3, "0.5 rad/s", -_OBS_LIMIT, _OBS_LIMIT, "ω_B, base frame"),
+    ("gait_phase", 2, "1", -1.0, 1.0, "(sin 2πφ, cos 2πφ)"),
+    ("planned_contact", 2, "1", 0.0, 1.0, "(left, right)"),
+    ("measured_contact", 2, "1", 0.0, 1.0, "(left, right)"),
+)
+
+
+def _structure() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size, *_ in OBSERVATION_FIELDS:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+_OBS_STRUCTURE = _structure()
+_OBS_DIM = sum(f[1] for f in OBSERVATION_FIELDS)
+_OBS_LOW = np.concatenate([np.full(f[1], f[3]) for f in OBSERVATION_FIELDS])
+_OBS_HIGH = np.concatenate([np.full(f[1], f[4]) for f in OBSERVATION_FIELDS])
+
+_MAX_IMAGE = 4096  # [px] largest render width / height accepted
+#: Cap of each normalized per-tick penalty quantity (per foot for the slip), so that the
+#: penalties stay bounded when the robot falls (like Humanoid-v5's contact_cost_range).
+PENALTY_CAP = 100.0
+
+
+@dataclass(frozen=True)
+class FeetContacts:
+    """Contacts of the feet in MuJoCo: flags and contact forces (world axes) [N], (left, right).
+
+    The same definition as ``MarchSimulation.measure_contacts`` (a foot touches when one of its
+    contacts pushes it up), without the moments, which the environment does not need.
+    """
+
+    in_contact: tuple[bool, bool]
+    forces: np.ndarray  # (2, 3)
+
+
+# --------------------------------------------------------------------------------------------
+# kwarg validation
+# --------------------------------------------------------------------------------------------
+def _choice(name: str, value: Any, choices: tuple[Any, ...]) -> Any:
+    if not any(value is c or (isinstance(value, str) and value == c) for c in choices):
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+    return value
+
+
+def _real(name: str, value: Any, lo: float, hi: float, hi_open: bool = False) -> float:
+    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(float(value))
+    if ok:
+        x = float(value)
+        ok = x >= lo and (x < hi if hi_open else x <= hi)
+    if not ok:
+        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
+    return float(value)
+
+
+def _int(name: str, value: Any, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, Integral) or not lo <= int(value) <= hi:
+        raise ValueError(f"{name} must be an int in [{lo}, {hi}], got {value!r}")
+    return int(value)
+
+
+# --------------------------------------------------------------------------------------------
+# The environment
+# --------------------------------------------------------------------------------------------
+class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
+    r"""Marching in place under an analytic whole-body controller that the agent acts on.
+
+    ## Description
+
+    The 28-DoF humanoid of the paper (6 floating + 22 joints, MuJoCo at 1 kHz) marches in place
+    under one of the analytic whole-body controllers of the extended task space (KDC, IDC or
+    OSC, 500 Hz, contact forces from a QP), as in `etsc_gym.sim.MarchSimulation`. The plan
+    (Sec. 4.1): 0.5 s standing, then alternating steps (0.4 s double support, 0.1 s swing
+    landing at `impact_velocity`), then standing until `episode_duration`. The agent does not
+    replace the controller; it acts on it, in one of three modes:
+
+    - `"residual"`: add a residual δẍ_E to the controller's reference acceleration ẍ_E^ref;
+    - `"gains"`: rescale the controller's ten gains;
+    - `"select"`: choose the controller (KDC / IDC / OSC) and its gains.
+
+    One env step is `control_ticks_per_step` control ticks (default 10: a 50 Hz policy), the
+    action held over them; `env.unwrapped.dt = control_ticks_per_step * 0.002 s`. The **zero
+    action is exactly the analytic baseline** in the residual and gains modes (bitwise the
+    trajectory of `MarchSimulation` run alone with the same config); in select mode the action
+    `env.unwrapped.baseline_action()` is (component 0 in the controller's third, gains zero).
+
+    `import etsc_gym` registers the env. Where worker processes are started by spawn or
+    forkserver and do not import etsc_gym themselves (stable-baselines3's `SubprocVecEnv`), make
+    it as `"etsc_gym:ETSCMarch-v0"`, which imports the package in each worker.
+
+    ## Action Space
+
+    Always `Box(-1, 1, (d,), float32)`. An action outside the box is clipped to [-1, 1]; an
+    action with NaN/inf or of the wrong shape raises `ValueError` (naming the expected shape).
+
+    **residual** (d = 28): δẍ_E = `residual_scale` * scale * action, added to ẍ_E^ref at each
+    tick, in the rows of x_E (an all-zero action passes no residual at all):
+
+    | action rows  | block                       | scale per unit action    |
+    |--------------|-----------------------------|--------------------------|
+    | 0:3          | CoM                         | 2 m/s²                   |
+    | 3:6          | base orientation            | 5 rad/s²                 |
+    | 6:9, 9:12    | left foot linear, angular   | 10 m/s², 10 rad/s²       |
+    | 12:15, 15:18 | right foot linear, angular  | 10 m/s², 10 rad/s²       |
+    | 18:21, 21:24 | left hand, right hand       | 5 m/s²                   |
+    | 24:28        | null space x_N              | 5 1/s² (x_N is unitless) |
+
+    **gains** (d = 10): gain_i = nominal_i * `gain_range` ** action_i for, in order, `kp_com`,
+    `kd_com`, `kp_base`, `kd_base`, `kp_foot`, `kd_foot`, `kp_hand`, `kd_hand`, `kd_null`,
+    `ki_null` (nominal: `etsc_gym.control.config.Gains()`; with `gain_range` = 4 each gain
+    spans [nominal / 4, 4 nominal]). Zero is exactly the nominal gains.
+
+    **select** (d = 11): component 0 picks the controller by thirds of [-1, 1]: [-1, -1/3)
+    KDC, [-1/3, 1/3) IDC, [1/3, 1] OSC; components 1..10 are the gain multipliers as in gains
+    mode. One `WholeBodyController` per kind is kept (same `Robot`). When the choice changes,
+    the simulation's controller is swapped and the newly active controller is reset before its
+    first tick: its null-space integrator ∫ė_N, its ẍ_N,d history (so ẍ_N,d = 0 on that tick)
+    and its QP warm starts are forgotten. At reset, the `controller` argument is active.
+
+    ## Observation Space
+
+    `Box(float32)` of 112 values; `ETSCMarchEnv.observation_structure` maps each field name to
+    its slice. Each field is value / scale, clipped to ±100 (the unit fields to their range):
+
+    | slice   | name                    | value                                   | scale     |
+    |---------|-------------------------|-----------------------------------------|-----------|
+    | 0:24    | `task_error`            | e = x_d - x (24 task rows, see below)   | (a)       |
+    | 24:48   | `task_error_rate`       | ė, same rows                            | (b)       |
+    | 48:52   | `null_error_rate`       | ė_N = ẋ_N,d - ẋ_N (controller's x_N)    | 0.1 1/s   |
+    | 52:56   | `null_error_integral`   | ∫ė_N dt, the integrator (bounded ±0.5)  | 0.01      |
+    | 56:78   | `joint_positions`       | q, paper joint order                    | 1 rad     |
+    | 78:100  | `joint_velocities`      | q̇                                       | 2 rad/s   |
+    | 100:103 | `gravity_in_base`       | R_B^T (0, 0, -1): the base orientation  | 1         |
+    | 103:106 | `base_angular_velocity` | ω_B in the base frame (an IMU's)        | 0.5 rad/s |
+    | 106:108 | `gait_phase`            | (sin 2πφ, cos 2πφ), φ the plan's phase  | 1         |
+    | 108:110 | `planned_contact`       | (left, right) planned in contact, 0 / 1 | 1         |
+    | 110:112 | `measured_contact`      | (left, right) touching in MuJoCo, 0 / 1 | 1         |
+
+    Task rows (world axes): CoM 0:3, base orientation 3:6, left foot position 6:9 and
+    orientation 9:12, right foot 12:15 and 15:18, left hand 18:21, right hand 21:24. (a): 0.01 m
+    for positions, 0.05 rad for orientations. (b): CoM 0.1 m/s, base 0.5 rad/s, feet 0.5 m/s
+    and 0.5 rad/s, hands 0.1 m/s. φ is 0 while standing (settle and final phases).
+
+    e, ė and ė_N are the controller's errors of the last control tick of the step, i.e. of the
+    state one tick (2 ms) before the returned state (computing them again at the new state would
+    cost a controller evaluation per step); ∫ė_N is the active controller's integrator now. The
+    joint, base and contact fields are those of the current state, the gait phase and planned
+    contacts those of the plan at the current time (the next tick's). At reset, before any
+    tick, e, ė and ė_N come from an evaluation of the active controller's law at the reset state
+    by a separate probe controller (the active one and the simulation are untouched), ∫ė_N = 0.
+    Non-finite values (a diverged simulation) are replaced by 0 or the bounds.
+
+    ## Rewards
+
+    Each term is averaged over the control ticks of the step, reported in
+    `info["reward_<term>"]`, and the reward is their sum in this order (exactly, `==`):
+
+    | term             | per tick                                             | weight (default) |
+    |------------------|------------------------------------------------------|------------------|
+    | `reward_com`     | `com_weight` * exp(-(‖e_G‖ / 0.01 m)²)               | 1.0              |
+    | `reward_slip`    | -`slip_weight` * Σ_k min((‖v_xy,k‖ / 0.05 m/s)², 100) | 0.1              |
+    | `reward_null`    | -`null_weight` * min(‖ė_N / 0.1 1/s‖², 100)          | 0.1              |
+    | `reward_torque`  | -`torque_weight` * mean_i((τ_i / τ_max,i)²)          | 0.1              |
+    | `reward_healthy` | `healthy_reward` if not fallen at the end of the step | 1.0              |
+
+    e_G is the CoM error; v_xy,k the horizontal velocity of the sole of foot k, summed over the
+    feet measured in contact after the tick; τ the applied (clipped) torques, τ_max the motor
+    limits. The caps (100 per foot and per tick) bound the penalties of a falling robot, like
+    Humanoid-v5's `contact_cost_range`, so a step's reward is at least
+    -(200 `slip_weight` + 100 `null_weight` + `torque_weight`). With the defaults the baseline
+    earns about 2 per step; its first step also pays about -0.5 of slip for MuJoCo's contact
+    settling just after the reset (the soles slide at ~0.1 m/s for a few ms).
+
+    Diagnostics in `info` (of the last tick of the step unless said): `delta_G_norm` ‖δ_G‖ (the
+    base wrench the QP could not realize), `delta_C_norm` [N] ‖planned - measured foot contact
+    forces‖ (the force rows of λ̃^opt vs. MuJoCo, both feet), `Lambda_N_norm` ‖Λ̃_N‖_F
+    (Frobenius norm of the null rows x task columns of Λ_E; 0 for IDC), `qp_status`,
+    `qp_failures` (this episode, all controllers), `foot_slip` [m] (max over the step's ticks
+    of the horizontal distance of a foot from its reference while planned and measured in
+    contact: the study's slip), `foot_slip_speed` [m/s] (max horizontal sole speed in
+    contact), `com_error_rms` [m], `null_error_rms` [1/s], `torque_rms` [N m] (RMS over the
+    step's ticks), `ticks` (control ticks run in the step), `controller` (active kind), `gains`
+    (dict), `fell`, `diverged`, `time` [s]. `reset()` returns the diagnostics too.
+
+    ## Starting State
+
+    Standing still in the model's standing pose (`Robot.q_stand`), both soles on the floor; the
+    march is planned from the measured poses. With `reset_noise_scale` = s > 0 each of the 22
+    joint angles gets uniform noise U(-s, s) [rad] and each joint velocity U(-s, s) [rad/s]
+    (from the env's seeded `np_random`), the base velocity stays zero and the base height is
+    shifted so that the lower sole origin is on the floor. The default s = 0 keeps the nominal
+    task deterministic, and the zero action the analytic baseline, whatever the seed.
+
+    ## Episode End
+
+    - **Terminated** on a fall, the simulation's fall detection (`SimConfig`): CoM below
+      0.55 m or base tilt from upright above 0.7 rad; or on a divergence (non-finite state,
+      MuJoCo's bad-acceleration warning, a failed controller evaluation), which also sets
+      `info["diverged"] = True` (never an exception). `reward_healthy` is 0 on that step.
+      Calling `step()` again before `reset()` raises `RuntimeError` (so does `step()` before
+      the first `reset()`).
+    - **Truncated** when the plan's duration is reached: after ceil(`episode_duration` / dt)
+      steps (300 at the defaults), reported by the env itself and, under `gymnasium.make`, by
+      the `TimeLimit` of the spec (`max_episode_steps` = 300; pass `max_episode_steps` to
+      `gymnasium.make` with another `episode_duration` or `control_ticks_per_step`). Stepping
+      on after a truncation holds the final standing reference.
+
+    ## Arguments
+
+    | kwarg                    | default      | valid                             | meaning     |
+    |--------------------------|--------------|-----------------------------------|-------------|
+    | `action_mode`            | `"residual"` | `"residual"`, `"gains"`, `"select"` | the action  |
+    | `controller`             | `"idc"`      | `"kdc"`, `"idc"`, `"osc"`         | base        |
+    | `control_ticks_per_step` | 10           | int in [1, 500]                   | ticks/step  |
+    | `episode_duration`       | 6.0          | [1.4, 600] s                      | plan length |
+    | `impact_velocity`        | -0.5         | [-5, 0) m/s                       | touchdown   |
+    | `reset_noise_scale`      | 0.0          | [0, 0.5] rad, rad/s               | reset noise |
+    | `render_mode`            | None         | None, `"human"`, `"rgb_array"`    |             |
+    | `width`, `height`        | 640, 480     | int in [1, 4096] px               | image size  |
+    | `com_weight`             | 1.0          | [0, 1e6]                          | reward_com  |
+    | `slip_weight`            | 0.1          | [0, 1e6]                          | reward_slip |
+    | `null_weight`            | 0.1          | [0, 1e6]                          | reward_null |
+    | `torque_weight`          | 0.1          | [0, 1e6]                          | torque      |
+    | `healthy_reward`         | 1.0          | [0, 1e6]                          | alive bonus |
+    | `residual_scale`         | 1.0          | [0, 100]                          | residual x  |
+    | `gain_range`             | 4.0          | [1, 100]                          | gains range |
+
+    `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
+    gain multipliers (gain = nominal * gain_range ** a).
+    A bad value raises `ValueError` naming the argument, the value and the valid values; an
+    unknown argument is a `TypeError`.
+
+    ## Rendering
+
+    `"rgb_array"` returns a (height, width, 3) uint8 image from the MJCF's `"track"` camera
+    (it follows the CoM) through `mujoco.Renderer`; `"human"` opens `mujoco.viewer` (passive,
+    the same camera, paced to real time), which needs a display (`RuntimeError` otherwise).
+    Without a display, `import etsc_gym` sets `MUJOCO_GL=osmesa` (or `egl`) before MuJoCo is
+    imported, for offscreen rendering. `close()` releases the renderer and the viewer.
+    """
+
+    metadata = {  # noqa: RUF012 (Gymnasium's convention; render_fps is set per instance)
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 50,
+    }
+    #: Field name -> slice of the observation (see the class docstring).
+    observation_structure: ClassVar[dict[str, slice]] = _OBS_STRUCTURE
+
+    def __init__(
+        self,
+        action_mode: str = "residual",
+        controller: str = "idc",
+        control_ticks_per_step: int = 10,
+        episode_duration: float = 6.0,
+        impact_velocity: float = -0.5,
+        reset_noise_scale: float = 0.0,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        com_weight: float = 1.0,
+        slip_weight: float = 0.1,
+        null_weight: float = 0.1,
+        torque_weight: float = 0.1,
+        healthy_reward: float = 1.0,
+        residual_scale: float = 1.0,
+        gain_range: float = 4.0,
+    ) -> None:
+        self.action_mode: str = _choice("action_mode", action_mode, ACTION_MODES)
+        self.controller_kind: str = _choice("controller", controller, CONTROLLERS)
+        self.control_ticks_per_step = _int("control_ticks_per_step", control_ticks_per_step, 1, 500)
+        defaults = MarchConfig()
+        min_duration = defaults.t_settle + defaults.T_D + defaults.t_final
+        self.episode_duration = _real("episode_duration", episode_duration, min_duration, 600.0)
+        self.impact_velocity = _real("impact_velocity", impact_velocity, -5.0, 0.0, hi_open=True)
+        self.reset_noise_scale = _real("reset_noise_scale", reset_noise_scale, 0.0, 0.5)
+        self.render_mode = _choice("render_mode", render_mode, RENDER_MODES)
+        self.width = _int("width", width, 1, _MAX_IMAGE)
+        self.height = _int("height", height, 1, _MAX_IMAGE)
+        self.weights = {
+            "com": _real("com_weight", com_weight, 0.0, 1e6),
+            "slip": _real("slip_weight", slip_weight, 0.0, 1e6),
+            "null": _real("null_weight", null_weight, 0.0, 1e6),
+            "torque": _real("torque_weight", torque_weight, 0.0, 1e6),
+            "healthy": _real("healthy_reward", healthy_reward, 0.0, 1e6),
+        }
+        self.residual_scale = _real("residual_scale", residual_scale, 0.0, 100.0)
+        self.gain_range = _real("gain_range", gain_range, 1.0, 100.0)
+
+        self.robot = load_robot()
+        self.nominal_gains = Gains()
+        march = MarchConfig(duration=self.episode_duration, touchdown_velocity=self.impact_velocity)
+        self.sim = MarchSimulation(
+            ControllerConfig(kind=self.controller_kind, gains=self.nominal_gains),
+            march,
+            SimConfig(),
+            robot=self.robot,
+            log=False,
+        )
+        self.controllers: dict[str, WholeBodyController] = {
+            self.controller_kind: self.sim.controller
+        }
+        if self.action_mode == "select":
+            for kind in CONTROLLERS:
+                if kind not in self.controllers:
+                    self.controllers[kind] = WholeBodyController(
+                        self.robot, ControllerConfig(kind=kind, gains=self.nominal_gains)
+                    )
+        self._probes: dict[str, WholeBodyController] = {}
+        self._residual_scales = _RESIDUAL_SCALES * self.residual_scale
+        self._tau_max = np.asarray(self.robot.torque_limits, dtype=np.float64)
+        self._pin_data = self.robot.model.createData()
+        self._sole_sites = tuple(self.sim.model.site(name).id for name in FOOT_FRAMES)
+        self._pelvis = self.sim.model.body("pelvis").id
+        self._track_camera = self.sim.model.camera("track").id
+        self._site_vel = np.zeros(6)
+        self._f6 = np.zeros(6)
+        self._geom_foot = np.full(self.sim.model.ngeom, -1, dtype=np.intp)
+        for side, k in (("left", 0), ("right", 1)):
+            body = self.sim.model.body(f"{side}_foot").id
+            for g in range(self.sim.model.ngeom):
+                if self.sim.model.geom_bodyid[g] == body and self.sim.model.geom_contype[g]:
+                    self._geom_foot[g] = k
+
+        self.n_steps = math.ceil(self.episode_duration / self.dt - 1e-9)
+        self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt)}
+        dim = {"residual": len(_RESIDUAL_SCALES), "gains": len(GAIN_NAMES)}.get(
+            self.action_mode, 1 + len(GAIN_NAMES)
+        )
+        self._action_shape: tuple[int] = (dim,)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+        self.observation_space = spaces.Box(
+            _OBS_LOW.astype(np.float32), _OBS_HIGH.astype(np.float32), dtype=np.float32
+        )
+
+        self._renderer: mujoco.Renderer | None = None
+        self._renderer_finalizer: weakref.finalize[Any, Any] | None = None
+        self._viewer: Any = None
+        self._last_frame_wall: float | None = None
+        self._needs_reset = True
+        self._terminated = False
+        self._steps = 0
+        self._qp_failures_at_reset: dict[str, int] = {}
+        self._obs_out: ControlOutput | None = None
+        self._measured: FeetContacts | None = None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dt(self) -> float:
+        """Simulated duration of one env step [s]."""
+        return self.control_ticks_per_step * self.sim.dt
+
+    @property
+    def active_controller(self) -> WholeBodyController:
+        """The controller the simulation runs now."""
+        return self.sim.controller
+
+    def baseline_action(self) -> np.ndarray:
+        """The action that reproduces the analytic baseline of the `controller` argument."""
+        action = np.zeros(self._action_shape, dtype=np.float32)
+        if self.action_mode == "select":
+            action[0] = {"kdc": -2.0 / 3.0, "idc": 0.0, "osc": 2.0 / 3.0}[self.controller_kind]
+        return action
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Stand the robot still (plus `reset_noise_scale` noise) and plan the march.
+
+        `options` is accepted for the Gymnasium API and must be None or empty.
+        """
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset() takes no options, got {sorted(options)}")
+        q, v = self._initial_state()
+        self.sim.controller = self.controllers[self.controller_kind]
+        for c in self.controllers.values():
+            c.set_gains(self.nominal_gains)
+            c.reset()
+        self.sim.reset(q, v)
+        self._qp_failures_at_reset = {k: c.qp.failures for k, c in self.controllers.items()}
+        self._needs_reset = False
+        self._terminated = False
+        self._steps = 0
+        self._measured = self.feet_contacts()
+        self._obs_out = self._probe()
+        info = self._diagnostics(self._obs_out, self._measured)
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), info
+
+    def _initial_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        s = self.reset_noise_scale
+        if s == 0.0:
+            return None, None
+        robot, rng = self.robot, self.np_random
+        q = robot.q_stand.copy()
+        q[7:] += rng.uniform(-s, s, size=robot.n)
+        v = np.zeros(robot.nv)
+        v[6:] = rng.uniform(-s, s, size=robot.n)
+        pin.framesForwardKinematics(robot.model, self._pin_data, q)
+        q[2] -= min(self._pin_data.oMf[f].translation[2] for f in robot.foot_frames)
+        return q, v
+
+    def _probe(self) -> ControlOutput | None:
+        """The active controller's law evaluated at the current state, by a separate controller."""
+        active = self.sim.controller
+        probe = self._probes.get(active.kind)
+        if probe is None:
+            probe = WholeBodyController(self.robot, active.config)
+            self._probes[active.kind] = probe
+        probe.reset()
+        probe.set_gains(active.gains)
+        q, v = self.sim.pin_state()
+        ref = self.sim.planner.reference(self.sim.time)
+        assert self._measured is not None
+        mode = contact_mode(ref.planned_contact, self._measured.in_contact)
+        feet = tuple(k for k in (0, 1) if mode[k])
+        try:
+            return probe.compute(q, v, ref, feet)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            return None
+
+    # ------------------------------------------------------------------ step
+    def _check_action(self, action: Any) -> np.ndarray:
+        shape = self._action_shape
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"action must be an array of {shape[0]} floats (shape {shape}) for "
+                f"action_mode={self.action_mode!r}, got {action!r}"
+            ) from exc
+        if a.shape != shape:
+            raise ValueError(
+                f"action has shape {a.shape}, expected {shape} for action_mode={self.action_mode!r}"
+            )
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise ValueError(
+                f"action has non-finite values (NaN or inf) at indices "
+                f"{np.flatnonzero(bad).tolist()}; "
+                f"expected {shape[0]} finite values in [-1, 1] (shape {shape})"
+            )
+        return np.clip(a, -1.0, 1.0)
+
+    def _gains(self, a: np.ndarray) -> Gains:
+        if not a.any():
+            return self.nominal_gains
+        nominal = self.nominal_gains
+        return Gains(
+            **{
+                name: getattr(nominal, name) * self.gain_range ** float(x)
+                for name, x in zip(GAIN_NAMES, a, strict=True)
+            }
+        )
+
+    def _select(self, a0: float) -> str:
+        if a0 < -1.0 / 3.0:
+            return "kdc"
+        return "idc" if a0 < 1.0 / 3.0 else "osc"
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold the action over `control_ticks_per_step` control ticks (see the class docs)."""
+        if self._needs_reset:
+            raise RuntimeError("ETSCMarchEnv: call reset() before step()")
+        if self._terminated:
+            raise RuntimeError(
+                "ETSCMarchEnv: step() called after the episode terminated (fall or divergence); "
+                "call reset() first"
+            )
+        a = self._check_action(action)
+        sim = self.sim
+        residual: np.ndarray | None = None
+        if self.action_mode == "residual":
+            if a.any():
+                residual = self._residual_scales * a
+        elif self.action_mode == "gains":
+            sim.controller.set_gains(self._gains(a))
+        else:
+            kind = self._select(float(a[0]))
+            if kind != sim.controller.kind:
+                sim.controller = self.controllers[kind]
+                sim.controller.reset()
+            sim.controller.set_gains(self._gains(a[1:]))
+
+        acc = dict.fromkeys(("com", "slip", "null", "torque"), 0.0)
+        com_sq = null_sq = tau_sq = 0.0
+        slip = slip_speed = 0.0
+        ticks = 0
+        last: ControlOutput | None = None
+        measured = self._measured
+        for _ in range(self.control_ticks_per_step):
+            ref = sim.planner.reference(sim.time)
+            out = sim.control_step(residual, reference=ref)
+            if out is None:
+                break
+            ticks += 1
+            last = out
+            e_G = float(np.dot(out.e[0:3], out.e[0:3]))
+            e_N = float(np.dot(out.e_N_dot, out.e_N_dot))
+            tau_n = out.tau / self._tau_max
+            acc["com"] += math.exp(-e_G / COM_ERROR_SCALE**2)
+            acc["null"] += min(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP)
+            acc["torque"] += float(np.mean(tau_n * tau_n))
+            com_sq += e_G
+            null_sq += e_N
+            tau_sq += float(np.mean(out.tau * out.tau))
+            if not sim.diverged:
+                measured = self.feet_contacts()
+                s2, spd, drift = self._slip(measured, ref)
+                acc["slip"] += s2
+                slip_speed = max(slip_speed, spd)
+                slip = max(slip, drift)
+            if sim.done:
+                break
+        self._steps += 1
+        if last is not None:
+            self._obs_out = last
+        if measured is not None:
+            self._measured = measured
+        terminated = bool(sim.fell or sim.diverged)
+        self._terminated = terminated
+        truncated = (not terminated) and self._steps >= self.n_steps
+
+        n = max(ticks, 1)
+        w = self.weights
+        terms = {
+            "com": w["com"] * (acc["com"] / n),
+            "slip": -w["slip"] * (acc["slip"] / n),
+            "null": -w["null"] * (acc["null"] / n),
+            "torque": -w["torque"] * (acc["torque"] / n),
+            "healthy": 0.0 if terminated else w["healthy"],
+        }
+        for k, x in terms.items():
+            if not math.isfinite(x):
+                terms[k] = 0.0
+        reward = 0.0
+        for k in REWARD_TERMS:
+            reward += terms[k]
+
+        info = {f"reward_{k}": terms[k] for k in REWARD_TERMS}
+        info.update(self._diagnostics(last, self._measured))
+        info.update(
+            foot_slip=slip,
+            foot_slip_speed=slip_speed,
+            com_error_rms=math.sqrt(com_sq / n),
+            null_error_rms=math.sqrt(null_sq / n),
+            torque_rms=math.sqrt(tau_sq / n),
+            ticks=ticks,
+        )
+        obs = self._observation()
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def feet_contacts(self) -> FeetContacts:
+        """Which feet touch the floor now, and their contact forces (see :class:`FeetContacts`)."""
+        model, data = self.sim.model, self.sim.data
+        forces = np.zeros((2, 3))
+        touching = [False, False]
+        n = data.ncon
+        if n:
+            con = data.contact
+            geom, frames = con.geom, con.frame
+            foot1, foot2 = self._geom_foot[geom[:, 0]], self._geom_foot[geom[:, 1]]
+            for i in np.flatnonzero((foot1 >= 0) | (foot2 >= 0)):
+                k, sign = (int(foot1[i]), -1.0) if foot1[i] >= 0 else (int(foot2[i]), 1.0)
+                mujoco.mj_contactForce(model, data, int(i), self._f6)
+                force = sign * (frames[i].reshape(3, 3).T @ self._f6[:3])
+                if force[2] <= 0.0:
+                    continue
+                touching[k] = True
+                forces[k] += force
+        return FeetContacts(in_contact=(touching[0], touching[1]), forces=forces)
+
+    def _slip(self, measured: FeetContacts, ref: Reference) -> tuple[float, float, float]:
+        """(Σ (‖v_xy‖ / scale)², max ‖v_xy‖ [m/s], max drift [m]) over the feet in contact."""
+        sq = speed = drift = 0.0
+        data = self.sim.data
+        for k in (0, 1):
+            if not measured.in_contact[k]:
+                continue
+            mujoco.mj_objectVelocity(
+                self.sim.model,
+                data,
+                mujoco.mjtObj.mjOBJ_SITE,
+                self._sole_sites[k],
+                self._site_vel,
+                0,
+            )
+            v = math.hypot(self._site_vel[3], self._site_vel[4])
+            sq += min((v / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
+            speed = max(speed, v)
+            if ref.planned_contact[k]:
+                p = data.site_xpos[self._sole_sites[k]]
+                r = ref.foot_positions[k]
+                drift = max(drift, math.hypot(p[0] - r[0], p[1] - r[1]))
+        return sq, speed, drift
+
+    # ------------------------------------------------------------------ observation, info
+    def _observation(self) -> np.ndarray:
+        sim, data = self.sim, self.sim.data
+        out = self._obs_out
+        obs = np.zeros(_OBS_DIM)
+        S = self.observation_structure
+        if out is not None:
+            obs[S["task_error"]] = out.e / _E_SCALE
+            obs[S["task_error_rate"]] = out.e_dot / _E_DOT_SCALE
+            obs[S["null_error_rate"]] = out.e_N_dot / NULL_ERROR_SCALE
+        obs[S["null_error_integral"]] = sim.controller.e_N_int / 0.01
+        obs[S["joint_positions"]] = data.qpos[7:]
+        obs[S["joint_velocities"]] = data.qvel[6:] / 2.0
+        R = data.xmat[self._pelvis].reshape(3, 3)
+        obs[S["gravity_in_base"]] = -R[2, :]
+        obs[S["base_angular_velocity"]] = data.qvel[3:6] / 0.5
+        ref = sim.planner.reference(sim.time) if math.isfinite(sim.time) else None
+        if ref is not None:
+            phi = 2.0 * math.pi * ref.gait_phase
+            obs[S["gait_phase"]] = (math.sin(phi), math.cos(phi))
+            obs[S["planned_contact"]] = ref.planned_contact
+        if self._measured is not None:
+            obs[S["measured_contact"]] = self._measured.in_contact
+        np.nan_to_num(obs, copy=False, nan=0.0, posinf=_OBS_LIMIT, neginf=-_OBS_LIMIT)
+        np.clip(obs, _OBS_LOW, _OBS_HIGH, out=obs)
+        return obs.astype(np.float32)
+
+    def _diagnostics(
+        self, out: ControlOutput | None, measured: FeetContacts | None
+    ) -> dict[str, Any]:
+        sim = self.sim
+        info: dict[str, Any] = {
+            "delta_G_norm": 0.0,
+            "delta_C_norm": 0.0,
+            "Lambda_N_norm": 0.0,
+            "qp_status": "none",
+        }
+        if out is not None:
+            info["delta_G_norm"] = float(np.linalg.norm(out.delta_G))
+            if measured is not None:
+                planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
+                info["delta_C_norm"] = float(np.linalg.norm(planned - measured.forces))
+            L = ext.Lambda_E(out.space.T_E_inv, out.state.M_xi)
+            info["Lambda_N_norm"] = float(np.linalg.norm(ext.coupling_inertia(L, out.space.r)))
+            info["qp_status"] = out.qp_status
+        info.update(
+            qp_failures=sum(
+                c.qp.failures - self._qp_failures_at_reset.get(k, 0)
+                for k, c in self.controllers.items()
+            ),
+            controller=sim.controller.kind,
+            gains={name: getattr(sim.controller.gains, name) for name in GAIN_NAMES},
+            fell=bool(sim.fell),
+            diverged=bool(sim.diverged),
+            time=sim.time,
+        )
+        for key in ("delta_G_norm", "delta_C_norm", "Lambda_N_norm"):
+            if not math.isfinite(info[key]):
+                info[key] = float("inf")
+        return info
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """An RGB image ("rgb_array"), or show the viewer ("human"); None without a mode."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "ETSCMarchEnv.render() called without a render_mode; pass "
+                "render_mode='rgb_array' or 'human' at construction"
+            )
+            return None
+        if self.render_mode == "rgb_array":
+            return self._render_rgb()
+        self._render_human()
+        return None
+
+    def _render_rgb(self) -> np.ndarray:
+        model = self.sim.model
+        if self._renderer is None:
+            vis = model.vis.global_
+            vis.offwidth = max(int(vis.offwidth), self.width)
+            vis.offheight = max(int(vis.offheight), self.height)
+            self._renderer = mujoco.Renderer(model, height=self.height, width=self.width)
+            # Free the GL context before interpreter shutdown if close() is never called
+            # (the renderer's own __del__ fails then under OSMesa).
+            self._renderer_finalizer = weakref.finalize(self, self._renderer.close)
+        self._renderer.update_scene(self.sim.data, camera="track")
+        return np.asarray(self._renderer.render(), dtype=np.uint8)
+
+    def _render_human(self) -> None:
+        if self._viewer is None:
+            if sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+            ):
+                # mujoco.viewer would exit the process (GLFW cannot start without a display).
+                raise RuntimeError(
+                    "render_mode='human' needs a display (DISPLAY or WAYLAND_DISPLAY is not "
+                    "set); use render_mode='rgb_array' for offscreen rendering"
+                )
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(
+                self.sim.model, self.sim.data, show_left_ui=False, show_right_ui=False
+            )
+            self._viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self._viewer.cam.fixedcamid = self._track_camera
+        self._viewer.sync()
+        now = time.perf_counter()
+        if self._last_frame_wall is not None:
+            wait = self.dt - (now - self._last_frame_wall)
+            if wait > 0:
+                time.sleep(wait)
+        self._last_frame_wall = time.perf_counter()
+
+    def close(self) -> None:
+        """Release the renderer and the viewer."""
+        if self._renderer is not None:
+            if self._renderer_finalizer is not None:
+                self._renderer_finalizer()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+        self._last_frame_wall = None
