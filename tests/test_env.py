@@ -258,17 +258,6 @@ def test_observation_structure() -> None:
     assert tuple(obs[S["gait_phase"]]) == (0.0, 1.0)  # standing: φ = 0
 
 
-def test_feet_contacts_match_simulation() -> None:
-    """The env's fast contact measurement equals MarchSimulation.measure_contacts' forces."""
-    env = ETSCMarchEnv(control_ticks_per_step=1)
-    env.reset(seed=0)
-    for _ in range(400):  # through the first swing and touchdown
-        env.step(np.zeros(28, np.float32))
-        mine, theirs = env.feet_contacts(), env.sim.measure_contacts()
-        assert mine.in_contact == theirs.in_contact
-        np.testing.assert_allclose(mine.forces, theirs.wrenches[:, :3], rtol=1e-12, atol=1e-9)
-
-
 # ------------------------------------------------------------------------------ reward
 @pytest.mark.parametrize("mode", ACTION_MODES)
 def test_reward_is_sum_of_terms(mode: str) -> None:

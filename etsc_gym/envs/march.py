@@ -11,7 +11,7 @@ import os
 import sys
 import time
 import weakref
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
@@ -26,7 +26,7 @@ from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.planner import MarchConfig, Reference, contact_mode
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.model.robot import FOOT_FRAMES, load_robot
-from etsc_gym.sim.simulation import MarchSimulation, SimConfig
+from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig
 
 __all__ = [
     "ACTION_MODES",
@@ -111,18 +111,6 @@ _MAX_IMAGE = 4096  # [px] largest render width / height accepted
 #: Cap of each normalized per-tick penalty quantity (per foot for the slip), so that the
 #: penalties stay bounded when the robot falls (like Humanoid-v5's contact_cost_range).
 PENALTY_CAP = 100.0
-
-
-@dataclass(frozen=True)
-class FeetContacts:
-    """Contacts of the feet in MuJoCo: flags and contact forces (world axes) [N], (left, right).
-
-    The same definition as ``MarchSimulation.measure_contacts`` (a foot touches when one of its
-    contacts pushes it up), without the moments, which the environment does not need.
-    """
-
-    in_contact: tuple[bool, bool]
-    forces: np.ndarray  # (2, 3)
 
 
 # --------------------------------------------------------------------------------------------
@@ -405,13 +393,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._pelvis = self.sim.model.body("pelvis").id
         self._track_camera = self.sim.model.camera("track").id
         self._site_vel = np.zeros(6)
-        self._f6 = np.zeros(6)
-        self._geom_foot = np.full(self.sim.model.ngeom, -1, dtype=np.intp)
-        for side, k in (("left", 0), ("right", 1)):
-            body = self.sim.model.body(f"{side}_foot").id
-            for g in range(self.sim.model.ngeom):
-                if self.sim.model.geom_bodyid[g] == body and self.sim.model.geom_contype[g]:
-                    self._geom_foot[g] = k
 
         self.n_steps = math.ceil(self.episode_duration / self.dt - 1e-9)
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt)}
@@ -433,7 +414,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._qp_failures_at_reset: dict[str, int] = {}
         self._obs_out: ControlOutput | None = None
-        self._measured: FeetContacts | None = None
+        self._measured: Measured | None = None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -474,7 +455,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._needs_reset = False
         self._terminated = False
         self._steps = 0
-        self._measured = self.feet_contacts()
+        self._measured = self.sim.measure_contacts()
         self._obs_out = self._probe()
         info = self._diagnostics(self._obs_out, self._measured)
         if self.render_mode == "human":
@@ -599,7 +580,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             null_sq += e_N
             tau_sq += float(np.mean(out.tau * out.tau))
             if not sim.diverged:
-                measured = self.feet_contacts()
+                measured = self.sim.measure_contacts()
                 s2, spd, drift = self._slip(measured, ref)
                 acc["slip"] += s2
                 slip_speed = max(slip_speed, spd)
@@ -646,27 +627,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def feet_contacts(self) -> FeetContacts:
-        """Which feet touch the floor now, and their contact forces (see :class:`FeetContacts`)."""
-        model, data = self.sim.model, self.sim.data
-        forces = np.zeros((2, 3))
-        touching = [False, False]
-        n = data.ncon
-        if n:
-            con = data.contact
-            geom, frames = con.geom, con.frame
-            foot1, foot2 = self._geom_foot[geom[:, 0]], self._geom_foot[geom[:, 1]]
-            for i in np.flatnonzero((foot1 >= 0) | (foot2 >= 0)):
-                k, sign = (int(foot1[i]), -1.0) if foot1[i] >= 0 else (int(foot2[i]), 1.0)
-                mujoco.mj_contactForce(model, data, int(i), self._f6)
-                force = sign * (frames[i].reshape(3, 3).T @ self._f6[:3])
-                if force[2] <= 0.0:
-                    continue
-                touching[k] = True
-                forces[k] += force
-        return FeetContacts(in_contact=(touching[0], touching[1]), forces=forces)
-
-    def _slip(self, measured: FeetContacts, ref: Reference) -> tuple[float, float, float]:
+    def _slip(self, measured: Measured, ref: Reference) -> tuple[float, float, float]:
         """(Σ (‖v_xy‖ / scale)², max ‖v_xy‖ [m/s], max drift [m]) over the feet in contact."""
         sq = speed = drift = 0.0
         data = self.sim.data
@@ -717,9 +678,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         np.clip(obs, _OBS_LOW, _OBS_HIGH, out=obs)
         return obs.astype(np.float32)
 
-    def _diagnostics(
-        self, out: ControlOutput | None, measured: FeetContacts | None
-    ) -> dict[str, Any]:
+    def _diagnostics(self, out: ControlOutput | None, measured: Measured | None) -> dict[str, Any]:
         sim = self.sim
         info: dict[str, Any] = {
             "delta_G_norm": 0.0,
@@ -731,7 +690,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             info["delta_G_norm"] = float(np.linalg.norm(out.delta_G))
             if measured is not None:
                 planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
-                info["delta_C_norm"] = float(np.linalg.norm(planned - measured.forces))
+                info["delta_C_norm"] = float(np.linalg.norm(planned - measured.wrenches[:, :3]))
             L = ext.Lambda_E(out.space.T_E_inv, out.state.M_xi)
             info["Lambda_N_norm"] = float(np.linalg.norm(ext.coupling_inertia(L, out.space.r)))
             info["qp_status"] = out.qp_status

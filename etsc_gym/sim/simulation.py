@@ -108,22 +108,24 @@ class MarchSimulation:
         self.controller = WholeBodyController(self.robot, controller)
         self._log_enabled = log
         self._log_coupling = log_coupling
-        self._foot_geoms = self._contact_geoms()
+        self._geom_foot = self._contact_geoms()
+        self._sole_sites = [self.model.site(name).id for name in FOOT_FRAMES]
+        self._f6 = np.zeros(6)
         self._pin_data = self.robot.model.createData()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
-    def _contact_geoms(self) -> dict[int, int]:
-        """MuJoCo geom id -> foot index (0 left, 1 right) for the 8 sole contact points."""
-        geoms = {}
+    def _contact_geoms(self) -> np.ndarray:
+        """Per MuJoCo geom, the foot (0 left, 1 right) of a sole contact point, else -1."""
+        geom_foot = np.full(self.model.ngeom, -1, dtype=np.intp)
         for k, side in enumerate(("left", "right")):
             body = self.model.body(f"{side}_foot").id
             for g in range(self.model.ngeom):
                 if self.model.geom_bodyid[g] == body and self.model.geom_contype[g]:
-                    geoms[g] = k
-        if len(geoms) != 8:
-            raise ValueError(f"expected 4 contact geoms per foot, found {len(geoms)}")
-        return geoms
+                    geom_foot[g] = k
+        if np.count_nonzero(geom_foot >= 0) != 8:
+            raise ValueError(f"expected 4 contact geoms per foot, found {np.sum(geom_foot >= 0)}")
+        return geom_foot
 
     @property
     def dt(self) -> float:
@@ -172,26 +174,30 @@ class MarchSimulation:
         return mj_to_pin(self.data.qpos, self.data.qvel)
 
     def measure_contacts(self) -> Measured:
-        """Which feet touch the floor, and each foot's contact wrench about its sole origin."""
+        """Which feet touch the floor, and each foot's contact wrench about its sole origin.
+
+        A foot touches when one of its sole points has a contact that pushes it up. The
+        contact normal points from geom1 to geom2, so the force on the robot is +f when the
+        sole point is geom2 and -f when it is geom1.
+        """
         wrenches = np.zeros((2, 6))
         touching = [False, False]
-        f6 = np.zeros(6)
-        sole = [self.data.site(name).xpos for name in FOOT_FRAMES]
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            if c.geom1 in self._foot_geoms:
-                k, sign = self._foot_geoms[c.geom1], -1.0
-            elif c.geom2 in self._foot_geoms:
-                k, sign = self._foot_geoms[c.geom2], 1.0
-            else:
-                continue
-            mujoco.mj_contactForce(self.model, self.data, i, f6)
-            force = sign * (c.frame.reshape(3, 3).T @ f6[:3])
-            if force[2] <= 0.0:
-                continue
-            touching[k] = True
-            wrenches[k, :3] += force
-            wrenches[k, 3:] += np.cross(c.pos - sole[k], force)
+        d = self.data
+        if d.ncon:
+            con = d.contact
+            foot1, foot2 = self._geom_foot[con.geom[:, 0]], self._geom_foot[con.geom[:, 1]]
+            for i in np.flatnonzero((foot1 >= 0) | (foot2 >= 0)):
+                k, sign = (int(foot1[i]), -1.0) if foot1[i] >= 0 else (int(foot2[i]), 1.0)
+                mujoco.mj_contactForce(self.model, d, int(i), self._f6)
+                f = sign * (con.frame[i].reshape(3, 3).T @ self._f6[:3])
+                if f[2] <= 0.0:
+                    continue
+                touching[k] = True
+                r = con.pos[i] - d.site_xpos[self._sole_sites[k]]
+                wrenches[k, :3] += f
+                wrenches[k, 3] += r[1] * f[2] - r[2] * f[1]
+                wrenches[k, 4] += r[2] * f[0] - r[0] * f[2]
+                wrenches[k, 5] += r[0] * f[1] - r[1] * f[0]
         return Measured(in_contact=(touching[0], touching[1]), wrenches=wrenches)
 
     def _check_failure(self) -> None:
