@@ -67,6 +67,56 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _env_kwarg(text: str) -> tuple[str, object]:
+    """KEY=VALUE with VALUE parsed as JSON (numbers, lists, null) or taken as a string."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    key, value = text.split("=", 1)
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    try:
+        from etsc_gym.rl.train import TrainConfig, train
+    except ImportError as exc:  # the rl extra is missing
+        print(
+            f"etsc-gym train needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        config = TrainConfig(
+            env_id=args.env,
+            algo=args.algo,
+            timesteps=args.timesteps,
+            n_envs=args.n_envs,
+            seed=args.seed,
+            action_mode=args.action_mode,
+            controller=args.controller,
+            env_kwargs=dict(args.env_kwarg),
+            checkpoint_every=args.checkpoint_every,
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+        )
+    except ValueError as exc:
+        print(f"etsc-gym train: error: {exc}", file=sys.stderr)
+        return 2
+    out = train(
+        config,
+        Path(args.out),
+        resume=Path(args.resume) if args.resume else None,
+        progress_bar=not args.no_progress,
+    )
+    print(f"wrote {out / 'model.zip'} and {out / 'vecnormalize.pkl'}")
+    print(f"evaluate it: etsc-gym evaluate --policy {out} --episodes 10")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``etsc-gym``."""
     parser = argparse.ArgumentParser(
@@ -95,6 +145,35 @@ def build_parser() -> argparse.ArgumentParser:
     from etsc_gym.envs.evaluate import add_evaluate_parser
 
     add_evaluate_parser(sub)
+
+    tr = sub.add_parser("train", help="train a residual policy with stable-baselines3 (rl extra)")
+    tr.add_argument("--env", default="ETSCMarchPush-v0", help="registered environment id")
+    tr.add_argument("--algo", choices=["ppo", "sac"], default="ppo")
+    tr.add_argument("--timesteps", type=int, default=200_000, help="environment steps")
+    tr.add_argument("--n-envs", type=int, default=2, help="parallel envs (SubprocVecEnv)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--action-mode", choices=["residual", "gains", "select"], default="residual")
+    tr.add_argument(
+        "--controller",
+        choices=["kdc", "idc", "osc"],
+        default="idc",
+        help="the analytic base controller",
+    )
+    tr.add_argument(
+        "--env-kwarg",
+        type=_env_kwarg,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra env argument (repeatable; JSON value)",
+    )
+    tr.add_argument("--out", default="runs/residual", help="output directory")
+    tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")
+    tr.add_argument("--checkpoint-every", type=int, default=25_000, help="steps per checkpoint")
+    tr.add_argument("--eval-every", type=int, default=25_000, help="steps per evaluation")
+    tr.add_argument("--eval-episodes", type=int, default=4)
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_cmd_train)
     return parser
 
 

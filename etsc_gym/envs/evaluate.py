@@ -1,9 +1,14 @@
-"""Evaluate a policy (by default the analytic baseline: the zero residual) through ``ETSCMarch-v0``.
+"""Evaluate a policy (by default the analytic baseline: the zero residual) through the envs.
 
 :func:`evaluate_baseline` runs episodes and returns one metrics dict per episode;
 :func:`add_evaluate_parser` adds the ``etsc-gym evaluate`` sub-command::
 
-    etsc-gym evaluate --controller idc --episodes 3 [--seed 0] [--video out.mp4] [--json m.json]
+    etsc-gym evaluate --controller idc --episodes 3 [--env ETSCMarch-v0] [--seed 0]
+                      [--video out.mp4] [--json m.json]
+    etsc-gym evaluate --policy runs/ppo [--episodes 10] [--out runs/ppo/eval]
+
+With ``--policy`` (the ``rl`` extra) a trained policy and every analytic baseline run on the
+same seeds and scenarios, see :mod:`etsc_gym.rl.evaluate`.
 
 Metrics per episode (the study's, from the env's per-step infos): ``return``, ``length``
 [steps], ``fell``, ``diverged``, ``duration_s`` (simulated), ``com_error_rms_m`` (RMS over the
@@ -42,15 +47,20 @@ TABLE_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
 )
 
 
-def _make_env(controller: str, env_kwargs: dict[str, Any] | None, render: bool) -> Any:
-    from etsc_gym.envs.march import ETSCMarchEnv
+def _make_env(env_id: str, controller: str, env_kwargs: dict[str, Any] | None, render: bool) -> Any:
+    import gymnasium as gym
+
+    import etsc_gym  # noqa: F401  (registers the environments)
 
     kwargs = dict(env_kwargs or {})
     for key in ("controller", "render_mode"):
         if key in kwargs:
             raise ValueError(f"env_kwargs must not contain {key!r}: it is set by evaluate_baseline")
-    return ETSCMarchEnv(
-        controller=controller, render_mode="rgb_array" if render else None, **kwargs
+    if env_id not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith("ETSC"))
+        raise ValueError(f"unknown env {env_id!r}; registered: {known}")
+    return gym.make(
+        env_id, controller=controller, render_mode="rgb_array" if render else None, **kwargs
     )
 
 
@@ -110,8 +120,9 @@ def evaluate_baseline(
     env_kwargs: dict[str, Any] | None = None,
     video_path: str | Path | None = None,
     policy: Policy | None = None,
+    env_id: str = "ETSCMarch-v0",
 ) -> list[dict[str, Any]]:
-    """Run `episodes` episodes of ``ETSCMarch-v0`` and return their metrics.
+    """Run `episodes` episodes of an environment and return their metrics.
 
     Args:
         controller: the base controller, "kdc", "idc" or "osc".
@@ -124,10 +135,11 @@ def evaluate_baseline(
             ``"video"``).
         policy: ``policy(obs) -> action``; None is the analytic baseline
             (``env.unwrapped.baseline_action()``: the zero residual / nominal gains).
+        env_id: a registered environment, e.g. "ETSCMarch-v0" or "ETSCMarchPush-v0".
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
-    env = _make_env(controller, env_kwargs, render=video_path is not None)
+    env = _make_env(env_id, controller, env_kwargs, render=video_path is not None)
     frames: list[np.ndarray] | None = [] if video_path is not None else None
     results = []
     try:
@@ -201,11 +213,20 @@ def format_table(results: Sequence[dict[str, Any]]) -> str:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    # Only the options given on the command line override the registered spec's kwargs.
     env_kwargs: dict[str, Any] = {
-        "episode_duration": args.episode_duration,
-        "impact_velocity": args.impact_velocity,
-        "reset_noise_scale": args.reset_noise_scale,
+        key: value
+        for key, value in (
+            ("episode_duration", args.episode_duration),
+            ("impact_velocity", args.impact_velocity),
+            ("reset_noise_scale", args.reset_noise_scale),
+        )
+        if value is not None
     }
+    if args.policy is not None:
+        from etsc_gym.rl.evaluate import cmd_evaluate_policy
+
+        return cmd_evaluate_policy(args, env_kwargs)
     if args.video is not None:
         env_kwargs.update(width=args.width, height=args.height)
     try:
@@ -215,12 +236,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             seed=args.seed,
             env_kwargs=env_kwargs,
             video_path=args.video,
+            env_id=args.env or "ETSCMarch-v0",
         )
     except ValueError as exc:  # a bad env argument: the message names it and its range
         print(f"etsc-gym evaluate: error: {exc}", file=sys.stderr)
         return 2
     print(
-        f"ETSCMarch-v0, {args.controller.upper()} baseline (zero residual), "
+        f"{args.env or 'ETSCMarch-v0'}, {args.controller.upper()} baseline (zero residual), "
         f"{args.episodes} episode(s)"
     )
     print(format_table(results))
@@ -248,22 +270,36 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
     """
     p: argparse.ArgumentParser = subparsers.add_parser(
         "evaluate",
-        help="run the analytic baseline through ETSCMarch-v0 and print episode metrics",
-        description="Run the analytic baseline (zero residual) through ETSCMarch-v0.",
+        help="run an analytic baseline (or a trained policy) through the env, print metrics",
+        description=(
+            "Run the analytic baseline (zero residual) through an etsc-gym environment, or, "
+            "with --policy, a trained policy and all three baselines on the same seeds."
+        ),
+    )
+    p.add_argument(
+        "--env",
+        default=None,
+        help="registered environment id (default ETSCMarch-v0, or the policy's training env)",
     )
     p.add_argument("--controller", choices=["kdc", "idc", "osc"], default="idc")
+    p.add_argument(
+        "--policy", default=None, help="a trained run directory or checkpoint (rl extra)"
+    )
+    p.add_argument(
+        "--out", default=None, help="with --policy: directory for the JSON, Markdown and plot"
+    )
     p.add_argument("--episodes", type=_positive_int, default=1, help="number of episodes")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument(
-        "--episode-duration", type=float, default=6.0, help="length of the march plan [s]"
+        "--episode-duration", type=float, default=None, help="length of the march plan [s]"
     )
     p.add_argument(
-        "--impact-velocity", type=float, default=-0.5, help="swing-foot touchdown speed [m/s]"
+        "--impact-velocity", type=float, default=None, help="swing-foot touchdown speed [m/s]"
     )
     p.add_argument(
         "--reset-noise-scale",
         type=float,
-        default=0.0,
+        default=None,
         help="joint angle/velocity noise at reset [rad, rad/s] (0: every episode identical)",
     )
     p.add_argument("--video", default=None, help="write a video of the episodes (.mp4 or .gif)")

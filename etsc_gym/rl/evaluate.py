@@ -1,0 +1,195 @@
+"""A trained residual policy against the three analytic baselines, on the same seeds.
+
+:func:`compare_policy` runs the policy (deterministic, with the normalization statistics it was
+trained with) and KDC, IDC and OSC with a zero residual through the same environment with the
+same episode seeds, so every agent meets the same pushes, touchdown speeds and randomized
+masses. It reports the mean and a 95% confidence interval (Student's t over episodes) of the
+return, falls, CoM error, null-space error, foot slip and torque, and writes JSON, Markdown and
+a plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from etsc_gym.envs.evaluate import evaluate_baseline
+
+#: (metric key, title, multiplier for display, unit).
+METRICS: tuple[tuple[str, str, float, str], ...] = (
+    ("return", "return", 1.0, "-"),
+    ("fell", "falls", 1.0, "fraction"),
+    ("com_error_rms_m", "CoM error RMS", 1000.0, "mm"),
+    ("null_error_rms", "null error RMS ‖ė_N‖", 1.0, "1/s"),
+    ("foot_slip_max_m", "foot slip max", 1000.0, "mm"),
+    ("torque_rms_Nm", "torque RMS", 1.0, "N m"),
+)
+BASELINES: tuple[str, ...] = ("kdc", "idc", "osc")
+
+
+def mean_ci(values: list[float], confidence: float = 0.95) -> tuple[float, float]:
+    """Mean and half-width of the Student-t confidence interval of the mean."""
+    x = np.asarray(values, dtype=float)
+    n = x.size
+    if n < 2:
+        return float(x.mean()), float("nan")
+    from scipy import stats
+
+    half = float(stats.t.ppf(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    return float(x.mean()), half
+
+
+def summarize_agents(results: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """Per agent and metric: mean, ci95 half-width, and the per-episode values."""
+    out: dict[str, dict[str, Any]] = {}
+    for agent, episodes in results.items():
+        out[agent] = {}
+        for key, *_ in METRICS:
+            values = [float(e[key]) for e in episodes]
+            mean, half = mean_ci(values)
+            out[agent][key] = {"mean": mean, "ci95": half, "values": values}
+    return out
+
+
+def compare_policy(
+    policy_path: Path,
+    episodes: int = 10,
+    seed: int = 1000,
+    env_id: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    baselines: tuple[str, ...] = BASELINES,
+) -> dict[str, Any]:
+    """Evaluate a trained policy and the baselines on seeds seed, ..., seed + episodes - 1.
+
+    The environment, action mode and base controller default to the policy's training run.
+    """
+    from etsc_gym.rl.train import load_policy, policy_action, run_config
+
+    model, norm = load_policy(policy_path)
+    train_cfg = run_config(policy_path)
+    env_id = env_id or train_cfg.get("env_id", "ETSCMarch-v0")
+    kwargs = {**train_cfg.get("env_kwargs", {}), **(env_kwargs or {})}
+    mode = train_cfg.get("action_mode", "residual")
+    base = train_cfg.get("controller", "idc")
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return policy_action(model, norm, obs)
+
+    results: dict[str, list[dict[str, Any]]] = {
+        "policy": evaluate_baseline(
+            controller=base,
+            episodes=episodes,
+            seed=seed,
+            policy=policy,
+            env_id=env_id,
+            env_kwargs={**kwargs, "action_mode": mode},
+        )
+    }
+    for kind in baselines:
+        results[kind] = evaluate_baseline(
+            controller=kind,
+            episodes=episodes,
+            seed=seed,
+            env_id=env_id,
+            env_kwargs={**kwargs, "action_mode": "residual"},
+        )
+    return {
+        "env_id": env_id,
+        "env_kwargs": kwargs,
+        "policy": str(policy_path),
+        "policy_base_controller": base,
+        "action_mode": mode,
+        "episodes": episodes,
+        "seeds": [seed + i for i in range(episodes)],
+        "summary": summarize_agents(results),
+        "episodes_detail": results,
+    }
+
+
+def _cell(stat: dict[str, float], mult: float) -> str:
+    mean, half = stat["mean"] * mult, stat["ci95"] * mult
+    return f"{mean:.3f} ± {half:.3f}" if math.isfinite(half) else f"{mean:.3f}"
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """The comparison as a Markdown table (mean ± 95% CI half-width over episodes)."""
+    summary = report["summary"]
+    agents = list(summary)
+    names = {"policy": f"policy ({report['policy_base_controller'].upper()} + residual)"}
+    lines = [
+        f"Environment `{report['env_id']}`, {report['episodes']} episodes, seeds "
+        f"{report['seeds'][0]}..{report['seeds'][-1]} (the same for every agent). "
+        "Mean ± 95% confidence half-width (Student t).",
+        "",
+        "| metric | " + " | ".join(names.get(a, a.upper()) for a in agents) + " |",
+        "|---|" + "---|" * len(agents),
+    ]
+    for key, title, mult, unit in METRICS:
+        cells = [_cell(summary[a][key], mult) for a in agents]
+        lines.append(f"| {title} [{unit}] | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(report: dict[str, Any], path: Path) -> Path:
+    """Bar charts with 95% confidence intervals, one panel per metric."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summary = report["summary"]
+    agents = list(summary)
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6))
+    colors = {"policy": "tab:blue", "kdc": "tab:orange", "idc": "tab:green", "osc": "tab:purple"}
+    for ax, (key, title, mult, unit) in zip(axes.flat, METRICS, strict=True):
+        means = [summary[a][key]["mean"] * mult for a in agents]
+        errs = [np.nan_to_num(summary[a][key]["ci95"] * mult) for a in agents]
+        ax.bar(
+            range(len(agents)),
+            means,
+            yerr=errs,
+            capsize=4,
+            color=[colors.get(a, "gray") for a in agents],
+        )
+        ax.set_xticks(
+            range(len(agents)), [a.upper() if a != "policy" else "policy" for a in agents]
+        )
+        ax.set_title(f"{title} [{unit}]", fontsize=10)
+    fig.suptitle(f"{report['env_id']}: residual policy vs analytic baselines (95% CI)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(report: dict[str, Any], out_dir: Path) -> list[Path]:
+    """evaluation.json, evaluation.md and evaluation.png in out_dir."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / "evaluation.json", out_dir / "evaluation.md"]
+    paths[0].write_text(json.dumps(report, indent=2) + "\n")
+    paths[1].write_text(markdown_table(report))
+    try:
+        paths.append(plot(report, out_dir / "evaluation.png"))
+    except ImportError as exc:  # matplotlib is the "plots" extra
+        print(f"plot skipped: {exc}", file=sys.stderr)
+    return paths
+
+
+def cmd_evaluate_policy(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> int:
+    """``etsc-gym evaluate --policy PATH``: the policy and the baselines, table and files."""
+    policy_path = Path(args.policy)
+    report = compare_policy(
+        policy_path, episodes=args.episodes, seed=args.seed, env_id=args.env, env_kwargs=env_kwargs
+    )
+    print(markdown_table(report))
+    out = Path(args.out) if args.out else policy_path / "eval"
+    for path in write_report(report, out):
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,313 @@
+"""Residual RL with stable-baselines3 on top of the analytic controllers (the ``rl`` extra).
+
+Residual policy learning (Silver et al. 2018; Johannink et al. 2019): the policy's action is a
+correction δẍ_E added to the controller's reference acceleration, and the policy starts as the
+controller itself: the output layer of the policy's mean is initialized to zero, so the initial
+mean action is zero and a deterministic rollout of the untrained policy is exactly the analytic
+baseline.
+
+Training uses PPO by default (SAC as an option), N parallel environments (SubprocVecEnv when
+N > 1), VecNormalize on observations and rewards, seeds, a progress bar, periodic checkpoints
+that store the normalization statistics beside the model, an evaluation callback, TensorBoard
+logs when tensorboard is installed, and resume from a checkpoint.
+
+Importing this module imports torch and stable-baselines3; ``import etsc_gym`` does not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pickle
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+
+import etsc_gym  # noqa: F401  (registers the environments)
+
+ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
+MODEL_FILE = "model.zip"
+NORMALIZE_FILE = "vecnormalize.pkl"
+CONFIG_FILE = "train_config.json"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        env_id: registered environment, e.g. "ETSCMarchPush-v0".
+        algo: "ppo" or "sac".
+        timesteps: environment steps to train for (summed over the parallel envs).
+        n_envs: parallel environments (SubprocVecEnv when > 1).
+        seed: seed of the algorithm and of the environments (env i gets seed + i).
+        action_mode: env action mode; residual RL uses "residual".
+        controller: the analytic base controller, "kdc", "idc" or "osc".
+        env_kwargs: further keyword arguments of the environment.
+        checkpoint_every: steps between checkpoints (model + normalization statistics).
+        eval_every: steps between evaluations of the deterministic policy.
+        eval_episodes: episodes per evaluation.
+        learning_rate, n_steps, batch_size, gamma, gae_lambda, n_epochs, log_std_init,
+        net_arch: PPO/SAC hyperparameters (n_steps, gae_lambda, n_epochs are PPO only).
+        device: torch device ("cpu": no GPU is assumed).
+        torch_threads: torch intra-op threads (1 leaves the cores to the simulations).
+    """
+
+    env_id: str = "ETSCMarchPush-v0"
+    algo: str = "ppo"
+    timesteps: int = 200_000
+    n_envs: int = 2
+    seed: int = 0
+    action_mode: str = "residual"
+    controller: str = "idc"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    checkpoint_every: int = 25_000
+    eval_every: int = 25_000
+    eval_episodes: int = 4
+    learning_rate: float = 3e-4
+    n_steps: int = 1024
+    batch_size: int = 256
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    n_epochs: int = 10
+    log_std_init: float = -1.5
+    net_arch: tuple[int, ...] = (256, 256)
+    device: str = "cpu"
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        for name in (
+            "timesteps",
+            "n_envs",
+            "checkpoint_every",
+            "eval_every",
+            "eval_episodes",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "torch_threads",
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {value!r}")
+        for name in ("learning_rate", "gamma", "gae_lambda"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 < value <= 1):
+                raise ValueError(f"TrainConfig.{name} must be in (0, 1], got {value!r}")
+        if self.env_id not in gym.registry:
+            known = sorted(k for k in gym.registry if k.startswith("ETSC"))
+            raise ValueError(f"unknown env_id {self.env_id!r}; registered: {known}")
+
+    def env_kwargs_full(self) -> dict[str, Any]:
+        """Keyword arguments passed to gymnasium.make."""
+        return {"action_mode": self.action_mode, "controller": self.controller, **self.env_kwargs}
+
+
+def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
+    """n_envs Monitor-wrapped environments, in subprocesses when n_envs > 1, seeded seed + i."""
+    kwargs = config.env_kwargs_full()
+    # Build one env here first: a bad argument then raises its ValueError in this process
+    # instead of killing the subprocess workers.
+    gym.make(config.env_id, **kwargs).close()
+
+    def factory(rank: int) -> Any:
+        def make() -> gym.Env[Any, Any]:
+            env = Monitor(gym.make(config.env_id, **kwargs))
+            env.reset(seed=seed + rank)
+            env.action_space.seed(seed + rank)
+            return env
+
+        return make
+
+    fns = [factory(i) for i in range(n_envs)]
+    vec: VecEnv = SubprocVecEnv(fns, start_method="spawn") if n_envs > 1 else DummyVecEnv(fns)
+    vec.seed(seed)
+    return vec
+
+
+def zero_residual_init(model: BaseAlgorithm) -> None:
+    """Zero the output layer of the policy's mean, so the initial mean action is exactly 0."""
+    with torch.no_grad():
+        if isinstance(model, PPO):
+            layer = model.policy.action_net
+        elif isinstance(model, SAC):
+            layer = model.actor.mu
+        else:  # pragma: no cover - ALGORITHMS is checked on construction
+            raise TypeError(f"unsupported algorithm {type(model).__name__}")
+        for param in layer.parameters():
+            param.zero_()
+
+
+def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseAlgorithm:
+    """A fresh PPO or SAC model whose initial mean action is zero."""
+    tensorboard_log = None
+    if log_dir is not None:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            tensorboard_log = None
+        else:
+            tensorboard_log = str(log_dir / "tb")
+    policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    common: dict[str, Any] = {
+        "learning_rate": config.learning_rate,
+        "gamma": config.gamma,
+        "seed": config.seed,
+        "device": config.device,
+        "tensorboard_log": tensorboard_log,
+        "verbose": 0,
+    }
+    model: BaseAlgorithm
+    if config.algo == "ppo":
+        policy_kwargs["log_std_init"] = config.log_std_init
+        model = PPO(
+            "MlpPolicy",
+            env,
+            n_steps=max(1, config.n_steps // env.num_envs),
+            batch_size=config.batch_size,
+            gae_lambda=config.gae_lambda,
+            n_epochs=config.n_epochs,
+            policy_kwargs=policy_kwargs,
+            **common,
+        )
+    else:
+        policy_kwargs["log_std_init"] = config.log_std_init
+        model = SAC(
+            "MlpPolicy",
+            env,
+            batch_size=config.batch_size,
+            policy_kwargs=policy_kwargs,
+            learning_starts=1000,
+            **common,
+        )
+    zero_residual_init(model)
+    return model
+
+
+def _config_json(config: TrainConfig) -> dict[str, Any]:
+    data = dataclasses.asdict(config)
+    data["net_arch"] = list(config.net_arch)
+    return data
+
+
+def train(
+    config: TrainConfig, out: Path, resume: Path | None = None, progress_bar: bool = True
+) -> Path:
+    """Train a residual policy; returns the directory holding model.zip and vecnormalize.pkl.
+
+    Args:
+        config: the run.
+        out: output directory (checkpoints/, eval/, tb/, model.zip, vecnormalize.pkl).
+        resume: a directory or a checkpoint .zip to continue from (its vecnormalize statistics
+            are loaded from beside it).
+        progress_bar: show SB3's progress bar (needs tqdm and rich).
+    """
+    torch.set_num_threads(config.torch_threads)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / CONFIG_FILE).write_text(json.dumps(_config_json(config), indent=2) + "\n")
+    env = make_vec_env(config, config.n_envs, config.seed)
+    eval_env = make_vec_env(config, 1, config.seed + 10_000)
+    algo = PPO if config.algo == "ppo" else SAC
+    model: BaseAlgorithm
+    if resume is not None:
+        model_path, norm_path = checkpoint_files(resume)
+        env = VecNormalize.load(str(norm_path), env)
+        env.training = True
+        model = algo.load(str(model_path), env=env, device=config.device)
+        reset_num_timesteps = False
+    else:
+        env = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=config.gamma)
+        model = build_model(config, env, out)
+        reset_num_timesteps = True
+    eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
+    per_env = max(1, config.n_envs)
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(1, config.checkpoint_every // per_env),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=True,
+            ),
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=config.eval_episodes,
+                eval_freq=max(1, config.eval_every // per_env),
+                log_path=str(out / "eval"),
+                best_model_save_path=str(out / "best"),
+                deterministic=True,
+                verbose=0,
+            ),
+        ]
+    )
+    model.learn(
+        total_timesteps=config.timesteps,
+        callback=callbacks,
+        progress_bar=progress_bar,
+        reset_num_timesteps=reset_num_timesteps,
+    )
+    model.save(str(out / MODEL_FILE))
+    env.save(str(out / NORMALIZE_FILE))
+    env.close()
+    eval_env.close()
+    return out
+
+
+def checkpoint_files(path: Path) -> tuple[Path, Path]:
+    """(model .zip, vecnormalize .pkl) of a run directory or of a checkpoint file.
+
+    A run directory holds model.zip and vecnormalize.pkl; SB3's CheckpointCallback writes
+    model_<N>_steps.zip beside model_vecnormalize_<N>_steps.pkl.
+    """
+    if path.is_dir():
+        model, norm = path / MODEL_FILE, path / NORMALIZE_FILE
+    else:
+        model = path
+        steps = path.stem.removeprefix("model_")
+        norm = path.with_name(f"model_vecnormalize_{steps}.pkl")
+    missing = [str(p) for p in (model, norm) if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"checkpoint files not found: {missing}")
+    return model, norm
+
+
+def run_config(path: Path) -> dict[str, Any]:
+    """The train_config.json of a run directory, or of the run a checkpoint file belongs to."""
+    for folder in (path, path.parent, path.parent.parent):
+        candidate = folder / CONFIG_FILE
+        if folder.is_dir() and candidate.is_file():
+            data: dict[str, Any] = json.loads(candidate.read_text())
+            return data
+    raise FileNotFoundError(f"no {CONFIG_FILE} in {path} or the run directory above it")
+
+
+def load_policy(path: Path, device: str = "cpu") -> tuple[BaseAlgorithm, VecNormalize]:
+    """A trained model and its frozen observation normalization, from a run or checkpoint."""
+    model_path, norm_path = checkpoint_files(path)
+    algo = SAC if run_config(path).get("algo") == "sac" else PPO
+    model = algo.load(str(model_path), device=device)
+    # VecNormalize.load needs an env only to wrap it; the statistics alone normalize observations.
+    with open(norm_path, "rb") as fh:
+        norm: VecNormalize = pickle.load(fh)
+    norm.training = False
+    norm.norm_reward = False
+    return model, norm
+
+
+def policy_action(model: BaseAlgorithm, norm: VecNormalize, obs: np.ndarray) -> np.ndarray:
+    """The deterministic action of a trained policy for one raw observation."""
+    x = norm.normalize_obs(obs)
+    action, _ = model.predict(x, deterministic=True)
+    return np.asarray(action, dtype=np.float32)
