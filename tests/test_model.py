@@ -114,7 +114,7 @@ def test_info_json(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_wheel_ships_the_data(tmp_path: Path) -> None:
-    """A built wheel contains the MJCF and Table 1 and loads the model outside the repository."""
+    """A built wheel ships the MJCF, Table 1 and env specs, and works outside the repository."""
     subprocess.run(
         [
             sys.executable,
@@ -122,7 +122,6 @@ def test_wheel_ships_the_data(tmp_path: Path) -> None:
             "pip",
             "wheel",
             "--no-deps",
-            "--no-build-isolation",
             "-q",
             "-w",
             str(tmp_path),
@@ -135,11 +134,13 @@ def test_wheel_ships_the_data(tmp_path: Path) -> None:
     names = zipfile.ZipFile(wheel).namelist()
     assert "etsc_gym/assets/humanoid.xml" in names
     assert "etsc_gym/assets/humanoid_params.json" in names
+    assert "etsc_gym/env_specs/ETSCMarch-v0.json" in names
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     code = (
-        "import etsc_gym, etsc_gym.model as m; r = m.load_robot(); "
-        f"assert str(r.mjcf).startswith({str(site)!r}), r.mjcf; print(r.nv)"
+        "import etsc_gym, etsc_gym.model as m, gymnasium as gym; r = m.load_robot(); "
+        f"assert str(r.mjcf).startswith({str(site)!r}), r.mjcf; "
+        "gym.make('ETSCMarch-v0').reset(seed=0); print(r.nv)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code],
