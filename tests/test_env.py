@@ -102,7 +102,7 @@ def test_make_forms_and_spec() -> None:
 def test_shipped_specs_consistent() -> None:
     """Each JSON spec's max_episode_steps equals the env's own truncation step count."""
     specs = env_specs()
-    assert [s["id"] for s in specs] == ["ETSCMarch-v0"]
+    assert [s["id"] for s in specs] == ["ETSCMarch-v0", "ETSCMarchPush-v0"]
     for spec in specs:
         env = gym.make(spec["id"])
         assert env.unwrapped.n_steps == spec["max_episode_steps"]

@@ -1,5 +1,8 @@
 """``ETSCMarch-v0``: the marching-in-place scenario of the paper as a Gymnasium environment.
 
+``ETSCMarchPush-v0`` is the same environment made harder (pushes, randomized touchdown speed,
+masses and friction, observation noise; see the class docs' Randomization section).
+
 See :class:`ETSCMarchEnv` for the full documentation (action and observation spaces, rewards,
 episode end, arguments).
 """
@@ -131,6 +134,25 @@ def _real(name: str, value: Any, lo: float, hi: float, hi_open: bool = False) ->
     if not ok:
         raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
     return float(value)
+
+
+def _range(
+    name: str, value: Any, lo: float, hi: float, hi_open: bool = False
+) -> tuple[float, float]:
+    """A pair (a, b) of finite numbers with lo <= a <= b <= hi (< hi if hi_open)."""
+    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    ok = isinstance(value, (tuple, list)) and len(value) == 2
+    if ok:
+        for x in value:
+            ok = ok and isinstance(x, Real) and not isinstance(x, bool) and math.isfinite(x)
+            ok = ok and lo <= float(x) and (float(x) < hi if hi_open else float(x) <= hi)
+        ok = ok and float(value[0]) <= float(value[1])
+    if not ok:
+        raise ValueError(
+            f"{name} must be a pair (lo, hi) of finite numbers with lo <= hi, both in "
+            f"{interval}, got {value!r}"
+        )
+    return float(value[0]), float(value[1])
 
 
 def _int(name: str, value: Any, lo: int, hi: int) -> int:
@@ -304,11 +326,55 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `healthy_reward`         | 1.0          | [0, 1e6]                          | alive bonus |
     | `residual_scale`         | 1.0          | [0, 100]                          | residual x  |
     | `gain_range`             | 4.0          | [1, 100]                          | gains range |
+    | `push_force`             | 0.0          | [0, 1e4] N                        | push size   |
+    | `push_duration`          | 0.1          | [0.002, 10] s                     | push length |
+    | `push_interval`          | (1.0, 2.0)   | lo <= hi in [push_duration, 600] s | push period |
+    | `impact_velocity_range`  | None         | None or lo <= hi in [-5, 0) m/s   | touchdown   |
+    | `mass_randomization`     | 0.0          | [0, 0.5)                          | mass scale  |
+    | `friction_range`         | None         | None or lo <= hi in [0.01, 10]    | friction    |
+    | `observation_noise`      | 0.0          | [0, 10] (scaled units)            | obs noise   |
 
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
-    gain multipliers (gain = nominal * gain_range ** a).
+    gain multipliers (gain = nominal * gain_range ** a). The last seven arguments make the
+    task harder (see Randomization); their defaults are the nominal task, bitwise. Pairs may
+    be given as tuples or lists (JSON).
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
     unknown argument is a `TypeError`.
+
+    ## Randomization (`ETSCMarchPush-v0`)
+
+    Every draw comes from the env's `np_random`, seeded by `reset(seed=...)`: the same seed
+    and actions give bitwise the same episode. At reset, after the `reset_noise_scale` draws,
+    in this order (each only when its argument is not at its nominal setting):
+
+    - **touchdown speed**: with `impact_velocity_range` = (lo, hi) the swing foot lands at
+      U(lo, hi) m/s this episode (for every step) instead of `impact_velocity`.
+    - **masses**: with `mass_randomization` = x > 0 each MuJoCo body's mass and inertia are
+      scaled by one factor U(1 - x, 1 + x) per body (`mujoco.mj_setConst` then updates the
+      derived constants). The nominal values are restored at every reset before the draw.
+      The controller keeps its nominal pinocchio model: the mismatch is part of the task.
+    - **friction**: with `friction_range` = (lo, hi) the sliding friction of the floor and of
+      the 8 sole contact points (MuJoCo's `geom_friction[:, 0]`, nominal 1.0) is U(lo, hi).
+      The controller's QP still assumes μ = 0.7.
+    - **pushes**: with `push_force` = F > 0, pushes start at the times t_1 < t_2 < ... before
+      `episode_duration`, t_1 and each t_(i+1) - t_i drawn U(`push_interval`); push i is a
+      horizontal force of magnitude U(0.5, 1) F in a uniform random direction, applied on the
+      chest body (MuJoCo `xfrc_applied`, at its centre of mass, no torque) during
+      [t_i, t_i + `push_duration`). It is set before each control tick and cleared as soon as
+      the window is over. `push_interval[0] >= push_duration`, so pushes never overlap.
+
+    `info["episode_params"]` of `reset()` holds the draws: `impact_velocity` [m/s],
+    `mass_scale` (per MuJoCo body, 1 for the world body), `total_mass` [kg], `friction`,
+    `push_start_times` [s] (k,) and `push_forces` [N] (k, 3) (the nominal values when not
+    drawn; `env.unwrapped.episode_params` is the same). Each step's info has `push_active` (a
+    push acted during one of the step's ticks) and `push_force_vector` [N] (the force of the
+    last pushed tick of the step, zeros if none); `reset()` reports False and zeros.
+
+    **observation noise**: with `observation_noise` = σ > 0, N(0, σ²) noise is added to
+    every scaled observation (so σ = 0.01 is 0.1 mm of CoM error, 0.01 rad of joint angle)
+    before the clipping, at every step and at reset too (a sensor's noise), except to
+    `gait_phase` and `planned_contact` (the plan is known exactly). It only affects what the
+    agent sees: the controller and the rewards use the true state.
 
     ## Rendering
 
@@ -344,6 +410,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         healthy_reward: float = 1.0,
         residual_scale: float = 1.0,
         gain_range: float = 4.0,
+        push_force: float = 0.0,
+        push_duration: float = 0.1,
+        push_interval: tuple[float, float] = (1.0, 2.0),
+        impact_velocity_range: tuple[float, float] | None = None,
+        mass_randomization: float = 0.0,
+        friction_range: tuple[float, float] | None = None,
+        observation_noise: float = 0.0,
     ) -> None:
         self.action_mode: str = _choice("action_mode", action_mode, ACTION_MODES)
         self.controller_kind: str = _choice("controller", controller, CONTROLLERS)
@@ -365,6 +438,22 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         }
         self.residual_scale = _real("residual_scale", residual_scale, 0.0, 100.0)
         self.gain_range = _real("gain_range", gain_range, 1.0, 100.0)
+        # The harder variants (ETSCMarchPush-v0); each zero setting is the nominal task.
+        self.push_force = _real("push_force", push_force, 0.0, 1e4)
+        self.push_duration = _real("push_duration", push_duration, 0.002, 10.0)
+        self.push_interval = _range("push_interval", push_interval, self.push_duration, 600.0)
+        self.impact_velocity_range = (
+            None
+            if impact_velocity_range is None
+            else _range("impact_velocity_range", impact_velocity_range, -5.0, 0.0, hi_open=True)
+        )
+        self.mass_randomization = _real(
+            "mass_randomization", mass_randomization, 0.0, 0.5, hi_open=True
+        )
+        self.friction_range = (
+            None if friction_range is None else _range("friction_range", friction_range, 0.01, 10.0)
+        )
+        self.observation_noise = _real("observation_noise", observation_noise, 0.0, 10.0)
 
         self.robot = load_robot()
         self.nominal_gains = Gains()
@@ -393,6 +482,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._pelvis = self.sim.model.body("pelvis").id
         self._track_camera = self.sim.model.camera("track").id
         self._site_vel = np.zeros(6)
+        self._init_randomization()
 
         self.n_steps = math.ceil(self.episode_duration / self.dt - 1e-9)
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt)}
@@ -415,6 +505,28 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._qp_failures_at_reset: dict[str, int] = {}
         self._obs_out: ControlOutput | None = None
         self._measured: Measured | None = None
+
+    def _init_randomization(self) -> None:
+        """Remember the nominal MuJoCo model arrays the per-episode draws overwrite."""
+        model = self.sim.model
+        self._chest = model.body("chest").id
+        # Friction: every colliding geom, i.e. the floor and the 8 sole contact points (MuJoCo
+        # takes the larger coefficient of a contact pair's two geoms).
+        self._friction_geoms = np.flatnonzero(
+            (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+        )
+        self._nominal_friction = model.geom_friction[self._friction_geoms, 0].copy()
+        self._nominal_mass = model.body_mass.copy()
+        self._nominal_inertia = model.body_inertia.copy()
+        self._mass_modified = False
+        self._const_data = mujoco.MjData(model)  # scratch data of mj_setConst
+        self.episode_params: dict[str, Any] = {}
+        self._push_starts = np.zeros(0)
+        self._push_forces = np.zeros((0, 3))
+        self._push_index = 0
+        self._obs_noise_mask = np.ones(_OBS_DIM, dtype=bool)
+        for name in ("gait_phase", "planned_contact"):  # the plan is known exactly
+            self._obs_noise_mask[_OBS_STRUCTURE[name]] = False
 
     # ------------------------------------------------------------------ properties
     @property
@@ -446,11 +558,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if options:
             raise ValueError(f"reset() takes no options, got {sorted(options)}")
         q, v = self._initial_state()
+        march = self._draw_episode()
         self.sim.controller = self.controllers[self.controller_kind]
         for c in self.controllers.values():
             c.set_gains(self.nominal_gains)
             c.reset()
-        self.sim.reset(q, v)
+        self.sim.reset(q, v, march=march)
+        self._push_index = 0
+        self._apply_push(self.sim.time)
         self._qp_failures_at_reset = {k: c.qp.failures for k, c in self.controllers.items()}
         self._needs_reset = False
         self._terminated = False
@@ -458,9 +573,86 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._measured = self.sim.measure_contacts()
         self._obs_out = self._probe()
         info = self._diagnostics(self._obs_out, self._measured)
+        info.update(push_active=False, push_force_vector=np.zeros(3))
+        info["episode_params"] = {
+            k: (x.copy() if isinstance(x, np.ndarray) else x)
+            for k, x in self.episode_params.items()
+        }
         if self.render_mode == "human":
             self.render()
         return self._observation(), info
+
+    def _draw_episode(self) -> MarchConfig | None:
+        """Restore the nominal model, then draw this episode's parameters (class docs).
+
+        Returns the plan's config when the touchdown speed is drawn, else None (keep it).
+        """
+        rng, model = self.np_random, self.sim.model
+        march: MarchConfig | None = None
+        impact = self.impact_velocity
+        if self.impact_velocity_range is not None:
+            impact = float(rng.uniform(*self.impact_velocity_range))
+            march = MarchConfig(duration=self.episode_duration, touchdown_velocity=impact)
+
+        scale = np.ones(model.nbody)
+        x = self.mass_randomization
+        if x > 0.0 or self._mass_modified:
+            model.body_mass[:] = self._nominal_mass
+            model.body_inertia[:] = self._nominal_inertia
+            if x > 0.0:
+                scale[1:] = rng.uniform(1.0 - x, 1.0 + x, size=model.nbody - 1)
+                model.body_mass[:] = self._nominal_mass * scale
+                model.body_inertia[:] = self._nominal_inertia * scale[:, None]
+            # Body sub-tree masses, inverse weights (constraint softness), mean inertia.
+            mujoco.mj_setConst(model, self._const_data)
+            self._mass_modified = x > 0.0
+
+        friction = float(self._nominal_friction[0])
+        model.geom_friction[self._friction_geoms, 0] = self._nominal_friction
+        if self.friction_range is not None:
+            friction = float(rng.uniform(*self.friction_range))
+            model.geom_friction[self._friction_geoms, 0] = friction
+
+        starts: list[float] = []
+        forces: list[np.ndarray] = []
+        if self.push_force > 0.0:
+            t = 0.0
+            while True:
+                t += float(rng.uniform(*self.push_interval))
+                if t >= self.episode_duration:
+                    break
+                magnitude = self.push_force * float(rng.uniform(0.5, 1.0))
+                angle = float(rng.uniform(0.0, 2.0 * math.pi))
+                starts.append(t)
+                forces.append(magnitude * np.array([math.cos(angle), math.sin(angle), 0.0]))
+        self._push_starts = np.asarray(starts, dtype=np.float64)
+        self._push_forces = np.asarray(forces, dtype=np.float64).reshape(-1, 3)
+
+        self.episode_params = {
+            "impact_velocity": impact,
+            "mass_scale": scale,
+            "total_mass": float(model.body_mass.sum()),
+            "friction": friction,
+            "push_start_times": self._push_starts.copy(),
+            "push_forces": self._push_forces.copy(),
+        }
+        return march
+
+    def _apply_push(self, t: float) -> np.ndarray | None:
+        """Set the chest's applied force to the push active at time t (zero if none)."""
+        if self.push_force == 0.0:
+            return None
+        starts, i = self._push_starts, self._push_index
+        eps = 1e-9  # MuJoCo's time is a sum of 1 ms steps
+        while i < len(starts) and t >= starts[i] + self.push_duration - eps:
+            i += 1
+        self._push_index = i
+        xfrc = self.sim.data.xfrc_applied[self._chest]
+        xfrc[:] = 0.0
+        if i < len(starts) and t >= starts[i] - eps:
+            xfrc[:3] = self._push_forces[i]
+            return self._push_forces[i]
+        return None
 
     def _initial_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         s = self.reset_noise_scale
@@ -563,11 +755,19 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         ticks = 0
         last: ControlOutput | None = None
         measured = self._measured
+        push_active = False
+        push_vector = np.zeros(3)
         for _ in range(self.control_ticks_per_step):
             ref = sim.planner.reference(sim.time)
+            push = self._apply_push(sim.time)
             out = sim.control_step(residual, reference=ref)
             if out is None:
                 break
+            if push is not None:
+                push_active = True
+                push_vector = push.copy()
+            # The force of the current time: cleared as soon as a window is over.
+            self._apply_push(sim.time)
             ticks += 1
             last = out
             e_G = float(np.dot(out.e[0:3], out.e[0:3]))
@@ -612,7 +812,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         for k in REWARD_TERMS:
             reward += terms[k]
 
-        info = {f"reward_{k}": terms[k] for k in REWARD_TERMS}
+        info: dict[str, Any] = {f"reward_{k}": terms[k] for k in REWARD_TERMS}
         info.update(self._diagnostics(last, self._measured))
         info.update(
             foot_slip=slip,
@@ -621,6 +821,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             null_error_rms=math.sqrt(null_sq / n),
             torque_rms=math.sqrt(tau_sq / n),
             ticks=ticks,
+            push_active=push_active,
+            push_force_vector=push_vector,
         )
         obs = self._observation()
         if self.render_mode == "human":
@@ -675,6 +877,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if self._measured is not None:
             obs[S["measured_contact"]] = self._measured.in_contact
         np.nan_to_num(obs, copy=False, nan=0.0, posinf=_OBS_LIMIT, neginf=-_OBS_LIMIT)
+        if self.observation_noise > 0.0:
+            noise = self.np_random.normal(0.0, self.observation_noise, size=_OBS_DIM)
+            obs += np.where(self._obs_noise_mask, noise, 0.0)
         np.clip(obs, _OBS_LOW, _OBS_HIGH, out=obs)
         return obs.astype(np.float32)
 
