@@ -80,7 +80,7 @@ class TrainConfig:
     gamma: float = 0.99
     gae_lambda: float = 0.95
     n_epochs: int = 10
-    log_std_init: float = -1.5
+    log_std_init: float = -2.0
     net_arch: tuple[int, ...] = (256, 256)
     device: str = "cpu"
     torch_threads: int = 1
