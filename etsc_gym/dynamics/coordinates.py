@@ -20,10 +20,11 @@ import pinocchio as pin
 def mj_to_pin(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """MuJoCo (qpos, qvel) -> pinocchio (q, v). Quaternion reordered, base velocity rotated."""
     q = np.array(qpos, dtype=float, copy=True)
-    q[3:7] = (qpos[4], qpos[5], qpos[6], qpos[3])
-    R = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().toRotationMatrix()
+    w, x, y, z = q[3:7].tolist()
+    q[3:7] = (x, y, z, w)
+    R = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
     v = np.array(qvel, dtype=float, copy=True)
-    v[0:3] = R.T @ qvel[0:3]
+    v[0:3] = np.dot(v[0:3], R)  # R^T ṗ_B
     return q, v
 
 

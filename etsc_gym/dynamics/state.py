@@ -7,14 +7,23 @@ paper's coordinates ξ = (ṗ_G, ω_B, q̇) (Sec. 2, DESIGN.md Sec. 3):
 - C_xi, the velocity-dependent generalized force "C ξ" of (1), including the coordinate drift;
 - g_xi = X^-T g(q) = (0, 0, m̄g, 0, ..., 0), the gravity term m̄ḡ of (1);
 - the task Jacobian J_xi (18 x (6 + n)) and its drift J̇ ξ, rows ordered
-  (left foot 6, right foot 6, left hand 3, right hand 3), linear before angular, world axes.
+  (left foot 6, right foot 6, left hand 3, right hand 3), linear before angular, world axes;
+- the time derivatives along the current motion J̇_xi = d/dt J_xi and Ṁ_xi = d/dt M_xi, from which
+  the null rows of Ṫ_E ξ follow in closed form (:mod:`etsc_gym.dynamics.extended`).
 
 Everything downstream (extended task space, controllers) is a pure function of this state.
+
+Cost: one tick is four pinocchio passes (CRBA for M; the Coriolis matrix C, whose pass also
+fills the joint Jacobians and their time variation; the centroidal map A_G and Ȧ_G, whose linear
+rows are m̄ J_G and m̄ J̇_G) plus the frame placements, and about forty small matrix products.
+:func:`compute_state_reference` is the same state from one pinocchio call per quantity, as
+first written; tests compare the two.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import pinocchio as pin
@@ -35,6 +44,7 @@ FOOT_ROWS: tuple[slice, slice] = (slice(0, 6), slice(6, 12))
 HAND_ROWS: tuple[slice, slice] = (slice(12, 15), slice(15, 18))
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -43,6 +53,11 @@ class DynamicsState:
 
     Units: positions [m], orientations as rotation matrices, velocities [m/s, rad/s],
     inertia [kg, kg m^2], forces [N, N m].
+
+    The rates J_xi_dot = d/dt J_xi [1/s] and M_xi_dot = d/dt M_xi [kg/s, ...] are the exact time
+    derivatives along the current velocity v (so task_drift = J_xi_dot ξ). They are None when
+    not computed (then :func:`etsc_gym.dynamics.extended.extended_space` differentiates J_N
+    by a central difference instead).
     """
 
     q: np.ndarray
@@ -62,6 +77,8 @@ class DynamicsState:
     foot_poses: tuple[pin.SE3, pin.SE3]
     hand_positions: tuple[np.ndarray, np.ndarray]
     contact_points_world: tuple[np.ndarray, np.ndarray]
+    J_xi_dot: np.ndarray | None = None
+    M_xi_dot: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -70,7 +87,7 @@ class DynamicsState:
 
     @property
     def M22(self) -> np.ndarray:
-        """Joint block of M_xi (n x n); equals the joint block of M."""
+        """Joint block of M_xi (n x n)."""
         return self.M_xi[6:, 6:]
 
     @property
@@ -87,6 +104,11 @@ class DynamicsState:
     def J_hat_T(self) -> np.ndarray:
         """Ĵ_T (m x n), the joint columns of the task Jacobian in ξ (2)."""
         return self.J_xi[:, 6:]
+
+    @property
+    def J_hat_T_dot(self) -> np.ndarray | None:
+        """d/dt Ĵ_T (m x n), the joint columns of J_xi_dot [1/s] (None if not computed)."""
+        return None if self.J_xi_dot is None else self.J_xi_dot[:, 6:]
 
     def task_positions(self) -> tuple[np.ndarray, ...]:
         """Measured task-frame positions: left foot, right foot, left hand, right hand [m]."""
@@ -131,7 +153,62 @@ def task_jacobian_xi(
     return J_v @ X_inv, X_inv.T @ M @ X_inv
 
 
-def compute_state(robot: Robot, data: pin.Data, q: np.ndarray, v: np.ndarray) -> DynamicsState:
+def fast_frozen(cls: type[_T], values: dict[str, object]) -> _T:
+    """An instance of the frozen dataclass `cls` with the given field values (all of them).
+
+    Bypasses the generated ``__init__``, which sets every field through ``object.__setattr__``
+    (≈ 2.5 µs for the 19 fields of :class:`DynamicsState`; this takes ≈ 0.3 µs). For the
+    per-tick outputs only; `cls` must have no ``__post_init__`` and `values` every field.
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(values)
+    return obj
+
+
+#: Cached read-only constants: identities and lower-triangle masks by size, g_xi by (nv, m̄, g_0).
+_EYE: dict[int, np.ndarray] = {}
+_LOWER: dict[int, np.ndarray] = {}
+_G_XI: dict[tuple[int, float, tuple[float, ...]], np.ndarray] = {}
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    return arr
+
+
+def _eye(n: int) -> np.ndarray:
+    arr = _EYE.get(n)
+    if arr is None:
+        arr = _EYE[n] = _read_only(np.eye(n))
+    return arr
+
+
+def _lower(n: int) -> np.ndarray:
+    arr = _LOWER.get(n)
+    if arr is None:
+        arr = _LOWER[n] = _read_only(np.tril(np.ones((n, n), dtype=bool), -1))
+    return arr
+
+
+def _gravity_xi(nv: int, m: float, g0: np.ndarray) -> np.ndarray:
+    """g_xi = (-m̄ g_0, 0, ..., 0) [N], read-only and cached (it is the same every tick)."""
+    key = (nv, m, tuple(g0.tolist()))
+    arr = _G_XI.get(key)
+    if arr is None:
+        g_xi = np.zeros(nv)
+        g_xi[:3] = -m * g0
+        arr = _G_XI[key] = _read_only(g_xi)
+    return arr
+
+
+def compute_state(
+    robot: Robot,
+    data: pin.Data,
+    q: np.ndarray,
+    v: np.ndarray,
+    *,
+    inertia_rate: bool = True,
+) -> DynamicsState:
     """Run pinocchio once for (q, v) and build the dynamics state in ξ-coordinates (Sec. 2).
 
     Args:
@@ -139,6 +216,133 @@ def compute_state(robot: Robot, data: pin.Data, q: np.ndarray, v: np.ndarray) ->
         data: a pinocchio Data of ``robot.model`` (scratch; overwritten).
         q: pinocchio configuration (nq,).
         v: pinocchio velocity (nv,), base linear and angular velocity in body axes.
+        inertia_rate: also compute Ṁ_xi (the IDC null-space rate needs it; KDC does not).
+            J̇_xi is always computed.
+
+    The pinocchio quantities: M from CRBA; C (with C v + g = nle and Ṁ = C + C^T) from the
+    Coriolis-matrix algorithm; the centroidal map A_G and Ȧ_G, whose linear rows are m̄ J_G and
+    m̄ J̇_G (their passes also leave the joint Jacobians and their time variation in ``data``).
+    Frame drifts are J̇_v v and the CoM drift acceleration is J̇_G v (both with q̈ = 0). Small
+    products use ``np.dot``, which has less call overhead than ``@`` at these sizes. g_xi is a
+    cached read-only array.
+    """
+    model = robot.model
+    nv = model.nv
+    m = robot.total_mass
+    dot = np.dot
+    q = np.array(q, dtype=float)
+    v = np.array(v, dtype=float)
+
+    # ---- pinocchio: M, C, J, J̇, A_G, Ȧ_G, frame placements.
+    M = pin.crba(model, data, q).copy()
+    np.copyto(M, M.T, where=_lower(nv))  # crba fills the upper triangle only
+    C = pin.computeCoriolisMatrix(model, data, q, v).copy()
+    pin.computeCentroidalMapTimeVariation(model, data, q, v)
+    pin.updateFramePlacements(model, data)
+    p_G = data.com[0].copy()
+    feet, hands = robot.foot_frames, robot.hand_frames
+    frame_J = pin.getFrameJacobian
+    frame_J_dot = pin.getFrameJacobianTimeVariation
+    # The task Jacobians J_v (18 rows) and their time variation J̇_v (18 rows), stacked.
+    J_stack = np.concatenate(
+        (
+            frame_J(model, data, feet[0], _LWA),
+            frame_J(model, data, feet[1], _LWA),
+            frame_J(model, data, hands[0], _LWA)[:3],
+            frame_J(model, data, hands[1], _LWA)[:3],
+            frame_J_dot(model, data, feet[0], _LWA),
+            frame_J_dot(model, data, feet[1], _LWA),
+            frame_J_dot(model, data, hands[0], _LWA)[:3],
+            frame_J_dot(model, data, hands[1], _LWA)[:3],
+        )
+    )
+    oMf = data.oMf
+    foot_poses = (oMf[feet[0]].copy(), oMf[feet[1]].copy())
+    hand_positions = (oMf[hands[0]].translation.copy(), oMf[hands[1]].translation.copy())
+
+    # ---- ξ-coordinates: X (Sec. 2), X^-1 in closed form (xi_map_inverse: the base-linear block
+    # of J_G is R_B), and Y = X^-1 Ẋ X^-1 (so d/dt X^-1 = -Y; Y lives in rows 0:6).
+    R_B = base_rotation(q)
+    Rt = R_B.T
+    eye = _eye(nv)
+    X = eye.copy()
+    np.multiply(data.Ag[:3], 1.0 / m, out=X[0:3])  # J_G
+    X[3:6, 3:6] = R_B
+    J_G = X[0:3]
+    X_inv = eye.copy()
+    RtJ = dot(Rt, J_G)
+    np.negative(RtJ[:, 6:], out=X_inv[0:3, 6:])
+    np.negative(dot(RtJ[:, 3:6], Rt), out=X_inv[0:3, 3:6])
+    X_inv[0:3, 0:3] = Rt
+    X_inv[3:6, 3:6] = Rt
+    xi = dot(X, v)
+    # Ẋ has rows (J̇_G; [0, Ṙ_B, 0]; 0) with Ṙ_B = R_B [ω]×.
+    w0, w1, w2 = v[3:6].tolist()
+    X_dot_top = np.zeros((6, nv))
+    np.multiply(data.dAg[:3], 1.0 / m, out=X_dot_top[0:3])  # J̇_G
+    X_dot_top[3:6, 3:6] = dot(R_B, np.array(((0.0, -w2, w1), (w2, 0.0, -w0), (-w1, w0, 0.0))))
+    Y = dot(X_inv[:6, :6], dot(X_dot_top, X_inv))
+    a_G_drift = dot(X_dot_top[0:3], v)  # J̇_G v: CoM acceleration at q̈ = 0 [m/s²]
+
+    X_inv_t = X_inv.T
+    M_xi = dot(X_inv_t, dot(M, X_inv))
+    # C ξ of (1): X^-T (C v - M X^-1 Ẋ v); Ẋ v = (a_G_drift, 0, 0) and the first three columns
+    # of M_xi = X^-T M X^-1 are (m̄ E_3; 0), so X^-T M X^-1 Ẋ v = (m̄ a_G_drift, 0).
+    C_xi = dot(X_inv_t, dot(C, v))
+    C_xi[0:3] -= m * a_G_drift
+    # J_xi = J_v X^-1 and J̇_xi = J̇_v X^-1 + J_v d/dt(X^-1) = J̇_v X^-1 - J_v Y.
+    J_stack_xi = dot(J_stack, X_inv)
+    J_xi = J_stack_xi[:M_TASK]
+    J_xi_dot = J_stack_xi[M_TASK:]
+    J_xi_dot -= dot(J_stack[:M_TASK, 0:6], Y)
+    M_xi_dot = None
+    if inertia_rate:
+        # Ṁ_xi = H + H^T with H = X^-T (C X^-1 - M Y), from Ṁ = C + C^T.
+        H = dot(C, X_inv)
+        H -= dot(M[:, 0:6], Y)
+        H = dot(X_inv_t, H)
+        M_xi_dot = H + H.T
+
+    corners = robot.contact_points
+    return fast_frozen(
+        DynamicsState,
+        {
+            "q": q,
+            "v": v,
+            "xi": xi,
+            "R_B": R_B,
+            "p_G": p_G,
+            "total_mass": m,
+            "M": M,
+            "X": X,
+            "X_inv": X_inv,
+            "M_xi": M_xi,
+            "C_xi": C_xi,
+            # Gravity in ξ: X^-T g = (-m̄ g_0, 0, ...) since g = -m̄ J_G^T g_0, J_G X^-1 = [E_3, 0].
+            "g_xi": _gravity_xi(nv, m, model.gravity.linear),
+            "J_xi": J_xi,
+            "task_drift": dot(J_xi_dot, xi),
+            "foot_poses": foot_poses,
+            "hand_positions": hand_positions,
+            "contact_points_world": (
+                dot(corners, foot_poses[0].rotation.T) + foot_poses[0].translation,
+                dot(corners, foot_poses[1].rotation.T) + foot_poses[1].translation,
+            ),
+            "J_xi_dot": J_xi_dot,
+            "M_xi_dot": M_xi_dot,
+        },
+    )
+
+
+def compute_state_reference(
+    robot: Robot, data: pin.Data, q: np.ndarray, v: np.ndarray
+) -> DynamicsState:
+    """The state of :func:`compute_state` from one pinocchio call per quantity (the reference).
+
+    Frame drifts from pinocchio's classical accelerations at q̈ = 0, the CoM drift from
+    ``centerOfMass(q, v, 0)``, M from CRBA, h from ``nonLinearEffects``, g from
+    ``computeGeneralizedGravity`` and g_xi = X^-T g numerically. The rates J_xi_dot and
+    M_xi_dot are not computed (None). Slower; kept as the readable reference for tests.
     """
     model = robot.model
     nv = model.nv
