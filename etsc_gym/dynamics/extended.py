@@ -9,6 +9,15 @@ Notation (n = 22 joints, m = 18 task rows, r = n - m = 4 null coordinates):
 - Q_T^T (m x 6), Ĵ_T (m x n): base and joint columns of the task Jacobian in ξ (2).
 - V̂ (n x r): a basis of null(Ĵ_T), smooth in q; V = [0; V̂] (6).
 - J_N = (V^T W_N V)^-1 V^T W_N = [Q_N^T, Ĵ_N] (5).
+
+Two assemblies of the same maps: :func:`extended_space_reference` composes the pure functions
+below literally (with the central difference :func:`null_jacobian_rate`); it is the readable
+reference. :func:`extended_space`, which the controllers call every tick, computes the same
+quantities with fewer, cheaper operations (Cholesky factors from LAPACK instead of general
+solves and inverses, the block structure of T_E^-1, shared intermediate products) and the null
+rows of Ṫ_E ξ in closed form (:func:`null_basis_rate`, :func:`null_jacobian_rate_exact`) from the
+state's exact rates J̇_xi and Ṁ_xi. ``tests/test_speed_regression.py`` checks that the two agree
+to round-off.
 """
 
 from __future__ import annotations
@@ -18,8 +27,9 @@ from typing import Literal
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dpotrf, dpotrs, dtrtri
 
-from etsc_gym.dynamics.state import DynamicsState, task_jacobian_xi
+from etsc_gym.dynamics.state import DynamicsState, fast_frozen, task_jacobian_xi
 from etsc_gym.model.robot import Robot
 
 Weighting = Literal["kdc", "idc"]
@@ -73,6 +83,72 @@ def null_jacobian(V_hat: np.ndarray, W_N: np.ndarray) -> np.ndarray:
     """J_N = (V^T W_N V)^-1 V^T W_N with V = [0; V̂], the minimal null-space Jacobian (5)."""
     VtW = V_hat.T @ W_N[6:, :]
     return np.asarray(np.linalg.solve(VtW[:, 6:] @ V_hat, VtW))
+
+
+def null_basis_rate(
+    J_hat_T: np.ndarray,
+    J_hat_T_dot: np.ndarray,
+    V_hat: np.ndarray,
+    posture_joints: tuple[int, ...],
+) -> np.ndarray:
+    """d/dt V̂ (n x r), the exact time derivative of the null basis of :func:`null_basis` (6).
+
+    With Y = (E - Ĵ_T^+ Ĵ_T) E_p the projected posture columns, Y = V̂ R (QR, positive diagonal):
+
+    - the projector P = E - Ĵ_T^+ Ĵ_T has Ṗ = -Ĵ_T^+ d(Ĵ_T) P - P d(Ĵ_T)^T Ĵ_T^+T, so
+      Ẏ = Ṗ E_p;
+    - from Y^T Y = R^T R, Ṙ R^-1 = Φ(R^-T (Ẏ^T Y + Y^T Ẏ) R^-1), where Φ keeps the upper
+      triangle and halves the diagonal;
+    - V̂̇ = (Ẏ - V̂ Ṙ) R^-1.
+
+    Args:
+        J_hat_T: Ĵ_T (m x n).
+        J_hat_T_dot: its time derivative along the motion [1/s].
+        V_hat: V̂ of the same Ĵ_T.
+        posture_joints: the joints whose unit vectors span V̂ (as for :func:`null_basis`).
+    """
+    J, J_dot = J_hat_T, J_hat_T_dot
+    K = J.T @ np.linalg.inv(J @ J.T)  # Ĵ_T^+
+    P = np.eye(J.shape[1]) - K @ J
+    P_dot = -K @ J_dot @ P - P @ J_dot.T @ K.T
+    cols = np.asarray(posture_joints)
+    Y = P[:, cols]
+    Y_dot = P_dot[:, cols]
+    R = V_hat.T @ Y
+    R_inv = np.linalg.inv(R)
+    G = R_inv.T @ (Y_dot.T @ Y + Y.T @ Y_dot) @ R_inv
+    R_dot_R_inv = np.triu(G, 1) + 0.5 * np.diag(np.diag(G))
+    return np.asarray(Y_dot @ R_inv - V_hat @ R_dot_R_inv)
+
+
+def null_jacobian_rate_exact(
+    V_hat: np.ndarray,
+    V_hat_dot: np.ndarray,
+    W_N: np.ndarray,
+    W_N_dot: np.ndarray,
+    xi: np.ndarray,
+) -> np.ndarray:
+    """J̇_N ξ, the null rows of Ṫ_E ξ, in closed form: the time derivative of (5) times ξ.
+
+    J_N = A^-1 V^T W_N with A = V^T W_N V and V = [0; V̂], so
+    J̇_N ξ = A^-1 (V̇^T W_N ξ + V^T Ẇ_N ξ - Ȧ J_N ξ), Ȧ = V̇^T W_N V + V^T Ẇ_N V + V^T W_N V̇.
+    KDC: W_N = E, Ẇ_N = 0 (then Ȧ = 0 and J̇_N ξ = V̂̇^T q̇); IDC: W_N = M_xi, Ẇ_N = Ṁ_xi.
+
+    Args:
+        V_hat: V̂ (n x r).
+        V_hat_dot: d/dt V̂ [1/s] (:func:`null_basis_rate`).
+        W_N: the null weight (n + 6 square).
+        W_N_dot: its time derivative along the motion.
+        xi: ξ (n + 6) [m/s, rad/s].
+    """
+    n, r = V_hat.shape
+    V = np.vstack([np.zeros((W_N.shape[0] - n, r)), V_hat])
+    V_dot = np.vstack([np.zeros((W_N.shape[0] - n, r)), V_hat_dot])
+    A = V.T @ W_N @ V
+    A_dot = V_dot.T @ W_N @ V + V.T @ W_N_dot @ V + V.T @ W_N @ V_dot
+    xdot_N = np.linalg.solve(A, V.T @ W_N @ xi)
+    rhs = V_dot.T @ W_N @ xi + V.T @ W_N_dot @ xi - A_dot @ xdot_N
+    return np.asarray(np.linalg.solve(A, rhs))
 
 
 def T_map(Q_T_t: np.ndarray, J_hat_T: np.ndarray) -> np.ndarray:
@@ -155,6 +231,8 @@ class ExtendedSpace:
         T_E_dot_xi: Ṫ_E ξ (n + 6): zero for the 6 base rows, the task drift J̇_T ξ for the task
             rows and J̇_N ξ for the null rows [m/s^2, rad/s^2, -].
         xdot_E: ẋ_E = T_E ξ.
+        Lambda_NN: Λ_NN = V̂^T M_22 V̂ (r x r), the joint-space null inertia of Sec. 3.2 (for
+            the IDC weights the V^T W_N V of (5)); None when not computed.
     """
 
     kind: str
@@ -167,6 +245,7 @@ class ExtendedSpace:
     T_E_inv: np.ndarray
     T_E_dot_xi: np.ndarray
     xdot_E: np.ndarray
+    Lambda_NN: np.ndarray | None = None
 
     @property
     def r(self) -> int:
@@ -215,8 +294,13 @@ def null_jacobian_rate(
     return np.asarray((J_plus - J_minus) @ xi / (2.0 * h))
 
 
-def extended_space(robot: Robot, state: DynamicsState, kind: str, data: pin.Data) -> ExtendedSpace:
-    """Assemble the extended task space of `state` for the KDC or IDC weighting (Sec. 2.2, 3.1).
+def extended_space_reference(
+    robot: Robot, state: DynamicsState, kind: str, data: pin.Data
+) -> ExtendedSpace:
+    """The extended task space of `state` from the pure functions above, literally (reference).
+
+    Same result as :func:`extended_space` to round-off; slower (general solves and inverses,
+    two extra evaluations of J_N for the central difference of :func:`null_jacobian_rate`).
 
     Args:
         robot: the robot model.
@@ -249,4 +333,169 @@ def extended_space(robot: Robot, state: DynamicsState, kind: str, data: pin.Data
         T_E_inv=T_E_inv,
         T_E_dot_xi=T_E_dot_xi,
         xdot_E=T_E @ state.xi,
+    )
+
+
+# ---- the per-tick assembly ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Constants:
+    """Read-only arrays the per-tick assembly reuses, for n joints and the posture joints."""
+
+    p: np.ndarray  # posture joint indices
+    E_p: np.ndarray  # (n, r): their unit vectors
+    eye_n: np.ndarray  # KDC's W_T
+    eye_nv: np.ndarray  # KDC's W_N
+    top: np.ndarray  # (6, n + 6): [E_6, 0], the base rows of T_E and T_E^-1
+    upper: np.ndarray  # (r, r): 1 above the diagonal
+    zeros6: np.ndarray
+
+
+_CONSTANTS: dict[tuple[int, tuple[int, ...]], _Constants] = {}
+
+
+def _constants(n: int, posture: tuple[int, ...]) -> _Constants:
+    c = _CONSTANTS.get((n, posture))
+    if c is None:
+        p = np.asarray(posture, dtype=np.intp)
+        r = p.size
+        arrays = {
+            "p": p,
+            "E_p": np.eye(n)[:, p],
+            "eye_n": np.eye(n),
+            "eye_nv": np.eye(n + 6),
+            "top": np.eye(6, n + 6),
+            "upper": np.triu(np.ones((r, r)), 1),
+            "zeros6": np.zeros(6),
+        }
+        for arr in arrays.values():
+            arr.flags.writeable = False
+        c = _CONSTANTS[(n, posture)] = _Constants(**arrays)
+    return c
+
+
+def extended_space(robot: Robot, state: DynamicsState, kind: str, data: pin.Data) -> ExtendedSpace:
+    """Assemble the extended task space of `state` for the KDC or IDC weighting (Sec. 2.2, 3.1).
+
+    The same maps as :func:`extended_space_reference` (to round-off), computed as:
+
+    - Ĵ_T^+ = Ĵ_T^T (Ĵ_T Ĵ_T^T)^-1 = Q R^-T from the Cholesky factor Ĵ_T Ĵ_T^T = R^T R, where
+      Q = Ĵ_T^T R^-1 has orthonormal columns, so E - Ĵ_T^+ Ĵ_T = E - Q Q^T;
+    - V̂ (:func:`null_basis`, (6)): Y = (E - Q Q^T) E_p = V̂ R_Y with R_Y the Cholesky factor of
+      Y^T Y = Y_p (the posture rows of Y): the QR factorization with a positive diagonal;
+    - J_N (:func:`null_jacobian`, (5)): KDC [0, V̂^T]; IDC Λ_NN^-1 V̂^T M_xi[6:, :];
+    - Ĵ_T^# (:func:`weighted_pinv`, (3)): KDC Ĵ_T^+; IDC (E - V̂ Ĵ_N) Ĵ_T^+, the W_T-orthogonal
+      projection of Ĵ_T^+ off the null space (equal to (3) because W_T Ĵ_T^# ⊥ null(Ĵ_T));
+    - T_E (7) and T_E^-1 (8) by blocks (:func:`T_E_map`, :func:`T_E_inverse`);
+    - Ṫ_E ξ: task rows = the state's J̇_xi ξ; null rows in closed form
+      (:func:`null_basis_rate`, :func:`null_jacobian_rate_exact`) from the state's J̇_xi and,
+      for IDC, Ṁ_xi. Here d/dt V̂ = -Ĵ_T^+ d(Ĵ_T) V̂ + V̂ Ω, the row-space part from
+      Ĵ_T V̂ = 0 and Ω = U - U^T skew (V̂^T V̂ = E) with U the strict upper triangle of
+      R_Y^-T [Ĵ_T^+ d(Ĵ_T) V̂]_p: it keeps V̂_p = R_Y^T lower triangular, as the QR does.
+      Without the state's rates the central difference :func:`null_jacobian_rate` is used
+      (pinocchio evaluations with `data`).
+
+    Args:
+        robot: the robot model.
+        state: the tick's dynamics state.
+        kind: "kdc" or "idc".
+        data: a scratch pinocchio Data (only used without the state's rates).
+
+    Raises:
+        np.linalg.LinAlgError: if Ĵ_T loses rank or the posture columns become dependent.
+    """
+    if kind not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {kind!r}")
+    dot = np.dot
+    J_xi = state.J_xi
+    M_xi = state.M_xi
+    xi = state.xi
+    m, nv = J_xi.shape
+    consts = _constants(nv - 6, robot.posture_joint_indices())
+    p = consts.p
+    J = J_xi[:, 6:]
+
+    # Ĵ_T^+ through the Cholesky factor of Ĵ_T Ĵ_T^T (LAPACK on the F-ordered transpose of a
+    # temporary: no copies).
+    R, info = dpotrf(dot(J, J.T).T, overwrite_a=1)
+    if info == 0:
+        R_inv, info = dtrtri(R)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"Ĵ_T Ĵ_T^T is singular (LAPACK info {info})")
+    Q = dot(J.T, R_inv)
+    K = dot(Q, R_inv.T)
+    # V̂ = Y R_Y^-1, Y = E_p - Q Q_p^T.
+    Y = consts.E_p - dot(Q, Q[p].T)
+    R_Y, info = dpotrf(Y[p].T, overwrite_a=1)
+    if info == 0:
+        R_Y_inv, info = dtrtri(R_Y)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"the projected posture columns are dependent (info {info})")
+    V_hat = dot(Y, R_Y_inv)
+    M22 = M_xi[6:, 6:]
+    VtN = dot(M_xi[:, 6:], V_hat).T  # V̂^T [M_21, M_22] (M_xi is symmetric), F-ordered
+    Lambda_NN = dot(VtN[:, 6:], V_hat)  # V̂^T M_22 V̂
+
+    if kind == "kdc":
+        W_T, W_N = consts.eye_n, consts.eye_nv
+        J_N = np.zeros((p.size, nv))
+        J_N[:, 6:] = V_hat.T
+        J_sharp = K
+        A_chol = None
+    else:
+        W_T, W_N = M22, M_xi
+        A_chol, info = dpotrf(Lambda_NN)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"V̂^T M_22 V̂ is not positive definite (info {info})")
+        J_N = dpotrs(A_chol, VtN)[0]
+        J_sharp = K - dot(V_hat, dot(J_N[:, 6:], K))
+
+    # (7) and (8) by blocks; T_E^-1 [6:, :6] = -Ĵ_T^# Q_T^T - V̂ Q_N^T.
+    T_E = np.concatenate((consts.top, J_xi, J_N))
+    base = dot(J_sharp, J_xi[:, :6])
+    base += dot(V_hat, J_N[:, :6])
+    np.negative(base, out=base)
+    T_E_inv = np.concatenate((consts.top, np.concatenate((base, J_sharp, V_hat), axis=1)))
+    xdot_E = dot(T_E, xi)
+
+    J_xi_dot = state.J_xi_dot
+    if J_xi_dot is None or (kind == "idc" and state.M_xi_dot is None):
+        J_N_dot_xi = null_jacobian_rate(robot, data, state.q, state.v, xi, kind)
+    else:
+        # d/dt V̂ = -Ĵ_T^+ d(Ĵ_T) V̂ + V̂ (U - U^T), U = strict_upper(R_Y^-T [Ĵ_T^+ d(Ĵ_T) V̂]_p).
+        KJV = dot(K, dot(J_xi_dot[:, 6:], V_hat))
+        U = dot(R_Y_inv.T, KJV[p])
+        U *= consts.upper
+        V_hat_dot = dot(V_hat, U - U.T)
+        V_hat_dot -= KJV
+        if A_chol is None:  # KDC: J_N ξ = V̂^T q̇
+            J_N_dot_xi = dot(V_hat_dot.T, xi[6:])
+        else:  # IDC: null_jacobian_rate_exact with W_N = M_xi, in matrix-vector products:
+            # Ȧ J_N ξ = V̂̇^T M_22 u + V̂^T M_22 V̂̇ ẋ_N + V̂^T Ṁ_22 u with u = V̂ ẋ_N, so with
+            # ξ' = ξ - (0, u): A J̇_N ξ = V̂̇^T M_xi[6:] ξ' + V̂^T (Ṁ_xi[6:] ξ' - M_22 V̂̇ ẋ_N).
+            M_dot = state.M_xi_dot
+            assert M_dot is not None
+            xdot_N = xdot_E[6 + m :]
+            xi_t = xi.copy()
+            xi_t[6:] -= dot(V_hat, xdot_N)
+            rhs = dot(V_hat_dot.T, dot(M_xi[6:], xi_t))
+            rhs += dot(V_hat.T, dot(M_dot[6:], xi_t))
+            rhs -= dot(VtN[:, 6:], dot(V_hat_dot, xdot_N))
+            J_N_dot_xi = dpotrs(A_chol, rhs)[0]
+    return fast_frozen(
+        ExtendedSpace,
+        {
+            "kind": kind,
+            "W_T": W_T,
+            "W_N": W_N,
+            "J_hat_T_sharp": J_sharp,
+            "V_hat": V_hat,
+            "J_N": J_N,
+            "T_E": T_E,
+            "T_E_inv": T_E_inv,
+            "T_E_dot_xi": np.concatenate((consts.zeros6, state.task_drift, J_N_dot_xi)),
+            "xdot_E": xdot_E,
+            "Lambda_NN": Lambda_NN,
+        },
     )
