@@ -14,6 +14,18 @@ import numpy as np
 from etsc_gym.control.contact_qp import ContactQPConfig
 from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
 
+#: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core
+#: dependency). Over the 10 s study march of each controller, run in lockstep on the same QP
+#: data, daqp and OSQP agree to max |Δλ̃| ≈ 1e-5 N (the corner split that only the ε
+#: regularization fixes) and max |Δδ_G| ≈ 2e-9, and daqp takes about a third of the time
+#: (``etsc-gym bench``, docs/speed.md). ``ContactQPConfig(backend="osqp")`` selects OSQP.
+DEFAULT_QP_BACKEND: str = "daqp"
+
+
+def _default_qp() -> ContactQPConfig:
+    return ContactQPConfig(backend=DEFAULT_QP_BACKEND)
+
+
 CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
 
 #: Gain blocks of the task rows of x_E, in row order (sizes 3, 3, 6, 6, 3, 3).
@@ -97,7 +109,7 @@ class ControllerConfig:
         control_dt: controller period [s] (500 Hz), used by the integrator and ẍ_N,d.
         null_integral_limit: anti-windup bound on each component of ∫ė_N dt.
         fd_step: time step of the finite difference of J_N along the velocity [s].
-        qp: the contact-force QP (15).
+        qp: the contact-force QP (15); backend :data:`DEFAULT_QP_BACKEND` by default.
         clip_torque: clip τ to the motor limits of the MJCF (saturation is counted).
     """
 
@@ -109,7 +121,7 @@ class ControllerConfig:
     control_dt: float = 0.002
     null_integral_limit: float = 0.5
     fd_step: float = 1e-6
-    qp: ContactQPConfig = field(default_factory=ContactQPConfig)
+    qp: ContactQPConfig = field(default_factory=_default_qp)
     clip_torque: bool = True
 
     def __post_init__(self) -> None:

@@ -58,8 +58,16 @@ Numerics
   verbose=False, whenever no constraint is active. What remains unresolved, for both
   backends, is only what double precision cannot resolve: directions weighted by ε alone
   (the corner split within a foot) to ~1e-5 N.
-* daqp backend (optional): a dense dual active-set solver; exact, warm started from the
-  previous active set, and several times faster than OSQP here.
+* daqp backend: a dense dual active-set solver; exact, warm started from the previous active
+  set, and about three times faster than OSQP + refinement here (its P and q are the
+  workspace's own buffers, no copies). The controllers use it by default
+  (``etsc_gym.control.config.DEFAULT_QP_BACKEND``); over the 10 s study march of each
+  controller the two backends, run in lockstep on the same QP data, agree to
+  max |Δλ̃| ≈ 1e-5 N and max |Δδ_G| ≈ 2e-9 (``etsc-gym bench``, docs/speed.md).
+* Per tick the QP data are built with a handful of BLAS products (P = KᵀK + 2εI with the
+  factor 2 folded into K), and P and q share one buffer, so a single check tells whether they
+  are finite. :meth:`ContactQP.solve_stacked` is the control loop's entry (no argument
+  validation); :meth:`ContactQP.solve` validates and then calls it.
 * Finally the forces are projected onto the constraints (clip f_z into [0, f_max], then f_x,
   f_y into [-μ f_z, μ f_z]), which removes violations at the level of the solver tolerance
   (≤ 1e-5 N), so the returned forces are exactly feasible.
@@ -80,6 +88,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from etsc_gym.dynamics.state import fast_frozen
 
 FloatArray = NDArray[np.float64]
 
@@ -184,8 +194,9 @@ class ContactQPConfig:
         "refined:<OSQP status>" (counted in ``ContactQP.rescued``); only uncertified ones use
         the fallback. Ignored by daqp, which is exact anyway.
     backend : str
-        "osqp" (ADMM, core dependency) or "daqp" (dense dual active set; optional,
-        ``pip install etsc-gym[fast]``, imported when the ContactQP is constructed).
+        "osqp" (ADMM) or "daqp" (dense dual active set, imported when the ContactQP is
+        constructed); both are core dependencies. This dataclass defaults to OSQP; the
+        controllers' ``ControllerConfig`` defaults to daqp (``DEFAULT_QP_BACKEND``).
     """
 
     mu: float = 0.7
@@ -645,14 +656,18 @@ class _ModeWorkspace:
         rows = 6 * (point // N_POINTS_PER_FOOT) + _SKEW_ROW
         cols = 3 * point + _SKEW_COL
         self.skew_flat = (rows * n + cols).ravel()
-        # K = [W_G^½ Q_c G ; W_C^½ G], so that P / 2 - ε I = KᵀK.
+        # K = √2 [W_G^½ Q_c G ; W_C^½ G], so that P - 2ε I = KᵀK (the factor 2 of P folded in).
         self.K = np.empty((6 + 6 * k, n))
-        self.sqrt_wG = np.sqrt(cfg.W_G_diag)
-        self.sqrt_wG_col = self.sqrt_wG[:, None].copy()
-        self.sqrt_wC_col = np.sqrt(np.tile(cfg.W_C_diag, k))[:, None].copy()
-        self.eps = cfg.regularization
-        self.P = np.empty((n, n))  # full symmetric Hessian of the scaled QP
-        self.q = np.empty(n)
+        self.sqrt2_wG_col = (math.sqrt(2.0) * np.sqrt(cfg.W_G_diag))[:, None].copy()
+        self.sqrt2_wC_col = (math.sqrt(2.0) * np.sqrt(np.tile(cfg.W_C_diag, k)))[:, None].copy()
+        # q = -2 (Q_c G)ᵀ W_G b / force_scale = K_Gᵀ (q_coef ∘ b).
+        self.q_coef = -math.sqrt(2.0) * np.sqrt(cfg.W_G_diag) / cfg.force_scale
+        self.eps2 = 2.0 * cfg.regularization
+        # P (full symmetric Hessian of the scaled QP) and q share one buffer, so one check
+        # tells whether the QP data are finite.
+        self.Pq = np.empty((n + 1, n))
+        self.P = self.Pq[:n]
+        self.q = self.Pq[n]
         A, lower, upper = friction_constraints(self.n_points, cfg.mu, cfg.f_max)
         self.A = A
         self.l = lower / cfg.force_scale  # scaled bounds (A is homogeneous)
@@ -671,26 +686,24 @@ class _ModeWorkspace:
         self.last_x: FloatArray | None = None  # last good OSQP iterate (scaled) ...
         self.last_y: FloatArray | None = None  # ... and its duals, to re-warm-start OSQP
         self.last_forces: FloatArray | None = None  # last successful forces [N], (n_points, 3)
-        # daqp data, owned here for the model's lifetime (daqp may keep pointers to it).
-        self.daqp_H = np.empty((n, n))
-        self.daqp_f = np.empty(n)
+        # daqp data, owned here for the model's lifetime (daqp may keep pointers to it). daqp
+        # does not modify H and f; it reads them again on every update.
+        self.daqp_H = self.P
+        self.daqp_f = self.q
         self.daqp_A = np.ascontiguousarray(A)
         self.daqp_bu = np.minimum(self.u, _DAQP_INF)
         self.daqp_bl = np.maximum(self.l, -_DAQP_INF)
         self.daqp_sense = np.zeros(A.shape[0], dtype=np.int32)
 
-    def build(self, b: FloatArray, Q_c: FloatArray, p: FloatArray, force_scale: float) -> None:
+    def build(self, b: FloatArray, Q_c: FloatArray, p: FloatArray) -> None:
         """Fill G, P and q of the scaled QP for this tick (p: stacked offsets, (4k, 3))."""
-        self.G.reshape(-1)[self.skew_flat] = (p[:, _SKEW_SRC] * _SKEW_SIGN).reshape(-1)
-        K_G = self.K[:6]
-        np.matmul(Q_c, self.G, out=K_G)
-        K_G *= self.sqrt_wG_col
-        np.multiply(self.G, self.sqrt_wC_col, out=self.K[6:])
-        np.matmul(self.K.T, self.K, out=self.P)
-        self.P.reshape(-1)[:: self.n + 1] += self.eps
-        self.P *= 2.0
-        np.matmul(K_G.T, self.sqrt_wG * b, out=self.q)
-        self.q *= -2.0 / force_scale
+        G, K = self.G, self.K
+        G.reshape(-1)[self.skew_flat] = (p[:, _SKEW_SRC] * _SKEW_SIGN).reshape(-1)
+        np.dot(Q_c * self.sqrt2_wG_col, G, out=K[:6])
+        np.multiply(G, self.sqrt2_wC_col, out=K[6:])
+        np.dot(K.T, K, out=self.P)
+        self.P.reshape(-1)[:: self.n + 1] += self.eps2
+        np.dot(K[:6].T, self.q_coef * b, out=self.q)
 
 
 class ContactQP:
@@ -860,16 +873,30 @@ class ContactQP:
                 iterations=0,
             )
 
+        p = offsets[0] if k == 1 else np.concatenate(offsets)
+        return self.solve_stacked(b_arr, Q_arr, p, feet)
+
+    def solve_stacked(
+        self, b: FloatArray, Q_c: FloatArray, p: FloatArray, feet: tuple[int, ...]
+    ) -> ContactQPResult:
+        """:meth:`solve` for arguments known to be valid, with the offsets stacked (4k, 3).
+
+        The control loop's entry: no shape or type checks (a wrong shape raises somewhere
+        inside), ``feet`` must be one of (0,), (1,), (0, 1). Non-finite values still use the
+        fallback, as in :meth:`solve`.
+        """
         self._solves += 1
         ws = self._modes.get(feet)
         if ws is None:
             ws = self._modes[feet] = _ModeWorkspace(feet, self.config)
-        p = offsets[0] if k == 1 else np.concatenate(offsets)
-        if not (np.isfinite(b_arr).all() and np.isfinite(Q_arr).all() and np.isfinite(p).all()):
-            return self._fallback(ws, "non-finite input", b_arr, Q_arr, p, 0)
-        ws.build(b_arr, Q_arr, p, self.config.force_scale)
-        if not (np.isfinite(ws.q).all() and np.isfinite(ws.P).all()):  # overflow
-            return self._fallback(ws, "non-finite QP data", b_arr, Q_arr, p, 0)
+        # Non-finite inputs give non-finite QP data (inf * 0 inside the products would warn,
+        # hence the errstate); one check of P and q covers both cases.
+        with np.errstate(invalid="ignore", over="ignore"):
+            ws.build(b, Q_c, p)
+        if not np.isfinite(ws.Pq).all():
+            finite = np.isfinite(b).all() and np.isfinite(Q_c).all() and np.isfinite(p).all()
+            reason = "non-finite QP data" if finite else "non-finite input"  # overflow or not
+            return self._fallback(ws, reason, b, Q_c, p, 0)
         try:
             if self.config.backend == "osqp":
                 x, status, ok, iters = self._solve_osqp(ws)
@@ -878,14 +905,15 @@ class ContactQP:
         except Exception as exc:  # a solver error must not stop the control loop
             ws.solver = None  # set the solver up again on the next tick
             reason = f"solver error: {type(exc).__name__}"
-            return self._fallback(ws, reason, b_arr, Q_arr, p, 0)
+            return self._fallback(ws, reason, b, Q_c, p, 0)
         if not ok:
-            return self._fallback(ws, status, b_arr, Q_arr, p, iters)
+            return self._fallback(ws, status, b, Q_c, p, iters)
 
-        forces = (x * self.config.force_scale).reshape(ws.n_points, 3)
+        forces = x.reshape(ws.n_points, 3)
+        forces *= self.config.force_scale
         _project_onto_constraints(forces, self.config.mu, self.config.f_max)
         ws.last_forces = forces.copy()
-        return self._result(ws, forces, b_arr, Q_arr, status, True, iters)
+        return self._result(ws, forces, b, Q_c, status, True, iters)
 
     # ---- helpers ---------------------------------------------------------------------------
 
@@ -923,15 +951,18 @@ class ContactQP:
         solved: bool,
         iters: int,
     ) -> ContactQPResult:
-        lam = ws.G @ forces.reshape(-1)
-        return ContactQPResult(
-            point_forces=forces.reshape(ws.k, N_POINTS_PER_FOOT, 3),
-            wrenches=lam.reshape(ws.k, 6),
-            lambda_tilde=lam,
-            delta_G=b - Q_c @ lam,
-            status=status,
-            solved=solved,
-            iterations=int(iters),
+        lam = np.dot(ws.G, forces.reshape(-1))
+        return fast_frozen(
+            ContactQPResult,
+            {
+                "point_forces": forces.reshape(ws.k, N_POINTS_PER_FOOT, 3),
+                "wrenches": lam.reshape(ws.k, 6),
+                "lambda_tilde": lam,
+                "delta_G": b - np.dot(Q_c, lam),
+                "status": status,
+                "solved": solved,
+                "iterations": int(iters),
+            },
         )
 
     def _fallback(
@@ -949,7 +980,7 @@ class ContactQP:
         Q_c = np.nan_to_num(Q_c, nan=0.0, posinf=0.0, neginf=0.0)
         p = np.nan_to_num(p, nan=0.0, posinf=0.0, neginf=0.0)
         with np.errstate(all="ignore"):  # absurdly large inputs may still overflow
-            ws.build(b, Q_c, p, self.config.force_scale)  # G, P, q of the sanitised data
+            ws.build(b, Q_c, p)  # G, P, q of the sanitised data
             if ws.last_forces is not None:
                 forces = ws.last_forces.copy()
             else:
@@ -1030,8 +1061,7 @@ class ContactQP:
         return x, status, False, iters
 
     def _solve_daqp(self, ws: _ModeWorkspace) -> tuple[FloatArray, str, bool, int]:
-        ws.daqp_H[...] = ws.P
-        ws.daqp_f[...] = ws.q
+        # ws.daqp_H and ws.daqp_f are ws.P and ws.q themselves: no copies.
         if ws.solver is None:
             model = self._backend.Model()
             model.settings = {

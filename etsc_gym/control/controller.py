@@ -13,13 +13,23 @@ joint torques:
   so that its null motion can be reported like the others'.
 
 A residual δẍ_E added to ẍ_E^ref (the RL action of the environments) enters before (29) or (20).
+
+The tick uses the control laws of :mod:`etsc_gym.control.laws` where they are cheap, and
+algebraically equal but cheaper forms where a law would solve a full system: (26) through
+J_N M^-1 = Λ_NN^-1 V^T for the IDC weights, (28) and the QP demand of (15) from one product
+M ξ̇^ref + C ξ. ``tests/test_speed_regression.py`` checks the torques against the laws composed
+literally. An optional :class:`TickTimer` (``controller.timer``) records how long each stage
+takes; it is None by default and then costs nothing measurable.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from time import perf_counter_ns
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from etsc_gym.control import laws
 from etsc_gym.control.config import ControllerConfig, Gains
@@ -27,7 +37,13 @@ from etsc_gym.control.contact_qp import ContactQP
 from etsc_gym.control.planner import Reference
 from etsc_gym.control.tasks import N_TASK_ROWS, task_errors
 from etsc_gym.dynamics import extended as ext
-from etsc_gym.dynamics.state import FOOT_ROWS, M_TASK, DynamicsState, compute_state
+from etsc_gym.dynamics.state import (
+    FOOT_ROWS,
+    M_TASK,
+    DynamicsState,
+    compute_state,
+    fast_frozen,
+)
 from etsc_gym.model.robot import Robot
 
 
@@ -59,6 +75,48 @@ class ControlOutput:
     space: ext.ExtendedSpace
 
 
+#: Stages of one tick reported by :class:`TickTimer`.
+TICK_STAGES: tuple[str, ...] = ("pinocchio", "extended", "qp", "torque")
+
+
+class TickTimer:
+    """Durations of the stages of :meth:`WholeBodyController.compute`, one entry per tick [ns].
+
+    Stages: ``pinocchio`` (:func:`compute_state`: pinocchio's terms in ξ-coordinates),
+    ``extended`` (:func:`extended_space`: the maps of Sec. 2.2), ``qp`` (the contact QP (15)),
+    ``torque`` (the rest of the controller: task errors, the references (14), (17), (26), (29),
+    the torque (28) or (20), clipping and the output). ``total`` is the whole tick.
+    """
+
+    def __init__(self) -> None:
+        self.samples: dict[str, list[int]] = {name: [] for name in (*TICK_STAGES, "total")}
+
+    def record(self, t0: int, t1: int, t2: int, t3: int, t4: int, t5: int) -> None:
+        """Append one tick from its six clock readings [ns].
+
+        The readings: start, after the state, after the extended space, before the QP, after
+        the QP, end.
+        """
+        samples = self.samples
+        samples["pinocchio"].append(t1 - t0)
+        samples["extended"].append(t2 - t1)
+        samples["qp"].append(t4 - t3)
+        samples["torque"].append((t3 - t2) + (t5 - t4))
+        samples["total"].append(t5 - t0)
+
+    def clear(self) -> None:
+        """Forget all samples."""
+        for values in self.samples.values():
+            values.clear()
+
+    def __len__(self) -> int:
+        return len(self.samples["total"])
+
+
+def _no_clock() -> int:
+    return 0
+
+
 class WholeBodyController:
     """KDC, IDC or OSC with its integrator and QP workspace (Sec. 3)."""
 
@@ -70,8 +128,14 @@ class WholeBodyController:
         self._fd_data = robot.model.createData()
         self._eta = np.asarray(self.config.eta, dtype=float)
         self._q_d = np.asarray(self.config.q_d, dtype=float)
+        self._gain_diagonals: tuple[Gains, np.ndarray, np.ndarray] | None = None
+        self._tau_limits = np.asarray(robot.torque_limits, dtype=float)
+        self._neg_tau_limits = -self._tau_limits
+        self._zero6 = np.zeros(6)
         self.qp = ContactQP(self.config.qp)
         self.torque_saturations = 0
+        #: Optional stage timer (see :class:`TickTimer`); None: no timing.
+        self.timer: TickTimer | None = None
         self.reset()
 
     @property
@@ -90,6 +154,14 @@ class WholeBodyController:
         """Use other gains from the next tick on (the environments' gains action)."""
         self.gains = gains
 
+    def _gain_vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonals of K_P and K_D of the current gains (cached until the gains change)."""
+        cached = self._gain_diagonals
+        if cached is None or cached[0] is not self.gains:
+            cached = (self.gains, self.gains.K_P(), self.gains.K_D())
+            self._gain_diagonals = cached
+        return cached[1], cached[2]
+
     def compute(
         self,
         q: np.ndarray,
@@ -107,32 +179,49 @@ class WholeBodyController:
             contact_feet: feet whose forces the QP distributes, (0,) left, (1,) right, (0, 1).
             xdd_residual: optional residual δẍ_E (n + 6) added to ẍ_E^ref.
         """
+        timer = self.timer
+        clock: Callable[[], int] = perf_counter_ns if timer is not None else _no_clock
+        t0 = clock()
         robot, cfg, gains = self.robot, self.config, self.gains
-        s = compute_state(robot, self._data, q, v)
-        space = ext.extended_space(robot, s, cfg.weighting, self._fd_data)
+        dot = np.dot
+        weighting = cfg.weighting
+        s = compute_state(robot, self._data, q, v, inertia_rate=weighting == "idc")
+        t1 = clock()
+        space = ext.extended_space(robot, s, weighting, self._fd_data)
+        t2 = clock()
         xdot_E = space.xdot_E
         err = task_errors(s, ref, xdot_E[:N_TASK_ROWS])
 
         # Null space: (26) desired velocity, (17) integral, ẍ_N,d by a backward difference.
         grad_U = laws.potential_gradient(s.q[7:], self._q_d, self._eta)
-        xdot_N_d = laws.desired_null_velocity(space.J_N, s.M_xi, grad_U)
+        V_hat = space.V_hat
+        Lambda_NN = space.Lambda_NN
+        if Lambda_NN is None:  # an ExtendedSpace from elsewhere: Λ_NN = V̂^T M_22 V̂
+            Lambda_NN = dot(V_hat.T, dot(s.M_xi[6:, 6:], V_hat))
+        if weighting == "idc":  # (26) with J_N M^-1 = Λ_NN^-1 V^T
+            xdot_N_d = _spd_solve(Lambda_NN, dot(grad_U, V_hat))
+        else:  # KDC: (26) as written, J_N M^-1 (0, ∇U)
+            force = np.concatenate((self._zero6, grad_U))
+            xdot_N_d = dot(space.J_N, _spd_solve(s.M_xi, force))
         xdot_N = xdot_E[N_TASK_ROWS:]
         e_N_dot = xdot_N_d - xdot_N
+        e_N_int = self.e_N_int + e_N_dot * cfg.control_dt  # clipped to ±limit (anti-windup)
         lim = cfg.null_integral_limit
-        self.e_N_int = np.clip(self.e_N_int + e_N_dot * cfg.control_dt, -lim, lim)
-        if self._prev_xdot_N_d is None:
-            xdd_N_d = np.zeros_like(xdot_N_d)
-        else:
-            xdd_N_d = (xdot_N_d - self._prev_xdot_N_d) / cfg.control_dt
+        np.minimum(e_N_int, lim, out=e_N_int)
+        np.maximum(e_N_int, -lim, out=e_N_int)
+        self.e_N_int = e_N_int
+        prev = self._prev_xdot_N_d
+        xdd_N_d = np.zeros_like(xdot_N_d) if prev is None else (xdot_N_d - prev) / cfg.control_dt
         self._prev_xdot_N_d = xdot_N_d
 
+        K_P, K_D = self._gain_vectors()
         xdd_E_ref = np.concatenate(
-            [
-                laws.reference_acceleration(err.xdd_d, err.e, err.e_dot, gains.K_P(), gains.K_D()),
+            (
+                laws.reference_acceleration(err.xdd_d, err.e, err.e_dot, K_P, K_D),
                 laws.null_reference_acceleration(
-                    xdd_N_d, e_N_dot, self.e_N_int, gains.kd_null, gains.ki_null
+                    xdd_N_d, e_N_dot, e_N_int, gains.kd_null, gains.ki_null
                 ),
-            ]
+            )
         )
         if xdd_residual is not None:
             xdd_E_ref = xdd_E_ref + xdd_residual
@@ -144,10 +233,16 @@ class WholeBodyController:
             )
             b = laws.osc_base_wrench_demand(y, s.Q_T_t, s.g_xi)
         else:
-            xi_dot_ref = laws.xi_dot_reference(space, xdd_E_ref)
-            b = laws.base_wrench_demand(s.M_xi, s.C_xi, s.g_xi, xi_dot_ref)
+            # (29), then h = M ξ̇^ref + C ξ: its base rows give the QP demand
+            # b = h[:6] + m̄ḡ (laws.base_wrench_demand), its joint rows the torque (28).
+            xi_dot_ref = dot(space.T_E_inv, xdd_E_ref - space.T_E_dot_xi)
+            h = dot(s.M_xi, xi_dot_ref)
+            h += s.C_xi
+            b = h[:6] + s.g_xi[:6]
+        t3 = clock()
 
         lambda_tilde, delta_G, status, solved = self._contact_forces(s, b, contact_feet)
+        t4 = clock()
 
         if cfg.kind == "osc":
             P_N = ext.null_projector(space.J_hat_T_sharp, s.J_hat_T)
@@ -155,47 +250,48 @@ class WholeBodyController:
                 s.q[7:], s.v[6:], self._q_d, self._eta, cfg.kappa_value, s.M22
             )
             tau = laws.torque_osc(s.J_hat_T, y[6:], lambda_tilde, P_N, tau_q)
-        else:
-            tau = laws.torque_computed(s.M_xi, s.C_xi, s.J_hat_T, xi_dot_ref, lambda_tilde)
+        else:  # (28): τ = [M ξ̇^ref + C ξ]_joints - Ĵ_T^T λ̃ (laws.torque_computed)
+            tau = h[6:] - dot(lambda_tilde, s.J_xi[:, 6:])
 
         tau_out = tau
         if cfg.clip_torque:
-            limits = robot.torque_limits
-            tau_out = np.clip(tau, -limits, limits)
-            if np.any(tau_out != tau):
+            tau_out = np.maximum(tau, self._neg_tau_limits)
+            np.minimum(tau_out, self._tau_limits, out=tau_out)
+            if (tau_out != tau).any():
                 self.torque_saturations += 1
-        return ControlOutput(
-            tau=tau_out,
-            tau_unclipped=tau,
-            xdd_E_ref=xdd_E_ref,
-            e=err.e,
-            e_dot=err.e_dot,
-            xdot_N=xdot_N,
-            xdot_N_d=xdot_N_d,
-            e_N_dot=e_N_dot,
-            e_N_int=self.e_N_int.copy(),
-            null_velocity_error_joint=space.V_hat @ e_N_dot,
-            e_N_dot_idc=self._idc_null_error(s, space, grad_U, e_N_dot),
-            lambda_tilde=lambda_tilde,
-            delta_G=delta_G,
-            contact_feet=contact_feet,
-            qp_status=status,
-            qp_solved=solved,
-            state=s,
-            space=space,
-        )
-
-    def _idc_null_error(
-        self, s: DynamicsState, space: ext.ExtendedSpace, grad_U: np.ndarray, e_N_dot: np.ndarray
-    ) -> np.ndarray:
-        """ė_N in the IDC null coordinates (J_N with W_N = M), whatever this controller's J_N.
-
-        KDC's x_N differ from IDC's and OSC's (Sec. 2.2); comparing controllers needs one space.
-        """
+        # ė_N in the IDC null coordinates, whatever this controller's J_N (KDC's x_N differ
+        # from IDC's and OSC's, Sec. 2.2; comparing controllers needs one space):
+        # J_N^IDC (M^-1 (0, ∇U) - ξ) = Λ_NN^-1 V̂^T (∇U - [M_xi ξ]_joints).
         if space.kind == "idc":
-            return e_N_dot
-        J_N = ext.null_jacobian(space.V_hat, s.M_xi)
-        return np.asarray(laws.desired_null_velocity(J_N, s.M_xi, grad_U) - J_N @ s.xi)
+            e_N_dot_idc = e_N_dot
+        else:
+            e_N_dot_idc = _spd_solve(Lambda_NN, dot(grad_U - dot(s.M_xi[6:], s.xi), V_hat))
+        out = fast_frozen(
+            ControlOutput,
+            {
+                "tau": tau_out,
+                "tau_unclipped": tau,
+                "xdd_E_ref": xdd_E_ref,
+                "e": err.e,
+                "e_dot": err.e_dot,
+                "xdot_N": xdot_N,
+                "xdot_N_d": xdot_N_d,
+                "e_N_dot": e_N_dot,
+                "e_N_int": e_N_int.copy(),
+                "null_velocity_error_joint": dot(V_hat, e_N_dot),
+                "e_N_dot_idc": e_N_dot_idc,
+                "lambda_tilde": lambda_tilde,
+                "delta_G": delta_G,
+                "contact_feet": contact_feet,
+                "qp_status": status,
+                "qp_solved": solved,
+                "state": s,
+                "space": space,
+            },
+        )
+        if timer is not None:
+            timer.record(t0, t1, t2, t3, t4, clock())
+        return out
 
     def _contact_forces(
         self, s: DynamicsState, b: np.ndarray, feet: tuple[int, ...]
@@ -204,10 +300,27 @@ class WholeBodyController:
         lambda_tilde = np.zeros(M_TASK)
         if not feet:
             return lambda_tilde, b.copy(), "no_contact", True
-        Q_T = s.Q_T_t.T
-        Q_c = np.hstack([Q_T[:, FOOT_ROWS[k]] for k in feet])
-        offsets = [s.contact_points_world[k] - s.foot_poses[k].translation for k in feet]
-        result = self.qp.solve(b, Q_c, offsets, feet)
-        for i, k in enumerate(feet):
-            lambda_tilde[FOOT_ROWS[k]] = result.wrenches[i]
+        Q_T_t = s.J_xi[:, :6]
+        corners, poses = s.contact_points_world, s.foot_poses
+        if len(feet) == 1:
+            k = feet[0]
+            rows = FOOT_ROWS[k]
+            Q_c = Q_T_t[rows].T
+            p = corners[k] - poses[k].translation
+        else:
+            rows = slice(0, 12)  # both feet: rows 0:12 of x_T, left then right
+            Q_c = Q_T_t[rows].T
+            p = np.concatenate(
+                (corners[0] - poses[0].translation, corners[1] - poses[1].translation)
+            )
+        result = self.qp.solve_stacked(b, Q_c, p, feet)
+        lambda_tilde[rows] = result.lambda_tilde
         return lambda_tilde, result.delta_G, result.status, result.solved
+
+
+def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A^-1 b for a symmetric positive definite A (LAPACK Cholesky, no general LU)."""
+    _, x, info = dposv(A, b)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"matrix is not positive definite (dposv info {info})")
+    return np.asarray(x)

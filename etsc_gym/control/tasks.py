@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from etsc_gym.control.planner import Reference
-from etsc_gym.dynamics.state import DynamicsState
+from etsc_gym.dynamics.state import DynamicsState, fast_frozen
 
 N_TASK_ROWS = 24
 
@@ -29,7 +29,11 @@ class TaskErrors:
 
 def orientation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
     """log3(R_d R^T): the rotation vector taking R to R_d, world axes [rad]."""
-    return np.asarray(pin.log3(R_d @ R.T))
+    return np.asarray(pin.log3(np.dot(R_d, R.T)))
+
+
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 def task_errors(state: DynamicsState, ref: Reference, xdot_task: np.ndarray) -> TaskErrors:
@@ -40,21 +44,43 @@ def task_errors(state: DynamicsState, ref: Reference, xdot_task: np.ndarray) -> 
         ref: the reference at this tick.
         xdot_task: the measured task velocities, rows 0:24 of ẋ_E = T_E ξ.
     """
-    e = np.empty(N_TASK_ROWS)
-    xd_d = np.zeros(N_TASK_ROWS)
-    xdd_d = np.zeros(N_TASK_ROWS)
-    e[0:3] = ref.com - state.p_G
-    e[3:6] = orientation_error(ref.base_rotation, state.R_B)
-    xd_d[0:3], xdd_d[0:3] = ref.com_vel, ref.com_acc
-    xd_d[3:6], xdd_d[3:6] = ref.base_ang_vel, ref.base_ang_acc
-    for k, row in enumerate((6, 12)):
-        pose = state.foot_poses[k]
-        e[row : row + 3] = ref.foot_positions[k] - pose.translation
-        e[row + 3 : row + 6] = orientation_error(ref.foot_rotations[k], pose.rotation)
-        xd_d[row : row + 3] = ref.foot_velocities[k]
-        xdd_d[row : row + 3] = ref.foot_accelerations[k]
-    for k, row in enumerate((18, 21)):
-        e[row : row + 3] = ref.hand_positions[k] - state.hand_positions[k]
-        xd_d[row : row + 3] = ref.hand_velocities[k]
-        xdd_d[row : row + 3] = ref.hand_accelerations[k]
-    return TaskErrors(e=e, e_dot=xd_d - xdot_task, xdd_d=xdd_d)
+    feet, hands = state.foot_poses, state.hand_positions
+    e = np.concatenate(
+        (
+            ref.com - state.p_G,
+            orientation_error(ref.base_rotation, state.R_B),
+            ref.foot_positions[0] - feet[0].translation,
+            orientation_error(ref.foot_rotations[0], feet[0].rotation),
+            ref.foot_positions[1] - feet[1].translation,
+            orientation_error(ref.foot_rotations[1], feet[1].rotation),
+            ref.hand_positions[0] - hands[0],
+            ref.hand_positions[1] - hands[1],
+        )
+    )
+    # Desired velocities and accelerations; the feet's angular ones are zero (flat feet).
+    z = _ZERO3
+    xd_d = np.concatenate(
+        (
+            ref.com_vel,
+            ref.base_ang_vel,
+            ref.foot_velocities[0],
+            z,
+            ref.foot_velocities[1],
+            z,
+            ref.hand_velocities[0],
+            ref.hand_velocities[1],
+        )
+    )
+    xdd_d = np.concatenate(
+        (
+            ref.com_acc,
+            ref.base_ang_acc,
+            ref.foot_accelerations[0],
+            z,
+            ref.foot_accelerations[1],
+            z,
+            ref.hand_accelerations[0],
+            ref.hand_accelerations[1],
+        )
+    )
+    return fast_frozen(TaskErrors, {"e": e, "e_dot": xd_d - xdot_task, "xdd_d": xdd_d})
