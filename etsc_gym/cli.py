@@ -146,6 +146,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_evaluate_parser(sub)
 
+    from etsc_gym.bench import add_bench_parser
+
+    add_bench_parser(sub)
+
     tr = sub.add_parser("train", help="train a residual policy with stable-baselines3 (rl extra)")
     tr.add_argument("--env", default="ETSCMarchPush-v0", help="registered environment id")
     tr.add_argument("--algo", choices=["ppo", "sac"], default="ppo")

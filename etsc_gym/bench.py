@@ -1,0 +1,566 @@
+"""``etsc-gym bench``: how fast the controllers, the simulation and the environment run.
+
+One run measures, on the study's nominal marching scenario (10 s, -0.5 m/s impacts):
+
+- per controller (KDC, IDC, OSC): the control tick [µs], median and p90, split into pinocchio's
+  terms (:func:`~etsc_gym.dynamics.state.compute_state`), the extended-space maps
+  (:func:`~etsc_gym.dynamics.extended.extended_space`), the contact QP (15) and the rest of the
+  controller ("torque": errors, references, torque law, output), from the controller's
+  :class:`~etsc_gym.control.controller.TickTimer`; the MuJoCo stepping of the tick (its
+  ``control_decimation`` calls of ``mj_step``); the whole simulation loop per tick and its
+  real-time factor (:class:`~etsc_gym.sim.simulation.MarchSimulation`, ``log=False``);
+- the contact QP backends in lockstep: daqp and OSQP (+ refinement) on the same QP data of the
+  march, their largest difference in λ̃ and δ_G and their median solve times;
+- ``ETSCMarch-v0`` (residual mode, default rate, zero action): env steps/s of one env (in a
+  fresh process, which then reports its resident memory after 1000 steps) and of two envs in
+  stable-baselines3's ``SubprocVecEnv``;
+- references: raw ``mj_step`` of the same MJCF, and Gymnasium's ``Humanoid-v5`` (random
+  actions);
+- ``import etsc_gym`` in a fresh interpreter (min and median of a few) and whether it pulled in
+  torch.
+
+Timings use ``time.perf_counter_ns``; tick figures are medians and 90th percentiles over every
+tick of the march (5000 per controller; ``--quick``: a short version for tests). The machine is
+named in the output. Nothing here changes what the controllers compute.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+#: Per-tick parts reported for each controller (the controller's stages, then MuJoCo).
+TICK_PARTS: tuple[str, ...] = ("pinocchio", "extended", "qp", "torque", "mujoco")
+
+#: Targets of the issue on a 2-core machine: (key, comparison, value, unit, label).
+TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
+    ("idc_tick_median_us", "<=", 150.0, "µs", "IDC tick median (QP incl., MuJoCo excl.)"),
+    ("sim_rtf_idc", ">=", 10.0, "x", "simulation loop with IDC, real-time factor"),
+    ("env_sps_ratio", ">=", 1.7, "x", "2 envs in SubprocVecEnv / 1 env, steps/s"),
+    ("import_time_s", "<", 1.0, "s", "import etsc_gym (median, fresh process)"),
+    ("import_pulls_torch", "==", 0.0, "", "import etsc_gym imports torch"),
+    ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
+)
+
+
+def _percentile(values: list[float], q: float) -> float:
+    """The q-th percentile (linear interpolation), q in [0, 100]."""
+    data = sorted(values)
+    if not data:
+        return float("nan")
+    pos = (len(data) - 1) * q / 100.0
+    lo = int(pos)
+    hi = min(lo + 1, len(data) - 1)
+    return data[lo] + (data[hi] - data[lo]) * (pos - lo)
+
+
+def machine_info() -> dict[str, Any]:
+    """Platform, CPU model (from /proc/cpuinfo where available), core count, versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import mujoco
+    import numpy
+    import pinocchio
+
+    return {
+        "machine_platform": platform.platform(),
+        "machine_cpu": cpu,
+        "machine_cores": os.cpu_count() or 0,
+        "machine_python": platform.python_version(),
+        "version_numpy": numpy.__version__,
+        "version_pinocchio": pinocchio.__version__,
+        "version_mujoco": mujoco.__version__,
+    }
+
+
+# ------------------------------------------------------------------------------ control tick
+def _timed_mujoco(module: Any, sink: list[int]) -> Any:
+    """A copy of the ``mujoco`` module whose ``mj_step`` adds its duration to sink[0] [ns]."""
+    import types
+
+    shim = types.ModuleType(module.__name__)
+    shim.__dict__.update(module.__dict__)
+    mj_step = module.mj_step
+    clock = time.perf_counter_ns
+
+    def timed_step(model: Any, data: Any) -> None:
+        t0 = clock()
+        mj_step(model, data)
+        sink[0] += clock() - t0
+
+    shim.mj_step = timed_step  # type: ignore[attr-defined]
+    return shim
+
+
+#: The nominal march of the study (paper Sec. 4.1): 10 s, swing feet land at -0.5 m/s.
+MARCH_DURATION = 10.0
+
+
+def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, float]:
+    """Tick breakdown and real-time factor of one controller on the nominal march [µs, x].
+
+    Args:
+        kind: "kdc", "idc" or "osc".
+        duration: simulated time to run [s]; the plan is always the 10 s nominal march.
+    """
+    from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.controller import TickTimer
+    from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.sim import simulation
+
+    sim = simulation.MarchSimulation(
+        ControllerConfig(kind=kind),
+        MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5),
+        log=False,
+    )
+    timer = TickTimer()
+    sim.controller.timer = timer
+    real_mujoco = simulation.mujoco
+    step_ns = [0]
+    mujoco_ns: list[float] = []
+    loop_ns: list[float] = []
+    n_ticks = round(duration / sim.dt)
+    clock = time.perf_counter_ns
+    simulation.mujoco = _timed_mujoco(real_mujoco, step_ns)
+    try:
+        wall0 = clock()
+        for _ in range(n_ticks):
+            step_ns[0] = 0
+            t0 = clock()
+            out = sim.control_step()
+            loop_ns.append(clock() - t0)
+            if out is None:
+                break
+            mujoco_ns.append(step_ns[0])
+        wall = (clock() - wall0) * 1e-9
+    finally:
+        simulation.mujoco = real_mujoco
+    samples: dict[str, list[float]] = {k: [float(x) for x in v] for k, v in timer.samples.items()}
+    samples["mujoco"] = mujoco_ns
+    result: dict[str, float] = {}
+    for part in (*TICK_PARTS, "total"):
+        name = "tick" if part == "total" else part
+        values = samples[part]
+        result[f"{kind}_{name}_median_us"] = statistics.median(values) / 1e3
+        result[f"{kind}_{name}_p90_us"] = _percentile(values, 90.0) / 1e3
+    result[f"{kind}_loop_median_us"] = statistics.median(loop_ns) / 1e3
+    # The rest of the loop: sensing (pin_state, measure_contacts), the planner, the checks.
+    other = [
+        loop - tick - step
+        for loop, tick, step in zip(loop_ns, samples["total"], mujoco_ns, strict=False)
+    ]
+    result[f"{kind}_sim_other_median_us"] = statistics.median(other) / 1e3
+    result[f"{kind}_ticks"] = float(len(timer))
+    result[f"{kind}_fell"] = float(sim.fell)
+    result[f"sim_rtf_{kind}"] = sim.time / wall if wall > 0 else float("nan")
+    return result
+
+
+def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
+    """daqp and OSQP (+ refinement) in lockstep on the QP data of the march of each controller.
+
+    The march is driven by OSQP; at every tick both solvers, each warm started along the
+    sequence, solve the same (b, Q_c, offsets, feet). Reported: the largest |Δλ̃| [N], the
+    largest |Δδ_G| [N, N m] and each backend's median solve time [µs].
+    """
+    import numpy as np
+
+    from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.contact_qp import ContactQP, ContactQPConfig, ContactQPResult
+    from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.sim.simulation import MarchSimulation
+
+    d_lam = d_delta = 0.0
+    t_osqp: list[float] = []
+    t_daqp: list[float] = []
+    failures = 0
+    for kind in CONTROLLERS:
+        sim = MarchSimulation(
+            ControllerConfig(kind=kind, qp=ContactQPConfig(backend="osqp")),
+            MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5),
+            log=False,
+        )
+        osqp_qp = sim.controller.qp
+        daqp_qp = ContactQP(ContactQPConfig(backend="daqp"))
+        solve_osqp = osqp_qp.solve_stacked
+
+        def lockstep(
+            b: Any,
+            Q_c: Any,
+            p: Any,
+            feet: tuple[int, ...],
+            solve_osqp: Callable[..., ContactQPResult] = solve_osqp,
+            daqp_qp: ContactQP = daqp_qp,
+        ) -> ContactQPResult:
+            nonlocal d_lam, d_delta, failures
+            t0 = time.perf_counter_ns()
+            r_o = solve_osqp(b, Q_c, p, feet)
+            t1 = time.perf_counter_ns()
+            r_d = daqp_qp.solve_stacked(b, Q_c, p, feet)
+            t2 = time.perf_counter_ns()
+            t_osqp.append(t1 - t0)
+            t_daqp.append(t2 - t1)
+            failures += int(not r_o.solved) + int(not r_d.solved)
+            d_lam = max(d_lam, float(np.abs(r_o.lambda_tilde - r_d.lambda_tilde).max()))
+            d_delta = max(d_delta, float(np.abs(r_o.delta_G - r_d.delta_G).max()))
+            return r_o
+
+        osqp_qp.solve_stacked = lockstep  # type: ignore[method-assign]
+        sim.run(duration)
+    return {
+        "qp_lockstep_solves": float(len(t_osqp)),
+        "qp_lockstep_failures": float(failures),
+        "qp_daqp_vs_osqp_max_dlambda_N": d_lam,
+        "qp_daqp_vs_osqp_max_ddelta_G": d_delta,
+        "qp_osqp_median_us": statistics.median(t_osqp) / 1e3 if t_osqp else float("nan"),
+        "qp_daqp_median_us": statistics.median(t_daqp) / 1e3 if t_daqp else float("nan"),
+    }
+
+
+# ------------------------------------------------------------------------------ environments
+def make_march_env() -> Any:
+    """``gymnasium.make("ETSCMarch-v0")`` after ``import etsc_gym`` (picklable for subprocesses)."""
+    import gymnasium
+
+    import etsc_gym  # noqa: F401  (registers the environments)
+
+    return gymnasium.make("ETSCMarch-v0")
+
+
+def _rss_mb() -> tuple[float, float]:
+    """(current, peak) resident memory of this process [MB] from /proc/self/status."""
+    values = {"VmRSS": float("nan"), "VmHWM": float("nan")}
+    try:
+        with open("/proc/self/status", encoding="utf-8") as f:
+            for line in f:
+                key = line.split(":", 1)[0]
+                if key in values:
+                    values[key] = float(line.split()[1]) / 1024.0
+    except OSError:
+        import resource
+
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        values = {"VmRSS": peak, "VmHWM": peak}
+    return values["VmRSS"], values["VmHWM"]
+
+
+def env_probe(n_steps: int, n_timed: int) -> dict[str, float]:
+    """In this process: one env's steps/s over `n_timed` steps, RSS after `n_steps` steps."""
+    import numpy as np
+
+    env = make_march_env()
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+
+    def step() -> None:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+
+    step()  # first step outside the timing
+    t0 = time.perf_counter_ns()
+    for _ in range(n_timed):
+        step()
+    wall = (time.perf_counter_ns() - t0) * 1e-9
+    for _ in range(max(0, n_steps - n_timed - 1)):
+        step()
+    rss, peak = _rss_mb()
+    env.close()
+    return {"env_sps_1": n_timed / wall, "env_rss_mb": rss, "env_rss_peak_mb": peak}
+
+
+def _run_python(code: str, timeout: float = 600.0) -> dict[str, Any]:
+    """Run `code` in a fresh interpreter; it prints one JSON object as its last line."""
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed")
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def bench_env(n_steps: int, n_timed: int, n_vec_steps: int) -> dict[str, Any]:
+    """Env steps/s (1 env; 2 envs in SubprocVecEnv), their ratio, and one env's RSS."""
+    out: dict[str, Any] = {}
+    try:
+        out.update(
+            _run_python(
+                "import json; from etsc_gym.bench import env_probe; "
+                f"print(json.dumps(env_probe({n_steps}, {n_timed})))"
+            )
+        )
+    except Exception as exc:  # the env module may not be importable yet
+        reason = f"unavailable: {exc}"
+        return {
+            "env_sps_1": reason,
+            "env_sps_subproc_2": reason,
+            "env_sps_ratio": reason,
+            "env_rss_mb": reason,
+        }
+    try:
+        import numpy as np
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        vec = SubprocVecEnv([make_march_env, make_march_env])
+        try:
+            vec.reset()
+            shape = tuple(vec.action_space.shape or ())
+            actions = np.zeros((2, *shape), dtype=vec.action_space.dtype)
+            vec.step(actions)
+            t0 = time.perf_counter_ns()
+            for _ in range(n_vec_steps):
+                vec.step(actions)  # SubprocVecEnv resets finished envs itself
+            wall = (time.perf_counter_ns() - t0) * 1e-9
+        finally:
+            vec.close()
+        out["env_sps_subproc_2"] = 2 * n_vec_steps / wall
+        out["env_sps_ratio"] = out["env_sps_subproc_2"] / out["env_sps_1"]
+    except Exception as exc:
+        out["env_sps_subproc_2"] = out["env_sps_ratio"] = f"unavailable: {exc}"
+    return out
+
+
+# ------------------------------------------------------------------------------ references
+def bench_mujoco_raw(n_steps: int) -> dict[str, float]:
+    """Raw ``mj_step`` of the robot's MJCF [steps/s], zero control, reset to standing each 200."""
+    import mujoco
+    import numpy as np
+
+    from etsc_gym.dynamics.coordinates import pin_to_mj
+    from etsc_gym.model.paths import mjcf_path
+    from etsc_gym.model.robot import load_robot
+
+    robot = load_robot()
+    model = mujoco.MjModel.from_xml_path(str(mjcf_path()))
+    data = mujoco.MjData(model)
+    qpos, qvel = pin_to_mj(robot.q_stand, np.zeros(robot.nv))
+    total = 0
+    for _ in range(max(1, n_steps // 200)):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:], data.qvel[:] = qpos, qvel
+        mujoco.mj_forward(model, data)
+        t0 = time.perf_counter_ns()
+        for _ in range(200):
+            mujoco.mj_step(model, data)
+        total += time.perf_counter_ns() - t0
+    return {"mujoco_raw_sps": 200 * max(1, n_steps // 200) / (total * 1e-9)}
+
+
+def bench_humanoid_v5(n_steps: int) -> dict[str, Any]:
+    """Gymnasium's ``Humanoid-v5`` with random actions [env steps/s]."""
+    try:
+        import gymnasium
+
+        env = gymnasium.make("Humanoid-v5")
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        actions = [env.action_space.sample() for _ in range(n_steps)]
+        t0 = time.perf_counter_ns()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        wall = (time.perf_counter_ns() - t0) * 1e-9
+        env.close()
+        return {"humanoid_v5_sps": n_steps / wall}
+    except Exception as exc:
+        return {"humanoid_v5_sps": f"unavailable: {exc}"}
+
+
+def bench_import(repeats: int) -> dict[str, Any]:
+    """``import etsc_gym`` in fresh interpreters: min and median time [s]; was torch imported."""
+    code = (
+        "import json, sys, time; t = time.perf_counter(); import etsc_gym; "
+        "dt = time.perf_counter() - t; "
+        "print(json.dumps({'t': dt, 'torch': 'torch' in sys.modules}))"
+    )
+    times: list[float] = []
+    torch = False
+    for _ in range(repeats):
+        res = _run_python(code, timeout=120.0)
+        times.append(float(res["t"]))
+        torch = torch or bool(res["torch"])
+    return {
+        "import_time_s": statistics.median(times),
+        "import_time_min_s": min(times),
+        "import_pulls_torch": torch,
+    }
+
+
+# ------------------------------------------------------------------------------ the command
+def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Measure everything listed in the module docstring in one run; one flat key per figure.
+
+    Args:
+        quick: a short version (a few hundred ticks, tens of env steps) for tests.
+        progress: optional callable receiving the name of each stage as it starts.
+    """
+    say = progress if progress is not None else (lambda _msg: None)
+    duration = 0.4 if quick else MARCH_DURATION
+    results: dict[str, Any] = {"quick": quick}
+    results.update(machine_info())
+    for kind in CONTROLLERS:
+        say(f"{kind} march")
+        results.update(bench_controller(kind, duration))
+    say("QP backends in lockstep")
+    results.update(bench_qp_backends(0.2 if quick else 10.0))
+    say("ETSCMarch-v0")
+    if quick:
+        results.update(bench_env(n_steps=30, n_timed=20, n_vec_steps=10))
+    else:
+        results.update(bench_env(n_steps=1000, n_timed=600, n_vec_steps=600))
+    say("references")
+    results.update(bench_mujoco_raw(1000 if quick else 20000))
+    results.update(bench_humanoid_v5(100 if quick else 3000))
+    say("import etsc_gym")
+    results.update(bench_import(2 if quick else 5))
+    return results
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, (int, float)):
+        return float(value)
+    return None
+
+
+def target_verdicts(results: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """(label, value, target, PASS | MISS | n/a) for each target of :data:`TARGETS`."""
+    rows = []
+    for key, op, target, unit, label in TARGETS:
+        value = _number(results.get(key))
+        if key == "import_pulls_torch":
+            shown = "n/a" if value is None else ("yes" if value else "no")
+            goal = "no"
+        else:
+            digits = ".2f" if unit == "x" else ".3g"
+            shown = "n/a" if value is None else f"{value:{digits}} {unit}".strip()
+            goal = f"{op} {target:g} {unit}".strip()
+        if value is None:
+            verdict = "n/a"
+        else:
+            ok = {
+                "<=": value <= target,
+                ">=": value >= target,
+                "<": value < target,
+                "==": value == target,
+            }[op]
+            verdict = "PASS" if ok else "MISS"
+        rows.append((label, shown, goal, verdict))
+    return rows
+
+
+def format_report(results: dict[str, Any]) -> str:
+    """The readable table of :func:`run_bench`'s results, targets beside the figures."""
+    lines = [
+        "etsc-gym bench"
+        + ("  (--quick: short runs, figures are rough)" if results["quick"] else ""),
+        f"machine: {results['machine_cpu']}, {results['machine_cores']} cores, "
+        f"{results['machine_platform']}, Python {results['machine_python']}",
+        "",
+        "control tick on the nominal march [µs]    "
+        + "".join(f"{kind.upper():>17s}" for kind in CONTROLLERS),
+        " " * 41 + "   median    p90" * len(CONTROLLERS),
+    ]
+    labels = {
+        "pinocchio": "pinocchio terms (compute_state)",
+        "extended": "extended-space maps",
+        "qp": "contact QP (15)",
+        "torque": "torque and the rest",
+        "tick": "controller tick (MuJoCo excluded)",
+        "mujoco": "MuJoCo stepping (2 x mj_step)",
+    }
+    for part in ("pinocchio", "extended", "qp", "torque", "tick", "mujoco"):
+        row = f"  {labels[part]:<39s}"
+        for kind in CONTROLLERS:
+            median, p90 = results[f"{kind}_{part}_median_us"], results[f"{kind}_{part}_p90_us"]
+            row += f"  {median:7.1f} {p90:6.1f}"
+        lines.append(row)
+    row = f"  {'simulation glue (sensing, planner...)':<39s}"
+    for kind in CONTROLLERS:
+        row += f"  {results[f'{kind}_sim_other_median_us']:7.1f} {'':6s}"
+    lines.append(row)
+    row = f"  {'simulation loop per tick':<39s}"
+    for kind in CONTROLLERS:
+        row += f"  {results[f'{kind}_loop_median_us']:7.1f} {'':6s}"
+    lines.append(row)
+    row = f"  {'real-time factor':<39s}"
+    for kind in CONTROLLERS:
+        row += f"  {results[f'sim_rtf_{kind}']:6.2f}x {'':6s}"
+    lines.append(row)
+    lines += [
+        "",
+        "contact QP backends in lockstep (same QP data, warm started)",
+        f"  solves {results['qp_lockstep_solves']:.0f}, failures "
+        f"{results['qp_lockstep_failures']:.0f}; max |Δλ̃| "
+        f"{results['qp_daqp_vs_osqp_max_dlambda_N']:.2e} N, max |Δδ_G| "
+        f"{results['qp_daqp_vs_osqp_max_ddelta_G']:.2e}; median solve: daqp "
+        f"{results['qp_daqp_median_us']:.1f} µs, OSQP + refinement "
+        f"{results['qp_osqp_median_us']:.1f} µs",
+        "",
+        "environment and references",
+    ]
+
+    def fig(key: str, fmt: str, unit: str) -> str:
+        value = results.get(key)
+        return f"{value:{fmt}} {unit}" if _number(value) is not None else str(value)
+
+    lines += [
+        f"  ETSCMarch-v0, 1 env                     {fig('env_sps_1', '.0f', 'steps/s')}",
+        f"  ETSCMarch-v0, 2 envs in SubprocVecEnv   {fig('env_sps_subproc_2', '.0f', 'steps/s')}",
+        f"  raw mj_step of the same model           {fig('mujoco_raw_sps', '.0f', 'steps/s')}",
+        f"  Humanoid-v5 (random actions)            {fig('humanoid_v5_sps', '.0f', 'steps/s')}",
+        f"  import etsc_gym (min / median)          {results['import_time_min_s']:.3f} / "
+        f"{results['import_time_s']:.3f} s",
+        f"  one env process RSS (peak)              {fig('env_rss_mb', '.0f', 'MB')} "
+        f"({fig('env_rss_peak_mb', '.0f', 'MB')})",
+        "",
+        "targets" + " " * 44 + "value        target     ",
+    ]
+    for label, value, goal, verdict in target_verdicts(results):
+        lines.append(f"  {label:<48s} {value:>12s} {goal:>10s}   {verdict}")
+    return "\n".join(lines)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr))
+    results = run_bench(quick=args.quick, progress=progress)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print(format_report(results))
+    return 0
+
+
+def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``bench [--json] [--quick]`` on an ``argparse`` sub-parser collection."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "bench",
+        help="measure controller tick, simulation and env speed against the targets",
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    parser.add_argument("--json", action="store_true", help="print one flat JSON object")
+    parser.add_argument("--quick", action="store_true", help="short runs (for tests)")
+    parser.set_defaults(func=_cmd_bench)
+    return parser
