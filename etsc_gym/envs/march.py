@@ -757,6 +757,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         measured = self._measured
         push_active = False
         push_vector = np.zeros(3)
+        add_reduce = np.add.reduce  # np.mean(x) is add_reduce(x) / x.size, with less overhead
+        n_tau = self._tau_max.size
         for _ in range(self.control_ticks_per_step):
             ref = sim.planner.reference(sim.time)
             push = self._apply_push(sim.time)
@@ -775,10 +777,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             tau_n = out.tau / self._tau_max
             acc["com"] += math.exp(-e_G / COM_ERROR_SCALE**2)
             acc["null"] += min(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP)
-            acc["torque"] += float(np.mean(tau_n * tau_n))
+            acc["torque"] += float(add_reduce(tau_n * tau_n)) / n_tau
             com_sq += e_G
             null_sq += e_N
-            tau_sq += float(np.mean(out.tau * out.tau))
+            tau_sq += float(add_reduce(out.tau * out.tau)) / n_tau
             if not sim.diverged:
                 measured = self.sim.measure_contacts()
                 s2, spd, drift = self._slip(measured, ref)

@@ -109,8 +109,11 @@ class MarchSimulation:
         self._log_enabled = log
         self._log_coupling = log_coupling
         self._geom_foot = self._contact_geoms()
-        self._sole_sites = [self.model.site(name).id for name in FOOT_FRAMES]
-        self._f6 = np.zeros(6)
+        self._sole_sites = np.array([self.model.site(name).id for name in FOOT_FRAMES])
+        self._pelvis = self.model.body("pelvis").id
+        self._f6 = np.zeros(6)  # one contact's force in its contact frame (mj_contactForce)
+        self._measured: Measured | None = None  # measure_contacts() of the current state ...
+        self._measured_key: tuple[int, float] | None = None  # ... and its (tick, time)
         self._pin_data = self.robot.model.createData()
         self.reset()
 
@@ -167,6 +170,7 @@ class MarchSimulation:
         self.diverged = False
         self.last_output: ControlOutput | None = None
         self._tick = 0
+        self._measured = None
 
     # ------------------------------------------------------------------ sensing
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -178,38 +182,64 @@ class MarchSimulation:
 
         A foot touches when one of its sole points has a contact that pushes it up. The
         contact normal points from geom1 to geom2, so the force on the robot is +f when the
-        sole point is geom2 and -f when it is geom1.
+        sole point is geom2 and -f when it is geom1. The result is computed once per simulated
+        state (the loop and the environments both ask for it after a tick) and returned again
+        while the tick count and ``data.time`` are unchanged; treat it as read-only.
         """
-        wrenches = np.zeros((2, 6))
-        touching = [False, False]
         d = self.data
+        key = (self._tick, float(d.time))
+        if self._measured is not None and self._measured_key == key:
+            return self._measured
+        sums = [[0.0] * 6, [0.0] * 6]
+        touching = [False, False]
         if d.ncon:
+            # A handful of contacts: Python floats beat numpy's per-call overhead here.
             con = d.contact
-            foot1, foot2 = self._geom_foot[con.geom[:, 0]], self._geom_foot[con.geom[:, 1]]
-            for i in np.flatnonzero((foot1 >= 0) | (foot2 >= 0)):
-                k, sign = (int(foot1[i]), -1.0) if foot1[i] >= 0 else (int(foot2[i]), 1.0)
-                mujoco.mj_contactForce(self.model, d, int(i), self._f6)
-                f = sign * (con.frame[i].reshape(3, 3).T @ self._f6[:3])
-                if f[2] <= 0.0:
-                    continue
-                touching[k] = True
-                r = con.pos[i] - d.site_xpos[self._sole_sites[k]]
-                wrenches[k, :3] += f
-                wrenches[k, 3] += r[1] * f[2] - r[2] * f[1]
-                wrenches[k, 4] += r[2] * f[0] - r[0] * f[2]
-                wrenches[k, 5] += r[0] * f[1] - r[1] * f[0]
-        return Measured(in_contact=(touching[0], touching[1]), wrenches=wrenches)
+            geoms = con.geom
+            foot1, foot2 = self._geom_foot[geoms[:, 0]], self._geom_foot[geoms[:, 1]]
+            idx = np.flatnonzero((foot1 >= 0) | (foot2 >= 0)).tolist()
+            if idx:
+                frames = con.frame[idx].tolist()
+                positions = con.pos[idx].tolist()
+                soles = d.site_xpos[self._sole_sites].tolist()
+                feet1, feet2 = foot1[idx].tolist(), foot2[idx].tolist()
+                f6 = self._f6
+                for j, i in enumerate(idx):
+                    k, sign = (feet1[j], -1.0) if feet1[j] >= 0 else (feet2[j], 1.0)
+                    mujoco.mj_contactForce(self.model, d, i, f6)
+                    c0, c1, c2 = f6[0:3].tolist()
+                    a = frames[j]  # rows: the contact normal and the two tangents
+                    fx = sign * (a[0] * c0 + a[3] * c1 + a[6] * c2)
+                    fy = sign * (a[1] * c0 + a[4] * c1 + a[7] * c2)
+                    fz = sign * (a[2] * c0 + a[5] * c1 + a[8] * c2)
+                    if fz <= 0.0:
+                        continue
+                    touching[k] = True
+                    p, o = positions[j], soles[k]
+                    rx, ry, rz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
+                    w = sums[k]
+                    w[0] += fx
+                    w[1] += fy
+                    w[2] += fz
+                    w[3] += ry * fz - rz * fy
+                    w[4] += rz * fx - rx * fz
+                    w[5] += rx * fy - ry * fx
+        wrenches = np.array(sums)
+        wrenches.flags.writeable = False
+        measured = Measured(in_contact=(touching[0], touching[1]), wrenches=wrenches)
+        self._measured, self._measured_key = measured, key
+        return measured
 
     def _check_failure(self) -> None:
         d = self.data
         bad_warning = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-        if bad_warning or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if bad_warning or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             self.diverged = True
             self.fell = True
             return
-        com_z = d.subtree_com[1][2]
-        up = d.xmat[self.model.body("pelvis").id].reshape(3, 3)[:, 2]
-        tilt = math.acos(max(-1.0, min(1.0, up[2])))
+        com_z = float(d.subtree_com[1, 2])
+        up_z = float(d.xmat[self._pelvis, 8])  # z component of the pelvis z axis
+        tilt = math.acos(max(-1.0, min(1.0, up_z)))
         if com_z < self.sim_config.fall_com_height or tilt > self.sim_config.fall_tilt:
             self.fell = True
 
