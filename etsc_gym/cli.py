@@ -185,7 +185,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``etsc-gym`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except FileNotFoundError as exc:  # a wrong path: say which, without a traceback
+        print(f"etsc-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

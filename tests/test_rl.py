@@ -145,3 +145,13 @@ def test_bad_train_config() -> None:
         TrainConfig(env_id="NoSuchEnv-v0")
     with pytest.raises(ValueError, match="n_envs"):
         TrainConfig(env_id="ETSCMarch-v0", n_envs=0)
+
+
+def test_missing_policy_path_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`evaluate --policy` on a missing path exits with 2 and names the path and what is valid."""
+    missing = tmp_path / "no_such_run"
+    assert main(["evaluate", "--policy", str(missing), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert str(missing) in err and "model.zip" in err and "model_<N>_steps.zip" in err

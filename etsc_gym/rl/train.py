@@ -271,6 +271,11 @@ def checkpoint_files(path: Path) -> tuple[Path, Path]:
     A run directory holds model.zip and vecnormalize.pkl; SB3's CheckpointCallback writes
     model_<N>_steps.zip beside model_vecnormalize_<N>_steps.pkl.
     """
+    if not path.exists():
+        raise FileNotFoundError(
+            f"no such run directory or checkpoint: {path} (expected a run directory with "
+            f"{MODEL_FILE} and {NORMALIZE_FILE}, or a model_<N>_steps.zip checkpoint)"
+        )
     if path.is_dir():
         model, norm = path / MODEL_FILE, path / NORMALIZE_FILE
     else:
