@@ -497,18 +497,16 @@ def format_report(results: dict[str, Any]) -> str:
             median, p90 = results[f"{kind}_{part}_median_us"], results[f"{kind}_{part}_p90_us"]
             row += f"  {median:7.1f} {p90:6.1f}"
         lines.append(row)
-    row = f"  {'simulation glue (sensing, planner...)':<39s}"
-    for kind in CONTROLLERS:
-        row += f"  {results[f'{kind}_sim_other_median_us']:7.1f} {'':6s}"
-    lines.append(row)
-    row = f"  {'simulation loop per tick':<39s}"
-    for kind in CONTROLLERS:
-        row += f"  {results[f'{kind}_loop_median_us']:7.1f} {'':6s}"
-    lines.append(row)
-    row = f"  {'real-time factor':<39s}"
-    for kind in CONTROLLERS:
-        row += f"  {results[f'sim_rtf_{kind}']:6.2f}x {'':6s}"
-    lines.append(row)
+    for label, key, fmt in (
+        ("simulation glue (sensing, planner...)", "{kind}_sim_other_median_us", "7.1f"),
+        ("simulation loop per tick", "{kind}_loop_median_us", "7.1f"),
+        ("real-time factor", "sim_rtf_{kind}", "6.2f"),
+    ):
+        row = f"  {label:<39s}"
+        for kind in CONTROLLERS:
+            value = format(results[key.format(kind=kind)], fmt)
+            row += f"  {value}{'x' if key.startswith('sim_rtf') else ''} {'':6s}"
+        lines.append(row)
     lines += [
         "",
         "contact QP backends in lockstep (same QP data, warm started)",

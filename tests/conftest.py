@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -32,3 +34,19 @@ def random_state(
 @pytest.fixture(params=range(N_RANDOM), ids=lambda s: f"seed{s}")
 def state_seed(request: pytest.FixtureRequest) -> int:
     return int(request.param)
+
+
+def assert_identical(a: Any, b: Any) -> None:
+    """Nested arrays, tuples, lists, dicts and scalars are equal bit for bit (same dtypes)."""
+    if isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            assert_identical(x, y)
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert_identical(a[k], b[k])
+    else:
+        assert a == b, (a, b)

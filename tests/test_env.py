@@ -27,6 +27,7 @@ from etsc_gym.envs.march import (
 )
 from etsc_gym.envs.registration import env_specs, register_envs
 from etsc_gym.sim.simulation import MarchSimulation
+from tests.conftest import assert_identical
 
 SHORT = 1.4  # [s] the shortest plan (settle + one double support + final)
 #: The only checker warning left: a directly built env has no spec to make other render modes.
@@ -45,21 +46,6 @@ def _rollout(env: gym.Env, actions: list[np.ndarray], seed: int) -> list[Any]:
         if step[2] or step[3]:
             break
     return out
-
-
-def _assert_identical(a: Any, b: Any) -> None:
-    if isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and np.array_equal(a, b)
-    elif isinstance(a, (tuple, list)):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            _assert_identical(x, y)
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys()
-        for k in a:
-            _assert_identical(a[k], b[k])
-    else:
-        assert a == b, (a, b)
 
 
 # ------------------------------------------------------------------------------ registration
@@ -148,9 +134,9 @@ def test_same_seed_same_actions_identical(mode: str) -> None:
     actions = [rng.uniform(-1, 1, env.action_space.shape).astype(np.float32) for _ in range(12)]
     first = _rollout(env, actions, seed=7)
     other = ETSCMarchEnv(action_mode=mode, reset_noise_scale=0.02)
-    _assert_identical(first, _rollout(other, actions, seed=7))
+    assert_identical(first, _rollout(other, actions, seed=7))
     # ... and the same env reset again with the seed reproduces it too.
-    _assert_identical(first, _rollout(env, actions, seed=7))
+    assert_identical(first, _rollout(env, actions, seed=7))
     # A different seed gives a different start when there is reset noise.
     obs_other, _ = env.reset(seed=8)
     assert not np.array_equal(obs_other, first[0][0])
@@ -163,7 +149,7 @@ def test_reset_restores_state() -> None:
     big = [np.full(28, 0.5, np.float32)] * 8
     a = _rollout(env, zero, seed=3)
     _rollout(env, big, seed=3)  # dirty the controller and simulation state
-    _assert_identical(a, _rollout(env, zero, seed=3))
+    assert_identical(a, _rollout(env, zero, seed=3))
     obs_unseeded, _ = env.reset()
     assert np.array_equal(obs_unseeded, a[0][0])  # noise 0: the start does not depend on seed
 
@@ -334,7 +320,7 @@ def test_out_of_box_action_is_clipped() -> None:
     env = ETSCMarchEnv()
     a = np.linspace(-3, 3, 28).astype(np.float32)
     first = _rollout(env, [a] * 3, seed=0)
-    _assert_identical(first, _rollout(env, [np.clip(a, -1, 1)] * 3, seed=0))
+    assert_identical(first, _rollout(env, [np.clip(a, -1, 1)] * 3, seed=0))
 
 
 # ------------------------------------------------------------------------------ bad inputs

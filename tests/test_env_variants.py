@@ -15,6 +15,7 @@ import pytest
 import etsc_gym  # noqa: F401  (registers the environments)
 from etsc_gym.envs.march import ETSCMarchEnv
 from etsc_gym.sim.simulation import MarchSimulation
+from tests.conftest import assert_identical
 
 SHORT = 1.4  # [s] the shortest plan
 ZERO = np.zeros(28, np.float32)
@@ -43,21 +44,6 @@ def _rollout(env: gym.Env, n: int, seed: int) -> list[Any]:
         if step[2] or step[3]:
             break
     return out
-
-
-def _assert_identical(a: Any, b: Any) -> None:
-    if isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and np.array_equal(a, b)
-    elif isinstance(a, (tuple, list)):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            _assert_identical(x, y)
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys()
-        for k in a:
-            _assert_identical(a[k], b[k])
-    else:
-        assert a == b, (a, b)
 
 
 def _com_velocity(env: ETSCMarchEnv) -> np.ndarray:
@@ -91,7 +77,7 @@ def test_defaults_reproduce_nominal_bitwise() -> None:
     assert len(first) == 61
     for other in (explicit, degenerate):
         run = _rollout(other, 60, seed=4)
-        _assert_identical(first, run)
+        assert_identical(first, run)
     fresh = MarchSimulation(log=False).model
     for env in (nominal, explicit, degenerate):
         model = env.unwrapped.sim.model
@@ -133,8 +119,8 @@ def test_seed_determines_episode() -> None:
     kwargs = {**PUSH_KWARGS, "push_interval": (0.3, 0.5), "episode_duration": SHORT}
     env = ETSCMarchEnv(**kwargs)
     first = _rollout(env, 40, seed=11)
-    _assert_identical(first, _rollout(ETSCMarchEnv(**kwargs), 40, seed=11))
-    _assert_identical(first, _rollout(env, 40, seed=11))  # the same env reset again
+    assert_identical(first, _rollout(ETSCMarchEnv(**kwargs), 40, seed=11))
+    assert_identical(first, _rollout(env, 40, seed=11))  # the same env reset again
     params = first[0][1]["episode_params"]
     assert any(step[4]["push_active"] for step in first[1:])
     # The draws are in effect.
@@ -142,7 +128,7 @@ def test_seed_determines_episode() -> None:
     assert -0.8 <= params["impact_velocity"] <= -0.3
     assert 0.5 <= params["friction"] <= 1.0
     assert env.sim.model.geom_friction[env.sim.model.geom("floor").id, 0] == params["friction"]
-    _assert_identical(params, env.episode_params)
+    assert_identical(params, env.episode_params)
     other = env.reset(seed=12)[1]["episode_params"]
     for key in ("impact_velocity", "friction", "total_mass"):
         assert other[key] != params[key], key
