@@ -93,6 +93,7 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     )
     report = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
     assert set(report["summary"]) == {"policy", "kdc", "idc", "osc"}
+    assert set(report["paired_vs_policy"]) == {"kdc", "idc", "osc"}
     assert report["seeds"] == [0, 1]
     assert (tmp_path / "eval" / "evaluation.md").read_text().count("|") > 20
 
@@ -155,3 +156,19 @@ def test_missing_policy_path_is_a_clear_error(
     assert main(["evaluate", "--policy", str(missing), "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert str(missing) in err and "model.zip" in err and "model_<N>_steps.zip" in err
+
+
+def test_paired_differences_are_per_episode() -> None:
+    """Paired differences: mean of agent - baseline per episode, CI from their spread only."""
+    from etsc_gym.rl.evaluate import METRICS, paired_differences
+
+    def episodes(offset: float, spread: list[float]) -> list[dict[str, float]]:
+        return [{key: offset + x for key, *_ in METRICS} for x in spread]
+
+    spread = [0.0, 10.0, -3.0, 7.0]  # large scenario-to-scenario variance
+    results = {"policy": episodes(1.0, spread), "idc": episodes(0.0, spread)}
+    paired = paired_differences(results)
+    assert set(paired) == {"idc"}
+    for key, *_ in METRICS:
+        assert paired["idc"][key]["mean"] == pytest.approx(1.0)
+        assert paired["idc"][key]["ci95"] == pytest.approx(0.0, abs=1e-12)

@@ -57,6 +57,27 @@ def summarize_agents(results: dict[str, list[dict[str, Any]]]) -> dict[str, dict
     return out
 
 
+def paired_differences(
+    results: dict[str, list[dict[str, Any]]], agent: str = "policy"
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Per baseline and metric: mean and ci95 of (agent - baseline) over the shared episodes.
+
+    Every agent meets the same episode seeds (pushes, touchdown speeds, masses), so the
+    per-episode differences remove the scenario's own variance from the comparison.
+    """
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    mine = results[agent]
+    for other, episodes in results.items():
+        if other == agent:
+            continue
+        out[other] = {}
+        for key, *_ in METRICS:
+            diff = [float(a[key]) - float(b[key]) for a, b in zip(mine, episodes, strict=True)]
+            mean, half = mean_ci(diff)
+            out[other][key] = {"mean": mean, "ci95": half}
+    return out
+
+
 def compare_policy(
     policy_path: Path,
     episodes: int = 10,
@@ -108,6 +129,7 @@ def compare_policy(
         "episodes": episodes,
         "seeds": [seed + i for i in range(episodes)],
         "summary": summarize_agents(results),
+        "paired_vs_policy": paired_differences(results),
         "episodes_detail": results,
     }
 
@@ -133,6 +155,20 @@ def markdown_table(report: dict[str, Any]) -> str:
     for key, title, mult, unit in METRICS:
         cells = [_cell(summary[a][key], mult) for a in agents]
         lines.append(f"| {title} [{unit}] | " + " | ".join(cells) + " |")
+    paired = report.get("paired_vs_policy")
+    if paired:
+        others = list(paired)
+        lines += [
+            "",
+            "Policy minus baseline, paired over the same episodes (mean ± 95% half-width; an "
+            "interval that excludes 0 is a difference the episodes resolve):",
+            "",
+            "| metric | " + " | ".join(f"policy - {o.upper()}" for o in others) + " |",
+            "|---|" + "---|" * len(others),
+        ]
+        for key, title, mult, unit in METRICS:
+            cells = [_cell(paired[o][key], mult) for o in others]
+            lines.append(f"| {title} [{unit}] | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
