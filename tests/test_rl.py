@@ -83,6 +83,10 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
         trained.predict(norm.normalize_obs(obs), deterministic=True)[0],
         policy_action(model, norm, obs),
     )
+    # The evaluation's best model is saved with its normalization statistics and loads.
+    assert (out / "best" / "vecnormalize.pkl").is_file()
+    best, best_norm = load_policy(out / "best" / "best_model.zip")
+    assert policy_action(best, best_norm, obs).shape == (28,)
     # Resume continues from the checkpoint with its normalization statistics.
     ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
     resumed = train(config, tmp_path / "resumed", resume=ckpt, progress_bar=False)

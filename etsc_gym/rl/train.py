@@ -29,7 +29,12 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    CheckpointCallback,
+    EvalCallback,
+)
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
@@ -38,6 +43,7 @@ import etsc_gym  # noqa: F401  (registers the environments)
 ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
 MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
+BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
 
 
@@ -202,6 +208,25 @@ def _config_json(config: TrainConfig) -> dict[str, Any]:
     return data
 
 
+class SaveBestNormalization(BaseCallback):
+    """On a new best evaluation, save the VecNormalize statistics beside best/best_model.zip.
+
+    EvalCallback saves only the model; without the observation statistics it was trained with,
+    the best model cannot be evaluated.
+    """
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = path
+
+    def _on_step(self) -> bool:
+        vec = self.model.get_vec_normalize_env()
+        if vec is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            vec.save(str(self.path))
+        return True
+
+
 def train(
     config: TrainConfig, out: Path, resume: Path | None = None, progress_bar: bool = True
 ) -> Path:
@@ -247,6 +272,7 @@ def train(
                 eval_freq=max(1, config.eval_every // per_env),
                 log_path=str(out / "eval"),
                 best_model_save_path=str(out / "best"),
+                callback_on_new_best=SaveBestNormalization(out / "best" / NORMALIZE_FILE),
                 deterministic=True,
                 verbose=0,
             ),
@@ -269,15 +295,19 @@ def checkpoint_files(path: Path) -> tuple[Path, Path]:
     """(model .zip, vecnormalize .pkl) of a run directory or of a checkpoint file.
 
     A run directory holds model.zip and vecnormalize.pkl; SB3's CheckpointCallback writes
-    model_<N>_steps.zip beside model_vecnormalize_<N>_steps.pkl.
+    model_<N>_steps.zip beside model_vecnormalize_<N>_steps.pkl; the evaluation's best model is
+    best/best_model.zip beside best/vecnormalize.pkl.
     """
     if not path.exists():
         raise FileNotFoundError(
             f"no such run directory or checkpoint: {path} (expected a run directory with "
-            f"{MODEL_FILE} and {NORMALIZE_FILE}, or a model_<N>_steps.zip checkpoint)"
+            f"{MODEL_FILE} and {NORMALIZE_FILE}, a model_<N>_steps.zip checkpoint or "
+            f"best/{BEST_MODEL_FILE})"
         )
     if path.is_dir():
         model, norm = path / MODEL_FILE, path / NORMALIZE_FILE
+    elif path.name == BEST_MODEL_FILE:
+        model, norm = path, path.with_name(NORMALIZE_FILE)
     else:
         model = path
         steps = path.stem.removeprefix("model_")
