@@ -176,3 +176,22 @@ def test_paired_differences_are_per_episode() -> None:
     for key, *_ in METRICS:
         assert paired["idc"][key]["mean"] == pytest.approx(1.0)
         assert paired["idc"][key]["ci95"] == pytest.approx(0.0, abs=1e-12)
+
+
+SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "examples" / "policies" / "push_ppo_idc"
+
+
+def test_shipped_policy_reproduces_its_documented_episode() -> None:
+    """The shipped policy stays up on Push seed 1002, where IDC falls, with docs/rl.md's return."""
+    from etsc_gym.envs.evaluate import evaluate_baseline
+
+    model, norm = load_policy(SHIPPED_POLICY)
+    [policy] = evaluate_baseline(
+        controller="idc",
+        seed=1002,
+        policy=lambda obs: policy_action(model, norm, obs),
+        env_id="ETSCMarchPush-v0",
+    )
+    [idc] = evaluate_baseline(controller="idc", seed=1002, env_id="ETSCMarchPush-v0")
+    assert idc["fell"] and not policy["fell"]
+    assert policy["return"] == pytest.approx(441.04, rel=0.01)  # docs/rl.md, episode 1002
