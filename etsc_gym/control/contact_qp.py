@@ -742,9 +742,8 @@ class ContactQP:
                 self._backend = importlib.import_module("daqp")
             except ImportError as exc:
                 raise ImportError(
-                    "ContactQPConfig.backend='daqp' needs the optional package daqp "
-                    "(pip install daqp, or pip install etsc-gym[fast]); "
-                    "use backend='osqp' otherwise"
+                    "ContactQPConfig.backend='daqp' needs daqp, a dependency of etsc-gym "
+                    "(pip install daqp); use backend='osqp' otherwise"
                 ) from exc
         else:
             self._backend = importlib.import_module("osqp")
