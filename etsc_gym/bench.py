@@ -52,17 +52,6 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
 )
 
 
-def _percentile(values: list[float], q: float) -> float:
-    """The q-th percentile (linear interpolation), q in [0, 100]."""
-    data = sorted(values)
-    if not data:
-        return float("nan")
-    pos = (len(data) - 1) * q / 100.0
-    lo = int(pos)
-    hi = min(lo + 1, len(data) - 1)
-    return data[lo] + (data[hi] - data[lo]) * (pos - lo)
-
-
 def machine_info() -> dict[str, Any]:
     """Platform, CPU model (from /proc/cpuinfo where available), core count, versions."""
     cpu = platform.processor() or platform.machine()
@@ -119,6 +108,8 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
         kind: "kdc", "idc" or "osc".
         duration: simulated time to run [s]; the plan is always the 10 s nominal march.
     """
+    import numpy as np
+
     from etsc_gym.control.config import ControllerConfig
     from etsc_gym.control.controller import TickTimer
     from etsc_gym.control.planner import MarchConfig
@@ -158,7 +149,7 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
         name = "tick" if part == "total" else part
         values = samples[part]
         result[f"{kind}_{name}_median_us"] = statistics.median(values) / 1e3
-        result[f"{kind}_{name}_p90_us"] = _percentile(values, 90.0) / 1e3
+        result[f"{kind}_{name}_p90_us"] = float(np.percentile(values, 90.0)) / 1e3
     result[f"{kind}_loop_median_us"] = statistics.median(loop_ns) / 1e3
     # The rest of the loop: sensing (pin_state, measure_contacts), the planner, the checks.
     other = [

@@ -38,7 +38,9 @@ from tests.conftest import N_RANDOM, random_state
 STATE_FIELDS = (
     "q", "v", "xi", "R_B", "p_G", "M", "X", "X_inv", "M_xi", "C_xi", "g_xi", "J_xi", "task_drift",
 )  # fmt: skip
-SPACE_FIELDS = ("W_T", "W_N", "J_hat_T_sharp", "V_hat", "J_N", "T_E", "T_E_inv", "xdot_E")
+SPACE_FIELDS = (
+    "W_T", "W_N", "J_hat_T_sharp", "V_hat", "J_N", "T_E", "T_E_inv", "xdot_E", "Lambda_NN",
+)  # fmt: skip
 
 
 def _close(a: np.ndarray, b: np.ndarray, rtol: float) -> None:

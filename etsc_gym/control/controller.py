@@ -196,8 +196,6 @@ class WholeBodyController:
         grad_U = laws.potential_gradient(s.q[7:], self._q_d, self._eta)
         V_hat = space.V_hat
         Lambda_NN = space.Lambda_NN
-        if Lambda_NN is None:  # an ExtendedSpace from elsewhere: Λ_NN = V̂^T M_22 V̂
-            Lambda_NN = dot(V_hat.T, dot(s.M_xi[6:, 6:], V_hat))
         if weighting == "idc":  # (26) with J_N M^-1 = Λ_NN^-1 V^T
             xdot_N_d = _spd_solve(Lambda_NN, dot(grad_U, V_hat))
         else:  # KDC: (26) as written, J_N M^-1 (0, ∇U)

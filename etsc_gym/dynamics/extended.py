@@ -232,7 +232,7 @@ class ExtendedSpace:
             rows and J̇_N ξ for the null rows [m/s^2, rad/s^2, -].
         xdot_E: ẋ_E = T_E ξ.
         Lambda_NN: Λ_NN = V̂^T M_22 V̂ (r x r), the joint-space null inertia of Sec. 3.2 (for
-            the IDC weights the V^T W_N V of (5)); None when not computed.
+            the IDC weights the V^T W_N V of (5)).
     """
 
     kind: str
@@ -245,7 +245,7 @@ class ExtendedSpace:
     T_E_inv: np.ndarray
     T_E_dot_xi: np.ndarray
     xdot_E: np.ndarray
-    Lambda_NN: np.ndarray | None = None
+    Lambda_NN: np.ndarray
 
     @property
     def r(self) -> int:
@@ -333,6 +333,7 @@ def extended_space_reference(
         T_E_inv=T_E_inv,
         T_E_dot_xi=T_E_dot_xi,
         xdot_E=T_E @ state.xi,
+        Lambda_NN=V_hat.T @ state.M22 @ V_hat,
     )
 
 
