@@ -23,6 +23,11 @@ from etsc_gym.rl.evaluate import mean_ci
 from etsc_gym.rl.train import load_policy, policy_action, run_config
 
 
+def _steps(checkpoint: Path) -> int:
+    """The step count N of a model_<N>_steps.zip checkpoint."""
+    return int(re.findall(r"\d+", checkpoint.stem)[0])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path, help="run directory of etsc-gym train")
@@ -37,15 +42,12 @@ def main() -> None:
         return
 
     config = run_config(args.run)
-    checkpoints = sorted(
-        (args.run / "checkpoints").glob("model_*_steps.zip"),
-        key=lambda p: int(re.findall(r"\d+", p.stem)[0]),
-    )
+    checkpoints = sorted((args.run / "checkpoints").glob("model_*_steps.zip"), key=_steps)
     if not checkpoints:
         raise SystemExit(f"no checkpoints in {args.run / 'checkpoints'}")
     rows = []
     for path in checkpoints:
-        steps = int(re.findall(r"\d+", path.stem)[0])
+        steps = _steps(path)
         model, norm = load_policy(path)
         episodes = evaluate_baseline(
             controller=config.get("controller", "idc"),
