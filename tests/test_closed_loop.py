@@ -41,9 +41,9 @@ def test_task_error_follows_error_dynamics(kind: str, row: int, block: str) -> N
             hands = [np.array(h) for h in ref.hand_positions]
             hands[0][row - 18] += offset
             ref = dataclasses.replace(ref, hand_positions=(hands[0], hands[1]))
-        out = sim.control_step(reference=ref)
-        assert out is not None
-        e.append(out.e[row])
+        record = sim.control_step(reference=ref)
+        assert record is not None
+        e.append(record.output.e[row])
         t.append(sim.time - sim.dt - t0)
     gains = sim.controller.gains
     omega = np.sqrt(getattr(gains, f"kp_{block}"))

@@ -14,6 +14,7 @@ import pytest
 
 import etsc_gym  # noqa: F401  (registers the environments)
 from etsc_gym.envs.march import ETSCMarchEnv
+from etsc_gym.sim.randomization import Randomization
 from etsc_gym.sim.simulation import MarchSimulation
 from tests.conftest import assert_identical
 
@@ -175,8 +176,7 @@ def test_masses_restored_at_reset() -> None:
         assert model.body_subtreemass[0] == pytest.approx(total)  # mj_setConst ran
         for _ in range(5):
             env.step(ZERO)
-    env.mass_randomization = 0.0
-    env.friction_range = None
+    env.randomization = Randomization()  # the nominal task from the next reset on
     params = env.reset(seed=3)[1]["episode_params"]
     for name in ("body_mass", "body_inertia", "body_subtreemass", "dof_invweight0"):
         assert np.array_equal(getattr(model, name), getattr(fresh, name)), name

@@ -13,23 +13,22 @@ import math
 import os
 import sys
 import time
-import weakref
 from dataclasses import fields
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
 import gymnasium
-import mujoco
 import numpy as np
 import pinocchio as pin
 from gymnasium import spaces
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
-from etsc_gym.control.planner import MarchConfig, Reference, contact_mode
+from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
-from etsc_gym.model.robot import FOOT_FRAMES, load_robot
-from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig
+from etsc_gym.model.robot import load_robot
+from etsc_gym.sim.randomization import EpisodeDraw, Randomization
+from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig, TickRecord
 
 __all__ = [
     "ACTION_MODES",
@@ -44,6 +43,8 @@ __all__ = [
 ACTION_MODES: tuple[str, ...] = ("residual", "gains", "select")
 #: Render modes.
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
+#: The controllers of the select action, by thirds of [-1, 1].
+SELECT_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
 
 #: Residual blocks of δẍ_E in row order of x_E: (name, size, scale per unit action, unit).
 RESIDUAL_BLOCKS: tuple[tuple[str, int, float, str], ...] = (
@@ -465,24 +466,25 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             robot=self.robot,
             log=False,
         )
-        self.controllers: dict[str, WholeBodyController] = {
-            self.controller_kind: self.sim.controller
-        }
-        if self.action_mode == "select":
-            for kind in CONTROLLERS:
-                if kind not in self.controllers:
-                    self.controllers[kind] = WholeBodyController(
-                        self.robot, ControllerConfig(kind=kind, gains=self.nominal_gains)
-                    )
-        self._probes: dict[str, WholeBodyController] = {}
+        if self.action_mode == "select":  # one controller per kind, made now
+            for kind in SELECT_CONTROLLERS:
+                self.sim.set_controller(kind)
+            self.sim.set_controller(self.controller_kind)
+        self.randomization = Randomization(
+            push_force=self.push_force,
+            push_duration=self.push_duration,
+            push_interval=self.push_interval,
+            touchdown_velocity_range=self.impact_velocity_range,
+            mass_randomization=self.mass_randomization,
+            friction_range=self.friction_range,
+        )
+        self.episode_params: dict[str, Any] = {}
+        self._obs_noise_mask = np.ones(_OBS_DIM, dtype=bool)
+        for name in ("gait_phase", "planned_contact"):  # the plan is known exactly
+            self._obs_noise_mask[_OBS_STRUCTURE[name]] = False
         self._residual_scales = _RESIDUAL_SCALES * self.residual_scale
         self._tau_max = np.asarray(self.robot.torque_limits, dtype=np.float64)
         self._pin_data = self.robot.model.createData()
-        self._sole_sites = tuple(self.sim.model.site(name).id for name in FOOT_FRAMES)
-        self._pelvis = self.sim.model.body("pelvis").id
-        self._track_camera = self.sim.model.camera("track").id
-        self._site_vel = np.zeros(6)
-        self._init_randomization()
 
         self.n_steps = math.ceil(self.episode_duration / self.dt - 1e-9)
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt)}
@@ -495,38 +497,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             _OBS_LOW.astype(np.float32), _OBS_HIGH.astype(np.float32), dtype=np.float32
         )
 
-        self._renderer: mujoco.Renderer | None = None
-        self._renderer_finalizer: weakref.finalize[Any, Any] | None = None
         self._viewer: Any = None
         self._last_frame_wall: float | None = None
         self._needs_reset = True
         self._terminated = False
         self._steps = 0
-        self._qp_failures_at_reset: dict[str, int] = {}
         self._obs_out: ControlOutput | None = None
         self._measured: Measured | None = None
-
-    def _init_randomization(self) -> None:
-        """Remember the nominal MuJoCo model arrays the per-episode draws overwrite."""
-        model = self.sim.model
-        self._chest = model.body("chest").id
-        # Friction: every colliding geom, i.e. the floor and the 8 sole contact points (MuJoCo
-        # takes the larger coefficient of a contact pair's two geoms).
-        self._friction_geoms = np.flatnonzero(
-            (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-        )
-        self._nominal_friction = model.geom_friction[self._friction_geoms, 0].copy()
-        self._nominal_mass = model.body_mass.copy()
-        self._nominal_inertia = model.body_inertia.copy()
-        self._mass_modified = False
-        self._const_data = mujoco.MjData(model)  # scratch data of mj_setConst
-        self.episode_params: dict[str, Any] = {}
-        self._push_starts = np.zeros(0)
-        self._push_forces = np.zeros((0, 3))
-        self._push_index = 0
-        self._obs_noise_mask = np.ones(_OBS_DIM, dtype=bool)
-        for name in ("gait_phase", "planned_contact"):  # the plan is known exactly
-            self._obs_noise_mask[_OBS_STRUCTURE[name]] = False
 
     # ------------------------------------------------------------------ properties
     @property
@@ -538,6 +515,11 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def active_controller(self) -> WholeBodyController:
         """The controller the simulation runs now."""
         return self.sim.controller
+
+    @property
+    def controllers(self) -> dict[str, WholeBodyController]:
+        """The simulation's controllers by kind (three in select mode, else one)."""
+        return {kind: self.sim.controller_by_kind(kind) for kind in self.sim.controller_kinds}
 
     def baseline_action(self) -> np.ndarray:
         """The action that reproduces the analytic baseline of the `controller` argument."""
@@ -558,20 +540,20 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if options:
             raise ValueError(f"reset() takes no options, got {sorted(options)}")
         q, v = self._initial_state()
-        march = self._draw_episode()
-        self.sim.controller = self.controllers[self.controller_kind]
-        for c in self.controllers.values():
-            c.set_gains(self.nominal_gains)
-            c.reset()
-        self.sim.reset(q, v, march=march)
-        self._push_index = 0
-        self._apply_push(self.sim.time)
-        self._qp_failures_at_reset = {k: c.qp.failures for k, c in self.controllers.items()}
+        draw = self.randomization.draw(
+            self.np_random, self.episode_duration, self.impact_velocity, n_bodies=self.sim.n_bodies
+        )
+        sim = self.sim
+        sim.set_controller(self.controller_kind)
+        for kind in sim.controller_kinds:
+            sim.set_gains(self.nominal_gains, kind)
+        sim.reset(q, v, draw=draw)
+        self.episode_params = self._episode_params(draw)
         self._needs_reset = False
         self._terminated = False
         self._steps = 0
-        self._measured = self.sim.measure_contacts()
-        self._obs_out = self._probe()
+        self._measured = sim.measure_contacts()
+        self._obs_out = sim.probe()
         info = self._diagnostics(self._obs_out, self._measured)
         info.update(push_active=False, push_force_vector=np.zeros(3))
         info["episode_params"] = {
@@ -582,77 +564,18 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.render()
         return self._observation(), info
 
-    def _draw_episode(self) -> MarchConfig | None:
-        """Restore the nominal model, then draw this episode's parameters (class docs).
-
-        Returns the plan's config when the touchdown speed is drawn, else None (keep it).
-        """
-        rng, model = self.np_random, self.sim.model
-        march: MarchConfig | None = None
-        impact = self.impact_velocity
-        if self.impact_velocity_range is not None:
-            impact = float(rng.uniform(*self.impact_velocity_range))
-            march = MarchConfig(duration=self.episode_duration, touchdown_velocity=impact)
-
-        scale = np.ones(model.nbody)
-        x = self.mass_randomization
-        if x > 0.0 or self._mass_modified:
-            model.body_mass[:] = self._nominal_mass
-            model.body_inertia[:] = self._nominal_inertia
-            if x > 0.0:
-                scale[1:] = rng.uniform(1.0 - x, 1.0 + x, size=model.nbody - 1)
-                model.body_mass[:] = self._nominal_mass * scale
-                model.body_inertia[:] = self._nominal_inertia * scale[:, None]
-            # Body sub-tree masses, inverse weights (constraint softness), mean inertia.
-            mujoco.mj_setConst(model, self._const_data)
-            self._mass_modified = x > 0.0
-
-        friction = float(self._nominal_friction[0])
-        model.geom_friction[self._friction_geoms, 0] = self._nominal_friction
-        if self.friction_range is not None:
-            friction = float(rng.uniform(*self.friction_range))
-            model.geom_friction[self._friction_geoms, 0] = friction
-
-        starts: list[float] = []
-        forces: list[np.ndarray] = []
-        if self.push_force > 0.0:
-            t = 0.0
-            while True:
-                t += float(rng.uniform(*self.push_interval))
-                if t >= self.episode_duration:
-                    break
-                magnitude = self.push_force * float(rng.uniform(0.5, 1.0))
-                angle = float(rng.uniform(0.0, 2.0 * math.pi))
-                starts.append(t)
-                forces.append(magnitude * np.array([math.cos(angle), math.sin(angle), 0.0]))
-        self._push_starts = np.asarray(starts, dtype=np.float64)
-        self._push_forces = np.asarray(forces, dtype=np.float64).reshape(-1, 3)
-
-        self.episode_params = {
-            "impact_velocity": impact,
-            "mass_scale": scale,
-            "total_mass": float(model.body_mass.sum()),
-            "friction": friction,
-            "push_start_times": self._push_starts.copy(),
-            "push_forces": self._push_forces.copy(),
+    def _episode_params(self, draw: EpisodeDraw) -> dict[str, Any]:
+        """``info["episode_params"]``: the draws, the nominal values where nothing is drawn."""
+        sim = self.sim
+        n_bodies = sim.n_bodies
+        return {
+            "impact_velocity": draw.touchdown_velocity,
+            "mass_scale": np.ones(n_bodies) if draw.mass_scale is None else draw.mass_scale.copy(),
+            "total_mass": sim.total_mass,
+            "friction": sim.nominal_friction if draw.friction is None else draw.friction,
+            "push_start_times": draw.pushes.start_times.copy(),
+            "push_forces": draw.pushes.forces.copy(),
         }
-        return march
-
-    def _apply_push(self, t: float) -> np.ndarray | None:
-        """Set the chest's applied force to the push active at time t (zero if none)."""
-        if self.push_force == 0.0:
-            return None
-        starts, i = self._push_starts, self._push_index
-        eps = 1e-9  # MuJoCo's time is a sum of 1 ms steps
-        while i < len(starts) and t >= starts[i] + self.push_duration - eps:
-            i += 1
-        self._push_index = i
-        xfrc = self.sim.data.xfrc_applied[self._chest]
-        xfrc[:] = 0.0
-        if i < len(starts) and t >= starts[i] - eps:
-            xfrc[:3] = self._push_forces[i]
-            return self._push_forces[i]
-        return None
 
     def _initial_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         s = self.reset_noise_scale
@@ -666,25 +589,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         pin.framesForwardKinematics(robot.model, self._pin_data, q)
         q[2] -= min(self._pin_data.oMf[f].translation[2] for f in robot.foot_frames)
         return q, v
-
-    def _probe(self) -> ControlOutput | None:
-        """The active controller's law evaluated at the current state, by a separate controller."""
-        active = self.sim.controller
-        probe = self._probes.get(active.kind)
-        if probe is None:
-            probe = WholeBodyController(self.robot, active.config)
-            self._probes[active.kind] = probe
-        probe.reset()
-        probe.set_gains(active.gains)
-        q, v = self.sim.pin_state()
-        ref = self.sim.planner.reference(self.sim.time)
-        assert self._measured is not None
-        mode = contact_mode(ref.planned_contact, self._measured.in_contact)
-        feet = tuple(k for k in (0, 1) if mode[k])
-        try:
-            return probe.compute(q, v, ref, feet)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
-            return None
 
     # ------------------------------------------------------------------ step
     def _check_action(self, action: Any) -> np.ndarray:
@@ -741,13 +645,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             if a.any():
                 residual = self._residual_scales * a
         elif self.action_mode == "gains":
-            sim.controller.set_gains(self._gains(a))
+            sim.set_gains(self._gains(a))
         else:
-            kind = self._select(float(a[0]))
-            if kind != sim.controller.kind:
-                sim.controller = self.controllers[kind]
-                sim.controller.reset()
-            sim.controller.set_gains(self._gains(a[1:]))
+            sim.set_controller(self._select(float(a[0])))
+            sim.set_gains(self._gains(a[1:]))
 
         acc = dict.fromkeys(("com", "slip", "null", "torque"), 0.0)
         com_sq = null_sq = tau_sq = 0.0
@@ -760,16 +661,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         add_reduce = np.add.reduce  # np.mean(x) is add_reduce(x) / x.size, with less overhead
         n_tau = self._tau_max.size
         for _ in range(self.control_ticks_per_step):
-            ref = sim.planner.reference(sim.time)
-            push = self._apply_push(sim.time)
-            out = sim.control_step(residual, reference=ref)
-            if out is None:
+            record = sim.control_step(residual)
+            if record is None:
                 break
-            if push is not None:
+            if record.push_force is not None:
                 push_active = True
-                push_vector = push.copy()
-            # The force of the current time: cleared as soon as a window is over.
-            self._apply_push(sim.time)
+                push_vector = record.push_force.copy()
+            out = record.output
             ticks += 1
             last = out
             e_G = float(np.dot(out.e[0:3], out.e[0:3]))
@@ -781,13 +679,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             com_sq += e_G
             null_sq += e_N
             tau_sq += float(add_reduce(out.tau * out.tau)) / n_tau
-            if not sim.diverged:
-                measured = self.sim.measure_contacts()
-                s2, spd, drift = self._slip(measured, ref)
+            if record.measured is not None:
+                measured = record.measured
+                s2, spd, drift = self._slip(record)
                 acc["slip"] += s2
                 slip_speed = max(slip_speed, spd)
                 slip = max(slip, drift)
-            if sim.done:
+            if record.fell or record.diverged:
                 break
         self._steps += 1
         if last is not None:
@@ -831,33 +729,28 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def _slip(self, measured: Measured, ref: Reference) -> tuple[float, float, float]:
+    def _slip(self, record: TickRecord) -> tuple[float, float, float]:
         """(Σ (‖v_xy‖ / scale)², max ‖v_xy‖ [m/s], max drift [m]) over the feet in contact."""
         sq = speed = drift = 0.0
-        data = self.sim.data
+        measured, ref = record.measured, record.reference
+        velocities, positions = record.sole_velocities, record.sole_positions
+        assert measured is not None and velocities is not None and positions is not None
         for k in (0, 1):
             if not measured.in_contact[k]:
                 continue
-            mujoco.mj_objectVelocity(
-                self.sim.model,
-                data,
-                mujoco.mjtObj.mjOBJ_SITE,
-                self._sole_sites[k],
-                self._site_vel,
-                0,
-            )
-            v = math.hypot(self._site_vel[3], self._site_vel[4])
+            vel = velocities[k]
+            v = math.hypot(vel[0], vel[1])
             sq += min((v / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
             speed = max(speed, v)
             if ref.planned_contact[k]:
-                p = data.site_xpos[self._sole_sites[k]]
+                p = positions[k]
                 r = ref.foot_positions[k]
                 drift = max(drift, math.hypot(p[0] - r[0], p[1] - r[1]))
         return sq, speed, drift
 
     # ------------------------------------------------------------------ observation, info
     def _observation(self) -> np.ndarray:
-        sim, data = self.sim, self.sim.data
+        now = self.sim.observe()
         out = self._obs_out
         obs = np.zeros(_OBS_DIM)
         S = self.observation_structure
@@ -865,13 +758,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             obs[S["task_error"]] = out.e / _E_SCALE
             obs[S["task_error_rate"]] = out.e_dot / _E_DOT_SCALE
             obs[S["null_error_rate"]] = out.e_N_dot / NULL_ERROR_SCALE
-        obs[S["null_error_integral"]] = sim.controller.e_N_int / 0.01
-        obs[S["joint_positions"]] = data.qpos[7:]
-        obs[S["joint_velocities"]] = data.qvel[6:] / 2.0
-        R = data.xmat[self._pelvis].reshape(3, 3)
-        obs[S["gravity_in_base"]] = -R[2, :]
-        obs[S["base_angular_velocity"]] = data.qvel[3:6] / 0.5
-        ref = sim.planner.reference(sim.time) if math.isfinite(sim.time) else None
+        obs[S["null_error_integral"]] = now.null_error_integral / 0.01
+        obs[S["joint_positions"]] = now.joint_positions
+        obs[S["joint_velocities"]] = now.joint_velocities / 2.0
+        obs[S["gravity_in_base"]] = -now.base_rotation[2, :]
+        obs[S["base_angular_velocity"]] = now.base_angular_velocity / 0.5
+        ref = now.reference
         if ref is not None:
             phi = 2.0 * math.pi * ref.gait_phase
             obs[S["gait_phase"]] = (math.sin(phi), math.cos(phi))
@@ -902,12 +794,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             info["Lambda_N_norm"] = float(np.linalg.norm(ext.coupling_inertia(L, out.space.r)))
             info["qp_status"] = out.qp_status
         info.update(
-            qp_failures=sum(
-                c.qp.failures - self._qp_failures_at_reset.get(k, 0)
-                for k, c in self.controllers.items()
-            ),
-            controller=sim.controller.kind,
-            gains={name: getattr(sim.controller.gains, name) for name in GAIN_NAMES},
+            qp_failures=sim.qp_failures,
+            controller=sim.controller_kind,
+            gains={name: getattr(sim.gains, name) for name in GAIN_NAMES},
             fell=bool(sim.fell),
             diverged=bool(sim.diverged),
             time=sim.time,
@@ -932,17 +821,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return None
 
     def _render_rgb(self) -> np.ndarray:
-        model = self.sim.model
-        if self._renderer is None:
-            vis = model.vis.global_
-            vis.offwidth = max(int(vis.offwidth), self.width)
-            vis.offheight = max(int(vis.offheight), self.height)
-            self._renderer = mujoco.Renderer(model, height=self.height, width=self.width)
-            # Free the GL context before interpreter shutdown if close() is never called
-            # (the renderer's own __del__ fails then under OSMesa).
-            self._renderer_finalizer = weakref.finalize(self, self._renderer.close)
-        self._renderer.update_scene(self.sim.data, camera="track")
-        return np.asarray(self._renderer.render(), dtype=np.uint8)
+        return self.sim.render(self.width, self.height, camera="track")
 
     def _render_human(self) -> None:
         if self._viewer is None:
@@ -954,13 +833,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                     "render_mode='human' needs a display (DISPLAY or WAYLAND_DISPLAY is not "
                     "set); use render_mode='rgb_array' for offscreen rendering"
                 )
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(
-                self.sim.model, self.sim.data, show_left_ui=False, show_right_ui=False
-            )
-            self._viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-            self._viewer.cam.fixedcamid = self._track_camera
+            self._viewer = self.sim.launch_viewer(camera="track")
         self._viewer.sync()
         now = time.perf_counter()
         if self._last_frame_wall is not None:
@@ -971,10 +844,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     def close(self) -> None:
         """Release the renderer and the viewer."""
-        if self._renderer is not None:
-            if self._renderer_finalizer is not None:
-                self._renderer_finalizer()
-            self._renderer = None
+        self.sim.close()
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None

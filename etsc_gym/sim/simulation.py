@@ -1,4 +1,10 @@
-"""The simulation loop (DESIGN.md Sec. 7): MuJoCo at 1 kHz, a controller at 500 Hz.
+"""The simulation loop: MuJoCo at 1 kHz, a controller at 500 Hz (docs/simulation.md).
+
+The simulation owns the control tick (:meth:`MarchSimulation.control_step`): the reference from
+its planner, the contact measurement, the pushes of the episode, the controller, the MuJoCo
+steps and the failure check; it returns one frozen :class:`TickRecord` of the tick. Users (the
+environments, the study) read records and the read-only accessors (:meth:`MarchSimulation.observe`,
+:attr:`MarchSimulation.time`, ...), the way dm_control's Task reads its Physics.
 
 The controller reads the base pose and velocity from the simulator (the paper's ideal IMU and
 estimator) and the joint states, and uses only its pinocchio model: it never reads MuJoCo's own
@@ -12,12 +18,14 @@ A simulation failure (non-finite state, MuJoCo's divergence warning) ends the ru
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import weakref
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from etsc_gym.control.config import ControllerConfig
+from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.planner import (
     InitialPoses,
@@ -31,6 +39,7 @@ from etsc_gym.dynamics.coupling import coupling
 from etsc_gym.dynamics.state import compute_state
 from etsc_gym.model.paths import mjcf_path
 from etsc_gym.model.robot import FOOT_FRAMES, Robot, load_robot
+from etsc_gym.sim.randomization import EpisodeDraw, Pushes
 
 
 @dataclass(frozen=True)
@@ -38,7 +47,9 @@ class SimConfig:
     """Simulation settings.
 
     Attributes:
-        control_decimation: MuJoCo steps per control tick (MuJoCo 1 kHz / 2 = 500 Hz).
+        control_decimation: MuJoCo steps per control tick (MuJoCo 1 kHz / 2 = 500 Hz); the
+            tick, decimation x the MJCF's timestep (1 ms), must equal the controllers'
+            ``ControllerConfig.control_dt`` (checked by :class:`MarchSimulation`).
         fall_com_height: the run counts as a fall when the CoM drops below this height [m].
         fall_tilt: ... or when the base tilts more than this from upright [rad].
         floor_friction: sliding friction coefficient of the floor and feet in MuJoCo.
@@ -60,9 +71,9 @@ class SimConfig:
                 raise ValueError(f"SimConfig.{name} must be > 0, got {value!r}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class Measured:
-    """Contacts measured in MuJoCo for each foot (left, right)."""
+    """Contacts measured in MuJoCo for each foot (left, right); ``wrenches`` is read-only."""
 
     in_contact: tuple[bool, bool]
     wrenches: np.ndarray  # (2, 6) world axes, about each sole frame origin [N, N m]
@@ -87,8 +98,82 @@ class TickLog:
         return len(next(iter(self.records.values()), []))
 
 
+@dataclass(frozen=True)
+class TickRecord:
+    """One control tick of :meth:`MarchSimulation.control_step` (all arrays read-only).
+
+    Attributes:
+        t: simulated time at the start of the tick [s].
+        output: the controller's output of the tick (torques, errors, QP result).
+        reference: the reference the controller tracked.
+        measured_before: the contacts measured before the tick (the controller's).
+        measured: the contacts measured after the tick; None when the tick diverged.
+        sole_positions: (2, 3) sole origins (left, right) after the tick [m], world; None when
+            the tick diverged.
+        sole_velocities: (2, 3) linear velocities of the sole origins after the tick [m/s],
+            world axes; None when the tick diverged.
+        push_force: (3,) external force on the pushed body during the tick [N], world; None
+            when no push acted.
+        fell, diverged: the simulation's state after the tick.
+    """
+
+    t: float
+    output: ControlOutput
+    reference: Reference
+    measured_before: Measured
+    measured: Measured | None
+    sole_positions: np.ndarray | None
+    sole_velocities: np.ndarray | None
+    push_force: np.ndarray | None
+    fell: bool
+    diverged: bool
+
+
+@dataclass(frozen=True)
+class SimObservation:
+    """What an observer reads of the current state (copies, read-only arrays).
+
+    Attributes:
+        time: simulated time [s].
+        joint_positions: (n,) q [rad], paper joint order; joint_velocities: (n,) q̇ [rad/s].
+        base_rotation: (3, 3) world-from-base rotation R_B.
+        base_angular_velocity: (3,) ω_B in the base frame [rad/s] (an IMU's).
+        null_error_integral: (r,) the active controller's integrator ∫ė_N dt.
+        reference: the plan at the current time (the next tick's); None if the time is not
+            finite (a diverged simulation).
+    """
+
+    time: float
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    base_rotation: np.ndarray
+    base_angular_velocity: np.ndarray
+    null_error_integral: np.ndarray
+    reference: Reference | None
+
+
+def _frozen_copy(a: np.ndarray) -> np.ndarray:
+    out = np.array(a, dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
+
 class MarchSimulation:
-    """The robot in MuJoCo, marching in place under one controller (Sec. 4)."""
+    """The robot in MuJoCo, marching in place under one controller (Sec. 4).
+
+    Args:
+        controller: the controller's configuration (its kind is the active controller).
+        march: the plan's configuration.
+        sim: the simulation settings.
+        robot: the pinocchio model (default: the shipped robot).
+        log: record every tick in :attr:`log` (the study's per-tick arrays).
+        log_coupling: also record ‖Λ̃_N‖ and ‖Γ̃_N‖ per tick (slower).
+
+    Raises:
+        ValueError: when ``sim.control_decimation`` x the MJCF's timestep differs from
+            ``controller.control_dt`` (the controller would integrate with another period
+            than the one simulated).
+    """
 
     def __init__(
         self,
@@ -105,19 +190,61 @@ class MarchSimulation:
         self.model = mujoco.MjModel.from_xml_path(str(mjcf_path()))
         self.model.geom_friction[:, 0] = self.sim_config.floor_friction
         self.data = mujoco.MjData(self.model)
-        self.controller = WholeBodyController(self.robot, controller)
+        config = controller if controller is not None else ControllerConfig()
+        self._check_tick(config)
+        self._controller_config = config
+        self._controllers: dict[str, WholeBodyController] = {
+            config.kind: WholeBodyController(self.robot, config)
+        }
+        self._active = self._controllers[config.kind]
+        self._probes: dict[str, WholeBodyController] = {}
+        self._qp_failures_at_reset: dict[str, int] = {}
         self._log_enabled = log
         self._log_coupling = log_coupling
         self._geom_foot = self._contact_geoms()
         self._sole_sites = np.array([self.model.site(name).id for name in FOOT_FRAMES])
+        self._sole_site_ids = tuple(int(i) for i in self._sole_sites)
+        self._site_vel = np.zeros(6)  # mj_objectVelocity's output
         self._pelvis = self.model.body("pelvis").id
         self._f6 = np.zeros(6)  # one contact's force in its contact frame (mj_contactForce)
         self._measured: Measured | None = None  # measure_contacts() of the current state ...
         self._measured_key: tuple[int, float] | None = None  # ... and its (tick, time)
         self._pin_data = self.robot.model.createData()
+        self._renderer: mujoco.Renderer | None = None
+        self._renderer_size: tuple[int, int] = (0, 0)
+        self._renderer_finalizer: weakref.finalize[Any, Any] | None = None
+        self._init_randomization()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
+    def _check_tick(self, config: ControllerConfig) -> None:
+        tick = self.model.opt.timestep * self.sim_config.control_decimation
+        if not math.isclose(tick, config.control_dt, rel_tol=1e-9, abs_tol=0.0):
+            raise ValueError(
+                f"SimConfig.control_decimation={self.sim_config.control_decimation} x the MJCF "
+                f"timestep {self.model.opt.timestep:g} s = {tick:g} s must equal "
+                f"ControllerConfig.control_dt={config.control_dt:g} s (the controller integrates "
+                f"over control_dt); use control_decimation="
+                f"{config.control_dt / self.model.opt.timestep:g} or control_dt={tick:g}"
+            )
+
+    def _init_randomization(self) -> None:
+        """Remember the nominal MuJoCo model arrays that an :class:`EpisodeDraw` overwrites."""
+        model = self.model
+        # Friction: every colliding geom, i.e. the floor and the 8 sole contact points (MuJoCo
+        # takes the larger coefficient of a contact pair's two geoms).
+        self._friction_geoms = np.flatnonzero(
+            (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+        )
+        self._nominal_friction = model.geom_friction[self._friction_geoms, 0].copy()
+        self._nominal_mass = model.body_mass.copy()
+        self._nominal_inertia = model.body_inertia.copy()
+        self._mass_modified = False
+        self._const_data = mujoco.MjData(model)  # scratch data of mj_setConst
+        self._pushes = Pushes.none()
+        self._push_body = -1
+        self.draw: EpisodeDraw | None = None
+
     def _contact_geoms(self) -> np.ndarray:
         """Per MuJoCo geom, the foot (0 left, 1 right) of a sole contact point, else -1."""
         geom_foot = np.full(self.model.ngeom, -1, dtype=np.intp)
@@ -130,6 +257,7 @@ class MarchSimulation:
             raise ValueError(f"expected 4 contact geoms per foot, found {np.sum(geom_foot >= 0)}")
         return geom_foot
 
+    # ------------------------------------------------------------------ read-only state
     @property
     def dt(self) -> float:
         """Duration of one control tick [s]."""
@@ -140,15 +268,146 @@ class MarchSimulation:
         """Simulated time since reset [s]."""
         return float(self.data.time)
 
+    @property
+    def controller(self) -> WholeBodyController:
+        """The active controller (read it; switch with :meth:`set_controller`)."""
+        return self._active
+
+    def controller_by_kind(self, kind: str) -> WholeBodyController:
+        """The held controller of this kind (KeyError if none was made)."""
+        return self._controllers[kind]
+
+    @property
+    def n_bodies(self) -> int:
+        """MuJoCo bodies, the world body included."""
+        return int(self.model.nbody)
+
+    @property
+    def controller_kind(self) -> str:
+        """The active controller's kind."""
+        return self._active.kind
+
+    @property
+    def controller_kinds(self) -> tuple[str, ...]:
+        """The kinds of the controllers held (the active one and those switched to)."""
+        return tuple(self._controllers)
+
+    @property
+    def gains(self) -> Gains:
+        """The active controller's gains."""
+        return self._active.gains
+
+    @property
+    def qp_failures(self) -> int:
+        """Contact-QP failures since the last :meth:`reset`, all held controllers."""
+        return sum(
+            c.qp.failures - self._qp_failures_at_reset.get(k, 0)
+            for k, c in self._controllers.items()
+        )
+
+    @property
+    def pushes(self) -> Pushes:
+        """The pushes of this episode."""
+        return self._pushes
+
+    @property
+    def episode_duration(self) -> float:
+        """The plan's duration [s]."""
+        return float(self.planner.duration)
+
+    def reference_at(self, t: float) -> Reference:
+        """The plan at time t [s]."""
+        return self.planner.reference(t)
+
+    def observe(self) -> SimObservation:
+        """The current joint and base state, the integrator and the plan now (copies)."""
+        d = self.data
+        t = float(d.time)
+        return SimObservation(
+            time=t,
+            joint_positions=_frozen_copy(d.qpos[7:]),
+            joint_velocities=_frozen_copy(d.qvel[6:]),
+            base_rotation=_frozen_copy(d.xmat[self._pelvis].reshape(3, 3)),
+            base_angular_velocity=_frozen_copy(d.qvel[3:6]),
+            null_error_integral=_frozen_copy(self._active.e_N_int),
+            reference=self.planner.reference(t) if math.isfinite(t) else None,
+        )
+
+    # ------------------------------------------------------------------ controllers
+    def set_controller(self, kind: str) -> None:
+        """Make the controller of this kind active.
+
+        It is made on first use, with this simulation's controller configuration and the kind
+        changed (one per kind, the same ``Robot``). A controller that becomes active is reset
+        before its first tick: its null-space integrator ∫ė_N, its ẍ_N,d history and its QP
+        warm starts are forgotten. Switching to the active kind does nothing.
+        """
+        if kind == self._active.kind:
+            return
+        controller = self._controllers.get(kind)
+        if controller is None:
+            config = replace(self._controller_config, kind=kind)  # ValueError for a bad kind
+            controller = WholeBodyController(self.robot, config)
+            self._controllers[kind] = controller
+        self._active = controller
+        controller.reset()
+
+    def set_gains(self, gains: Gains, kind: str | None = None) -> None:
+        """Use these gains from the next tick on, in the active controller (or in ``kind``'s)."""
+        if kind is None:
+            self._active.set_gains(gains)
+            return
+        if kind not in self._controllers:
+            raise ValueError(f"no controller of kind {kind!r}; held: {self.controller_kinds}")
+        self._controllers[kind].set_gains(gains)
+
+    def probe(self) -> ControlOutput | None:
+        """The active controller's law at the current state, evaluated by a separate controller.
+
+        The probe has the active controller's configuration and gains and a fresh integrator;
+        the active controller and the simulation are untouched. None when the evaluation fails.
+        """
+        active = self._active
+        probe = self._probes.get(active.kind)
+        if probe is None:
+            probe = WholeBodyController(self.robot, active.config)
+            self._probes[active.kind] = probe
+        probe.reset()
+        probe.set_gains(active.gains)
+        q, v = self.pin_state()
+        ref = self.planner.reference(self.time)
+        mode = contact_mode(ref.planned_contact, self.measure_contacts().in_contact)
+        feet = tuple(k for k in (0, 1) if mode[k])
+        try:
+            return probe.compute(q, v, ref, feet)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            return None
+
+    # ------------------------------------------------------------------ reset
     def reset(
         self,
         q: np.ndarray | None = None,
         v: np.ndarray | None = None,
         march: MarchConfig | None = None,
+        draw: EpisodeDraw | None = None,
     ) -> None:
-        """Put the robot at (q, v) (default: standing still) and plan the march from there."""
+        """Put the robot at (q, v) (default: standing still) and plan the march from there.
+
+        Args:
+            q: pinocchio configuration (default: ``Robot.q_stand``).
+            v: pinocchio velocity (default: at rest).
+            march: a new plan configuration (default: keep the current one).
+            draw: this episode's randomization: the nominal masses and friction are restored,
+                then the draw's applied (masses and inertias scaled, ``mj_setConst`` updating
+                the derived constants; the friction of the floor and the soles), the plan's
+                touchdown speed set to ``draw.touchdown_velocity`` and the pushes applied at
+                each tick by :meth:`control_step`. None: the nominal model, no pushes.
+
+        Every held controller is reset (integrator, ẍ_N,d history, QP warm starts).
+        """
         if march is not None:
             self.march_config = march
+        self._apply_draw(draw)
         q0 = self.robot.q_stand if q is None else q
         v0 = np.zeros(self.robot.nv) if v is None else v
         mujoco.mj_resetData(self.model, self.data)
@@ -164,13 +423,96 @@ class MarchSimulation:
         )
         self.initial = initial
         self.planner = MarchPlanner(self.march_config, initial)
-        self.controller.reset()
+        for c in self._controllers.values():
+            c.reset()
+        self._qp_failures_at_reset = {k: c.qp.failures for k, c in self._controllers.items()}
         self.log = TickLog()
         self.fell = False
         self.diverged = False
         self.last_output: ControlOutput | None = None
         self._tick = 0
         self._measured = None
+        self._set_push(self.time)
+
+    def _apply_draw(self, draw: EpisodeDraw | None) -> None:
+        model = self.model
+        scale = None if draw is None else draw.mass_scale
+        if scale is not None and scale.shape != (model.nbody,):
+            raise ValueError(
+                f"EpisodeDraw.mass_scale has shape {scale.shape}, expected ({model.nbody},) "
+                "(one factor per MuJoCo body, the world body included)"
+            )
+        if scale is not None or self._mass_modified:
+            model.body_mass[:] = self._nominal_mass
+            model.body_inertia[:] = self._nominal_inertia
+            if scale is not None:
+                model.body_mass[:] = self._nominal_mass * scale
+                model.body_inertia[:] = self._nominal_inertia * scale[:, None]
+            # Body sub-tree masses, inverse weights (constraint softness), mean inertia.
+            mujoco.mj_setConst(model, self._const_data)
+            self._mass_modified = scale is not None
+        model.geom_friction[self._friction_geoms, 0] = self._nominal_friction
+        if draw is not None and draw.friction is not None:
+            model.geom_friction[self._friction_geoms, 0] = draw.friction
+        self._pushes = Pushes.none() if draw is None else draw.pushes
+        self._push_body = model.body(self._pushes.body).id if len(self._pushes) else -1
+        if draw is not None and draw.touchdown_velocity != self.march_config.touchdown_velocity:
+            self.march_config = replace(
+                self.march_config, touchdown_velocity=draw.touchdown_velocity
+            )
+        self.draw = draw
+
+    @property
+    def nominal_friction(self) -> float:
+        """The floor's friction coefficient when no draw changes it."""
+        return float(self._nominal_friction[0])
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass of the simulated robot now [kg] (a draw may scale it)."""
+        return float(self.model.body_mass.sum())
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, width: int, height: int, camera: str = "track") -> np.ndarray:
+        """An RGB image (height, width, 3) uint8 of the current state from an MJCF camera.
+
+        The offscreen renderer is made on first use (and again for another size) and kept
+        until :meth:`close`.
+        """
+        renderer = self._renderer
+        if renderer is None or self._renderer_size != (width, height):
+            self.close()
+            vis = self.model.vis.global_
+            vis.offwidth = max(int(vis.offwidth), width)
+            vis.offheight = max(int(vis.offheight), height)
+            renderer = mujoco.Renderer(self.model, height=height, width=width)
+            self._renderer, self._renderer_size = renderer, (width, height)
+            # Free the GL context before interpreter shutdown if close() is never called
+            # (the renderer's own __del__ fails then under OSMesa).
+            self._renderer_finalizer = weakref.finalize(self, renderer.close)
+        renderer.update_scene(self.data, camera=camera)
+        return np.asarray(renderer.render(), dtype=np.uint8)
+
+    def launch_viewer(self, camera: str = "track") -> Any:
+        """A passive ``mujoco.viewer`` on this simulation, looking through an MJCF camera.
+
+        Needs a display; call the handle's ``sync()`` after steps and ``close()`` at the end.
+        """
+        import mujoco.viewer
+
+        viewer = mujoco.viewer.launch_passive(
+            self.model, self.data, show_left_ui=False, show_right_ui=False
+        )
+        viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        viewer.cam.fixedcamid = self.model.camera(camera).id
+        return viewer
+
+    def close(self) -> None:
+        """Release the offscreen renderer (if one was made)."""
+        if self._renderer_finalizer is not None:
+            self._renderer_finalizer()
+        self._renderer = None
+        self._renderer_finalizer = None
 
     # ------------------------------------------------------------------ sensing
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -243,6 +585,29 @@ class MarchSimulation:
         if com_z < self.sim_config.fall_com_height or tilt > self.sim_config.fall_tilt:
             self.fell = True
 
+    def _set_push(self, t: float) -> np.ndarray | None:
+        """Set the pushed body's applied force to the push acting at time t (zero if none)."""
+        if not len(self._pushes):
+            return None
+        force = self._pushes.force_at(t)
+        xfrc = self.data.xfrc_applied[self._push_body]
+        xfrc[:] = 0.0
+        if force is not None:
+            xfrc[:3] = force
+        return force
+
+    def _soles(self) -> tuple[np.ndarray, np.ndarray]:
+        """Sole origins (2, 3) [m] and their linear velocities (2, 3) [m/s], world axes."""
+        d, vel = self.data, self._site_vel
+        velocities = np.empty((2, 3))
+        for k, site in enumerate(self._sole_site_ids):
+            mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+            velocities[k] = vel[3:6]
+        positions = d.site_xpos[self._sole_sites]  # fancy indexing: a copy
+        positions.flags.writeable = False
+        velocities.flags.writeable = False
+        return positions, velocities
+
     # ------------------------------------------------------------------ stepping
     @property
     def done(self) -> bool:
@@ -250,27 +615,32 @@ class MarchSimulation:
         return self.fell or self.diverged
 
     def control_step(
-        self, xdd_residual: np.ndarray | None = None, reference: Reference | None = None
-    ) -> ControlOutput | None:
+        self, xdd_residual: np.ndarray | None = None, *, reference: Reference | None = None
+    ) -> TickRecord | None:
         """One controller tick followed by ``control_decimation`` MuJoCo steps.
+
+        The push of the episode acting at the tick's start time is set on its body before the
+        MuJoCo steps and the force of the new time after them (so a push is cleared as soon as
+        its window is over).
 
         Args:
             xdd_residual: optional residual δẍ_E (n + 6) added to the controller's ẍ_E^ref.
             reference: a reference to use instead of the planner's at this time.
 
-        Returns the controller's output, or None when the simulation has ended (fall or
-        divergence).
+        Returns the tick's record, or None when the simulation has ended (fall or divergence)
+        or the controller failed on this tick (which sets :attr:`diverged`).
         """
         if self.done:
             return None
         t = self.time
         q, v = self.pin_state()
         ref = self.planner.reference(t) if reference is None else reference
+        push = self._set_push(t)
         measured = self.measure_contacts()
         mode = contact_mode(ref.planned_contact, measured.in_contact)
         feet = tuple(k for k in (0, 1) if mode[k])
         try:
-            out = self.controller.compute(q, v, ref, feet, xdd_residual)
+            out = self._active.compute(q, v, ref, feet, xdd_residual)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             self.diverged = True
             self.fell = True
@@ -285,9 +655,26 @@ class MarchSimulation:
         self._check_failure()
         self.last_output = out
         self._tick += 1
+        self._set_push(self.time)
         if self._log_enabled:
             self._record(t, ref, measured, out)
-        return out
+        after: Measured | None = None
+        positions = velocities = None
+        if not self.diverged:
+            after = self.measure_contacts()
+            positions, velocities = self._soles()
+        return TickRecord(
+            t=t,
+            output=out,
+            reference=ref,
+            measured_before=measured,
+            measured=after,
+            sole_positions=positions,
+            sole_velocities=velocities,
+            push_force=push,
+            fell=self.fell,
+            diverged=self.diverged,
+        )
 
     def _record(self, t: float, ref: Reference, measured: Measured, out: ControlOutput) -> None:
         s = out.state
@@ -307,7 +694,7 @@ class MarchSimulation:
             e_N_int=out.e_N_int,
             null_velocity_error_joint=out.null_velocity_error_joint,
             e_N_dot_idc=out.e_N_dot_idc,
-            posture_error=np.asarray(self.controller.config.q_d)[
+            posture_error=np.asarray(self._active.config.q_d)[
                 list(self.robot.posture_joint_indices())
             ]
             - s.q[7:][list(self.robot.posture_joint_indices())],
