@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from etsc_gym.control.contact_qp import ContactQPConfig
+from etsc_gym.dynamics.layout import TASK_ROWS
 from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
 
 #: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core
@@ -66,17 +67,11 @@ class Gains:
 
     def K_P(self) -> np.ndarray:
         """Diagonal of K_P for the 24 task rows of x_E."""
-        return np.repeat(
-            [self.kp_com, self.kp_base, self.kp_foot, self.kp_foot, self.kp_hand, self.kp_hand],
-            [3, 3, 6, 6, 3, 3],
-        ).astype(float)
+        return TASK_ROWS.per_gain({g: getattr(self, f"kp_{g}") for g in GAIN_BLOCKS})
 
     def K_D(self) -> np.ndarray:
         """Diagonal of K_D for the 24 task rows of x_E."""
-        return np.repeat(
-            [self.kd_com, self.kd_base, self.kd_foot, self.kd_foot, self.kd_hand, self.kd_hand],
-            [3, 3, 6, 6, 3, 3],
-        ).astype(float)
+        return TASK_ROWS.per_gain({g: getattr(self, f"kd_{g}") for g in GAIN_BLOCKS})
 
     def scaled(self, multipliers: dict[str, float]) -> Gains:
         """Gains with each named field multiplied, e.g. ``{"kp_com": 2.0}``."""

@@ -13,9 +13,10 @@ import numpy as np
 import pinocchio as pin
 
 from etsc_gym.control.planner import Reference
+from etsc_gym.dynamics.layout import N_TASK_ROWS
 from etsc_gym.dynamics.state import DynamicsState, fast_frozen
 
-N_TASK_ROWS = 24
+__all__ = ["N_TASK_ROWS", "TaskErrors", "orientation_error", "task_errors"]
 
 
 @dataclass(frozen=True)

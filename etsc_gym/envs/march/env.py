@@ -1,10 +1,8 @@
-"""``ETSCMarch-v0``: the marching-in-place scenario of the paper as a Gymnasium environment.
+"""The ``ETSCMarch-v0`` environment class: its wiring and its documentation.
 
-``ETSCMarchPush-v0`` is the same environment made harder (pushes, randomized touchdown speed,
-masses and friction, observation noise; see the class docs' Randomization section).
-
-See :class:`ETSCMarchEnv` for the full documentation (action and observation spaces, rewards,
-episode end, arguments).
+The spaces are in :mod:`etsc_gym.envs.march.spaces`, the rewards in
+:mod:`etsc_gym.envs.march.rewards`, the per-episode randomization in
+:mod:`etsc_gym.sim.randomization`; the simulation (:class:`MarchSimulation`) owns the tick.
 """
 
 from __future__ import annotations
@@ -13,7 +11,6 @@ import math
 import os
 import sys
 import time
-from dataclasses import fields
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
@@ -26,95 +23,31 @@ from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
+from etsc_gym.envs.march.rewards import get_reward, summarize_ticks
+from etsc_gym.envs.march.spaces import (
+    ACTION_MODES,
+    GAIN_NAMES,
+    OBS_HIGH,
+    OBS_LOW,
+    OBSERVATION_STRUCTURE,
+    RESIDUAL_SCALES,
+    SELECT_CONTROLLERS,
+    action_dim,
+    build_observation,
+    check_action,
+    gains_from_action,
+    select_action_value,
+    select_controller,
+)
 from etsc_gym.model.robot import load_robot
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization
 from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig, TickRecord
 
-__all__ = [
-    "ACTION_MODES",
-    "GAIN_NAMES",
-    "OBSERVATION_FIELDS",
-    "RESIDUAL_BLOCKS",
-    "REWARD_TERMS",
-    "ETSCMarchEnv",
-]
+__all__ = ["RENDER_MODES", "ETSCMarchEnv"]
 
-#: The three action modes.
-ACTION_MODES: tuple[str, ...] = ("residual", "gains", "select")
 #: Render modes.
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
-#: The controllers of the select action, by thirds of [-1, 1].
-SELECT_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
-
-#: Residual blocks of δẍ_E in row order of x_E: (name, size, scale per unit action, unit).
-RESIDUAL_BLOCKS: tuple[tuple[str, int, float, str], ...] = (
-    ("com", 3, 2.0, "m/s²"),
-    ("base_orientation", 3, 5.0, "rad/s²"),
-    ("left_foot_linear", 3, 10.0, "m/s²"),
-    ("left_foot_angular", 3, 10.0, "rad/s²"),
-    ("right_foot_linear", 3, 10.0, "m/s²"),
-    ("right_foot_angular", 3, 10.0, "rad/s²"),
-    ("left_hand", 3, 5.0, "m/s²"),
-    ("right_hand", 3, 5.0, "m/s²"),
-    ("null", 4, 5.0, "1/s² (x_N is unitless)"),
-)
-_RESIDUAL_SCALES = np.repeat(
-    [b[2] for b in RESIDUAL_BLOCKS], [b[1] for b in RESIDUAL_BLOCKS]
-).astype(np.float64)
-
-#: Gain multipliers of the gains / select actions, in action order (the fields of ``Gains``).
-GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Gains))
-
-#: Reward terms, in the order they are summed.
-REWARD_TERMS: tuple[str, ...] = ("com", "slip", "null", "torque", "healthy")
-
-# Scales of the reward terms (one unit of each normalized quantity).
-COM_ERROR_SCALE = 0.01  # [m]
-SLIP_SPEED_SCALE = 0.05  # [m/s]
-NULL_ERROR_SCALE = 0.1  # [1/s] ė_N (x_N unitless)
-
-# Observation scales of the 24 task rows (e, ė): CoM 3, base orientation 3, each foot 3 + 3,
-# each hand 3.
-_E_SCALE = np.repeat(
-    [0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.01], [3, 3, 3, 3, 3, 3, 3, 3]
-).astype(np.float64)
-_E_DOT_SCALE = np.repeat([0.1, 0.5, 0.5, 0.5, 0.5, 0.5, 0.1, 0.1], [3] * 8).astype(np.float64)
-_OBS_LIMIT = 100.0  # bound of the scaled unbounded fields
-
-#: Observation fields in order: (name, size, scale, low, high, description).
-#: The observation is (raw value) / scale, clipped to [low, high].
-OBSERVATION_FIELDS: tuple[tuple[str, int, str, float, float, str], ...] = (
-    ("task_error", 24, "0.01 m | 0.05 rad", -_OBS_LIMIT, _OBS_LIMIT, "e = x_d - x"),
-    ("task_error_rate", 24, "0.1 m/s | 0.5 m/s | 0.5 rad/s", -_OBS_LIMIT, _OBS_LIMIT, "ė"),
-    ("null_error_rate", 4, "0.1 1/s", -_OBS_LIMIT, _OBS_LIMIT, "ė_N"),
-    ("null_error_integral", 4, "0.01", -_OBS_LIMIT, _OBS_LIMIT, "∫ė_N dt"),
-    ("joint_positions", 22, "1 rad", -_OBS_LIMIT, _OBS_LIMIT, "q (paper order)"),
-    ("joint_velocities", 22, "2 rad/s", -_OBS_LIMIT, _OBS_LIMIT, "q̇"),
-    ("gravity_in_base", 3, "1", -1.0, 1.0, "R_B^T (0, 0, -1)"),
-    ("base_angular_velocity", 3, "0.5 rad/s", -_OBS_LIMIT, _OBS_LIMIT, "ω_B, base frame"),
-    ("gait_phase", 2, "1", -1.0, 1.0, "(sin 2πφ, cos 2πφ)"),
-    ("planned_contact", 2, "1", 0.0, 1.0, "(left, right)"),
-    ("measured_contact", 2, "1", 0.0, 1.0, "(left, right)"),
-)
-
-
-def _structure() -> dict[str, slice]:
-    out, start = {}, 0
-    for name, size, *_ in OBSERVATION_FIELDS:
-        out[name] = slice(start, start + size)
-        start += size
-    return out
-
-
-_OBS_STRUCTURE = _structure()
-_OBS_DIM = sum(f[1] for f in OBSERVATION_FIELDS)
-_OBS_LOW = np.concatenate([np.full(f[1], f[3]) for f in OBSERVATION_FIELDS])
-_OBS_HIGH = np.concatenate([np.full(f[1], f[4]) for f in OBSERVATION_FIELDS])
-
 _MAX_IMAGE = 4096  # [px] largest render width / height accepted
-#: Cap of each normalized per-tick penalty quantity (per foot for the slip), so that the
-#: penalties stay bounded when the robot falls (like Humanoid-v5's contact_cost_range).
-PENALTY_CAP = 100.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -391,7 +324,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         "render_fps": 50,
     }
     #: Field name -> slice of the observation (see the class docstring).
-    observation_structure: ClassVar[dict[str, slice]] = _OBS_STRUCTURE
+    observation_structure: ClassVar[dict[str, slice]] = OBSERVATION_STRUCTURE
 
     def __init__(
         self,
@@ -479,22 +412,17 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             friction_range=self.friction_range,
         )
         self.episode_params: dict[str, Any] = {}
-        self._obs_noise_mask = np.ones(_OBS_DIM, dtype=bool)
-        for name in ("gait_phase", "planned_contact"):  # the plan is known exactly
-            self._obs_noise_mask[_OBS_STRUCTURE[name]] = False
-        self._residual_scales = _RESIDUAL_SCALES * self.residual_scale
+        self._residual_scales = RESIDUAL_SCALES * self.residual_scale
         self._tau_max = np.asarray(self.robot.torque_limits, dtype=np.float64)
         self._pin_data = self.robot.model.createData()
 
         self.n_steps = math.ceil(self.episode_duration / self.dt - 1e-9)
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt)}
-        dim = {"residual": len(_RESIDUAL_SCALES), "gains": len(GAIN_NAMES)}.get(
-            self.action_mode, 1 + len(GAIN_NAMES)
-        )
+        dim = action_dim(self.action_mode)
         self._action_shape: tuple[int] = (dim,)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
         self.observation_space = spaces.Box(
-            _OBS_LOW.astype(np.float32), _OBS_HIGH.astype(np.float32), dtype=np.float32
+            OBS_LOW.astype(np.float32), OBS_HIGH.astype(np.float32), dtype=np.float32
         )
 
         self._viewer: Any = None
@@ -525,7 +453,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         """The action that reproduces the analytic baseline of the `controller` argument."""
         action = np.zeros(self._action_shape, dtype=np.float32)
         if self.action_mode == "select":
-            action[0] = {"kdc": -2.0 / 3.0, "idc": 0.0, "osc": 2.0 / 3.0}[self.controller_kind]
+            action[0] = select_action_value(self.controller_kind)
         return action
 
     # ------------------------------------------------------------------ reset
@@ -591,44 +519,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return q, v
 
     # ------------------------------------------------------------------ step
-    def _check_action(self, action: Any) -> np.ndarray:
-        shape = self._action_shape
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"action must be an array of {shape[0]} floats (shape {shape}) for "
-                f"action_mode={self.action_mode!r}, got {action!r}"
-            ) from exc
-        if a.shape != shape:
-            raise ValueError(
-                f"action has shape {a.shape}, expected {shape} for action_mode={self.action_mode!r}"
-            )
-        bad = ~np.isfinite(a)
-        if bad.any():
-            raise ValueError(
-                f"action has non-finite values (NaN or inf) at indices "
-                f"{np.flatnonzero(bad).tolist()}; "
-                f"expected {shape[0]} finite values in [-1, 1] (shape {shape})"
-            )
-        return np.clip(a, -1.0, 1.0)
-
-    def _gains(self, a: np.ndarray) -> Gains:
-        if not a.any():
-            return self.nominal_gains
-        nominal = self.nominal_gains
-        return Gains(
-            **{
-                name: getattr(nominal, name) * self.gain_range ** float(x)
-                for name, x in zip(GAIN_NAMES, a, strict=True)
-            }
-        )
-
-    def _select(self, a0: float) -> str:
-        if a0 < -1.0 / 3.0:
-            return "kdc"
-        return "idc" if a0 < 1.0 / 3.0 else "osc"
-
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Hold the action over `control_ticks_per_step` control ticks (see the class docs)."""
         if self._needs_reset:
@@ -638,144 +528,64 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 "ETSCMarchEnv: step() called after the episode terminated (fall or divergence); "
                 "call reset() first"
             )
-        a = self._check_action(action)
+        a = check_action(action, self._action_shape, self.action_mode)
         sim = self.sim
         residual: np.ndarray | None = None
         if self.action_mode == "residual":
             if a.any():
                 residual = self._residual_scales * a
         elif self.action_mode == "gains":
-            sim.set_gains(self._gains(a))
+            sim.set_gains(gains_from_action(a, self.nominal_gains, self.gain_range))
         else:
-            sim.set_controller(self._select(float(a[0])))
-            sim.set_gains(self._gains(a[1:]))
+            sim.set_controller(select_controller(float(a[0])))
+            sim.set_gains(gains_from_action(a[1:], self.nominal_gains, self.gain_range))
 
-        acc = dict.fromkeys(("com", "slip", "null", "torque"), 0.0)
-        com_sq = null_sq = tau_sq = 0.0
-        slip = slip_speed = 0.0
-        ticks = 0
-        last: ControlOutput | None = None
-        measured = self._measured
-        push_active = False
-        push_vector = np.zeros(3)
-        add_reduce = np.add.reduce  # np.mean(x) is add_reduce(x) / x.size, with less overhead
-        n_tau = self._tau_max.size
+        records: list[TickRecord] = []
         for _ in range(self.control_ticks_per_step):
             record = sim.control_step(residual)
             if record is None:
                 break
-            if record.push_force is not None:
-                push_active = True
-                push_vector = record.push_force.copy()
-            out = record.output
-            ticks += 1
-            last = out
-            e_G = float(np.dot(out.e[0:3], out.e[0:3]))
-            e_N = float(np.dot(out.e_N_dot, out.e_N_dot))
-            tau_n = out.tau / self._tau_max
-            acc["com"] += math.exp(-e_G / COM_ERROR_SCALE**2)
-            acc["null"] += min(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP)
-            acc["torque"] += float(add_reduce(tau_n * tau_n)) / n_tau
-            com_sq += e_G
-            null_sq += e_N
-            tau_sq += float(add_reduce(out.tau * out.tau)) / n_tau
-            if record.measured is not None:
-                measured = record.measured
-                s2, spd, drift = self._slip(record)
-                acc["slip"] += s2
-                slip_speed = max(slip_speed, spd)
-                slip = max(slip, drift)
+            records.append(record)
             if record.fell or record.diverged:
                 break
+        summary = summarize_ticks(records, self._tau_max)
         self._steps += 1
-        if last is not None:
-            self._obs_out = last
-        if measured is not None:
-            self._measured = measured
+        if summary.last_output is not None:
+            self._obs_out = summary.last_output
+        if summary.last_measured is not None:
+            self._measured = summary.last_measured
         terminated = bool(sim.fell or sim.diverged)
         self._terminated = terminated
         truncated = (not terminated) and self._steps >= self.n_steps
 
-        n = max(ticks, 1)
-        w = self.weights
-        terms = {
-            "com": w["com"] * (acc["com"] / n),
-            "slip": -w["slip"] * (acc["slip"] / n),
-            "null": -w["null"] * (acc["null"] / n),
-            "torque": -w["torque"] * (acc["torque"] / n),
-            "healthy": 0.0 if terminated else w["healthy"],
-        }
-        for k, x in terms.items():
-            if not math.isfinite(x):
-                terms[k] = 0.0
-        reward = 0.0
-        for k in REWARD_TERMS:
-            reward += terms[k]
-
-        info: dict[str, Any] = {f"reward_{k}": terms[k] for k in REWARD_TERMS}
-        info.update(self._diagnostics(last, self._measured))
+        reward, terms = get_reward(summary, terminated, self.weights)
+        info: dict[str, Any] = dict(terms)
+        info.update(self._diagnostics(summary.last_output, self._measured))
+        n = max(summary.ticks, 1)
         info.update(
-            foot_slip=slip,
-            foot_slip_speed=slip_speed,
-            com_error_rms=math.sqrt(com_sq / n),
-            null_error_rms=math.sqrt(null_sq / n),
-            torque_rms=math.sqrt(tau_sq / n),
-            ticks=ticks,
-            push_active=push_active,
-            push_force_vector=push_vector,
+            foot_slip=summary.foot_slip,
+            foot_slip_speed=summary.foot_slip_speed,
+            com_error_rms=math.sqrt(summary.com_sq / n),
+            null_error_rms=math.sqrt(summary.null_sq / n),
+            torque_rms=math.sqrt(summary.tau_sq / n),
+            ticks=summary.ticks,
+            push_active=summary.push_active,
+            push_force_vector=summary.push_force,
         )
         obs = self._observation()
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def _slip(self, record: TickRecord) -> tuple[float, float, float]:
-        """(Σ (‖v_xy‖ / scale)², max ‖v_xy‖ [m/s], max drift [m]) over the feet in contact."""
-        sq = speed = drift = 0.0
-        measured, ref = record.measured, record.reference
-        velocities, positions = record.sole_velocities, record.sole_positions
-        assert measured is not None and velocities is not None and positions is not None
-        for k in (0, 1):
-            if not measured.in_contact[k]:
-                continue
-            vel = velocities[k]
-            v = math.hypot(vel[0], vel[1])
-            sq += min((v / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
-            speed = max(speed, v)
-            if ref.planned_contact[k]:
-                p = positions[k]
-                r = ref.foot_positions[k]
-                drift = max(drift, math.hypot(p[0] - r[0], p[1] - r[1]))
-        return sq, speed, drift
-
     # ------------------------------------------------------------------ observation, info
     def _observation(self) -> np.ndarray:
-        now = self.sim.observe()
-        out = self._obs_out
-        obs = np.zeros(_OBS_DIM)
-        S = self.observation_structure
-        if out is not None:
-            obs[S["task_error"]] = out.e / _E_SCALE
-            obs[S["task_error_rate"]] = out.e_dot / _E_DOT_SCALE
-            obs[S["null_error_rate"]] = out.e_N_dot / NULL_ERROR_SCALE
-        obs[S["null_error_integral"]] = now.null_error_integral / 0.01
-        obs[S["joint_positions"]] = now.joint_positions
-        obs[S["joint_velocities"]] = now.joint_velocities / 2.0
-        obs[S["gravity_in_base"]] = -now.base_rotation[2, :]
-        obs[S["base_angular_velocity"]] = now.base_angular_velocity / 0.5
-        ref = now.reference
-        if ref is not None:
-            phi = 2.0 * math.pi * ref.gait_phase
-            obs[S["gait_phase"]] = (math.sin(phi), math.cos(phi))
-            obs[S["planned_contact"]] = ref.planned_contact
-        if self._measured is not None:
-            obs[S["measured_contact"]] = self._measured.in_contact
-        np.nan_to_num(obs, copy=False, nan=0.0, posinf=_OBS_LIMIT, neginf=-_OBS_LIMIT)
-        if self.observation_noise > 0.0:
-            noise = self.np_random.normal(0.0, self.observation_noise, size=_OBS_DIM)
-            obs += np.where(self._obs_noise_mask, noise, 0.0)
-        np.clip(obs, _OBS_LOW, _OBS_HIGH, out=obs)
-        return obs.astype(np.float32)
+        return build_observation(
+            self._obs_out,
+            self.sim.observe(),
+            self._measured,
+            self.observation_noise,
+            self.np_random,
+        )
 
     def _diagnostics(self, out: ControlOutput | None, measured: Measured | None) -> dict[str, Any]:
         sim = self.sim

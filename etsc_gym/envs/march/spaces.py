@@ -1,0 +1,231 @@
+"""The action and observation spaces of ``ETSCMarch-v0``: their tables and the builders.
+
+The tables are the single source of the class docs' Action Space and Observation Space
+sections: the residual blocks follow the x_E layout (:data:`etsc_gym.dynamics.layout.X_E`), the
+gain multipliers the fields of :class:`etsc_gym.control.config.Gains`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+
+from etsc_gym.control.config import Gains
+from etsc_gym.control.controller import ControlOutput
+from etsc_gym.dynamics.layout import TASK_ROWS, X_E
+from etsc_gym.sim.simulation import Measured, SimObservation
+
+__all__ = [
+    "ACTION_MODES",
+    "GAIN_NAMES",
+    "OBSERVATION_FIELDS",
+    "OBSERVATION_STRUCTURE",
+    "RESIDUAL_BLOCKS",
+    "RESIDUAL_SCALES",
+    "SELECT_CONTROLLERS",
+    "action_dim",
+    "build_observation",
+    "check_action",
+    "gains_from_action",
+    "select_controller",
+]
+
+#: The three action modes.
+ACTION_MODES: tuple[str, ...] = ("residual", "gains", "select")
+#: The controllers of the select action, by thirds of [-1, 1].
+SELECT_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+
+# --------------------------------------------------------------------------------------------
+# Actions
+# --------------------------------------------------------------------------------------------
+#: Scale of the residual δẍ_E per unit action, per block of x_E [unit/s²].
+_RESIDUAL_SCALE = {
+    "com": 2.0,
+    "base_orientation": 5.0,
+    "left_foot_linear": 10.0,
+    "left_foot_angular": 10.0,
+    "right_foot_linear": 10.0,
+    "right_foot_angular": 10.0,
+    "left_hand": 5.0,
+    "right_hand": 5.0,
+    "null": 5.0,
+}
+_ACC_UNIT = {"m": "m/s²", "rad": "rad/s²", "1": "1/s² (x_N is unitless)"}
+
+#: Residual blocks of δẍ_E in row order of x_E: (name, size, scale per unit action, unit).
+RESIDUAL_BLOCKS: tuple[tuple[str, int, float, str], ...] = tuple(
+    (b.name, b.size, _RESIDUAL_SCALE[b.name], _ACC_UNIT[b.unit]) for b in X_E
+)
+#: The (28,) residual scale per unit action, row by row.
+RESIDUAL_SCALES: np.ndarray = X_E.per_block(_RESIDUAL_SCALE)
+RESIDUAL_SCALES.flags.writeable = False
+
+#: Gain multipliers of the gains / select actions, in action order (the fields of ``Gains``).
+GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Gains))
+
+
+def action_dim(action_mode: str) -> int:
+    """The action's size: 28 (residual), 10 (gains) or 11 (select)."""
+    return {"residual": X_E.size, "gains": len(GAIN_NAMES)}.get(action_mode, 1 + len(GAIN_NAMES))
+
+
+def check_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray:
+    """The action as float64, clipped to [-1, 1]; ValueError for a bad shape, dtype or value.
+
+    Numbers only: a bool, object, string or other non-numeric array is a ValueError, as is a
+    NaN or inf.
+    """
+    expected = f"an array of {shape[0]} floats (shape {shape}) for action_mode={action_mode!r}"
+    try:
+        raw = np.asarray(action)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action must be {expected}, got {action!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(
+            f"action must be {expected}, got dtype {raw.dtype} (a number array is needed: "
+            f"bool, object and string actions are rejected): {action!r}"
+        )
+    a = raw.astype(np.float64, copy=False)
+    if a.shape != shape:
+        raise ValueError(
+            f"action has shape {a.shape}, expected {shape} for action_mode={action_mode!r}"
+        )
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(
+            f"action has non-finite values (NaN or inf) at indices "
+            f"{np.flatnonzero(bad).tolist()}; "
+            f"expected {shape[0]} finite values in [-1, 1] (shape {shape})"
+        )
+    return np.clip(a, -1.0, 1.0)
+
+
+def gains_from_action(a: np.ndarray, nominal: Gains, gain_range: float) -> Gains:
+    """gain_i = nominal_i * gain_range ** a_i (exactly ``nominal`` for a zero action)."""
+    if not a.any():
+        return nominal
+    return Gains(
+        **{
+            name: getattr(nominal, name) * gain_range ** float(x)
+            for name, x in zip(GAIN_NAMES, a, strict=True)
+        }
+    )
+
+
+def select_controller(a0: float) -> str:
+    """The controller of the select action's component 0 (thirds of [-1, 1])."""
+    if a0 < -1.0 / 3.0:
+        return SELECT_CONTROLLERS[0]
+    return SELECT_CONTROLLERS[1] if a0 < 1.0 / 3.0 else SELECT_CONTROLLERS[2]
+
+
+def select_action_value(kind: str) -> float:
+    """Component 0 of the select action that picks this controller (its third's centre)."""
+    return {"kdc": -2.0 / 3.0, "idc": 0.0, "osc": 2.0 / 3.0}[kind]
+
+
+# --------------------------------------------------------------------------------------------
+# Observations
+# --------------------------------------------------------------------------------------------
+#: Observation scale of e per unit of the block: 0.01 m, 0.05 rad.
+_E_SCALE = np.array([{"m": 0.01, "rad": 0.05}[b.unit] for b in TASK_ROWS for _ in range(b.size)])
+#: Observation scale of ė per task block [unit/s].
+_E_DOT_SCALE = TASK_ROWS.per_block(
+    {
+        "com": 0.1,
+        "base_orientation": 0.5,
+        "left_foot_linear": 0.5,
+        "left_foot_angular": 0.5,
+        "right_foot_linear": 0.5,
+        "right_foot_angular": 0.5,
+        "left_hand": 0.1,
+        "right_hand": 0.1,
+    }
+)
+_NULL_RATE_SCALE = 0.1  # [1/s] ė_N (x_N unitless)
+_NULL_INTEGRAL_SCALE = 0.01
+OBS_LIMIT = 100.0  # bound of the scaled unbounded fields
+
+#: Observation fields in order: (name, size, scale, low, high, description).
+#: The observation is (raw value) / scale, clipped to [low, high].
+OBSERVATION_FIELDS: tuple[tuple[str, int, str, float, float, str], ...] = (
+    ("task_error", 24, "0.01 m | 0.05 rad", -OBS_LIMIT, OBS_LIMIT, "e = x_d - x"),
+    ("task_error_rate", 24, "0.1 m/s | 0.5 m/s | 0.5 rad/s", -OBS_LIMIT, OBS_LIMIT, "ė"),
+    ("null_error_rate", 4, "0.1 1/s", -OBS_LIMIT, OBS_LIMIT, "ė_N"),
+    ("null_error_integral", 4, "0.01", -OBS_LIMIT, OBS_LIMIT, "∫ė_N dt"),
+    ("joint_positions", 22, "1 rad", -OBS_LIMIT, OBS_LIMIT, "q (paper order)"),
+    ("joint_velocities", 22, "2 rad/s", -OBS_LIMIT, OBS_LIMIT, "q̇"),
+    ("gravity_in_base", 3, "1", -1.0, 1.0, "R_B^T (0, 0, -1)"),
+    ("base_angular_velocity", 3, "0.5 rad/s", -OBS_LIMIT, OBS_LIMIT, "ω_B, base frame"),
+    ("gait_phase", 2, "1", -1.0, 1.0, "(sin 2πφ, cos 2πφ)"),
+    ("planned_contact", 2, "1", 0.0, 1.0, "(left, right)"),
+    ("measured_contact", 2, "1", 0.0, 1.0, "(left, right)"),
+)
+
+
+def _structure() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size, *_ in OBSERVATION_FIELDS:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+#: Field name -> slice of the observation.
+OBSERVATION_STRUCTURE: dict[str, slice] = _structure()
+OBS_DIM = sum(f[1] for f in OBSERVATION_FIELDS)
+OBS_LOW = np.concatenate([np.full(f[1], f[3]) for f in OBSERVATION_FIELDS])
+OBS_HIGH = np.concatenate([np.full(f[1], f[4]) for f in OBSERVATION_FIELDS])
+#: The fields observation noise is added to (not the plan's, which is known exactly).
+OBS_NOISE_MASK = np.ones(OBS_DIM, dtype=bool)
+for _name in ("gait_phase", "planned_contact"):
+    OBS_NOISE_MASK[OBSERVATION_STRUCTURE[_name]] = False
+for _a in (OBS_LOW, OBS_HIGH, OBS_NOISE_MASK):
+    _a.flags.writeable = False
+
+
+def build_observation(
+    out: ControlOutput | None,
+    now: SimObservation,
+    measured: Measured | None,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
+    """The (112,) float32 observation (class docs' table).
+
+    Args:
+        out: the controller output the errors come from (None: zeros).
+        now: the simulation's current state (:meth:`MarchSimulation.observe`).
+        measured: the contacts measured last (None: zeros).
+        noise: std of the Gaussian noise on the scaled fields of :data:`OBS_NOISE_MASK`.
+        rng: the generator of the noise (needed when ``noise > 0``).
+    """
+    obs = np.zeros(OBS_DIM)
+    S = OBSERVATION_STRUCTURE
+    if out is not None:
+        obs[S["task_error"]] = out.e / _E_SCALE
+        obs[S["task_error_rate"]] = out.e_dot / _E_DOT_SCALE
+        obs[S["null_error_rate"]] = out.e_N_dot / _NULL_RATE_SCALE
+    obs[S["null_error_integral"]] = now.null_error_integral / _NULL_INTEGRAL_SCALE
+    obs[S["joint_positions"]] = now.joint_positions
+    obs[S["joint_velocities"]] = now.joint_velocities / 2.0
+    obs[S["gravity_in_base"]] = -now.base_rotation[2, :]
+    obs[S["base_angular_velocity"]] = now.base_angular_velocity / 0.5
+    ref = now.reference
+    if ref is not None:
+        phi = 2.0 * math.pi * ref.gait_phase
+        obs[S["gait_phase"]] = (math.sin(phi), math.cos(phi))
+        obs[S["planned_contact"]] = ref.planned_contact
+    if measured is not None:
+        obs[S["measured_contact"]] = measured.in_contact
+    np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
+    if noise > 0.0:
+        if rng is None:
+            raise ValueError("build_observation: noise > 0 needs an rng")
+        draws = rng.normal(0.0, noise, size=OBS_DIM)
+        obs += np.where(OBS_NOISE_MASK, draws, 0.0)
+    np.clip(obs, OBS_LOW, OBS_HIGH, out=obs)
+    return obs.astype(np.float32)
