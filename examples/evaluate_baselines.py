@@ -15,14 +15,14 @@ from etsc_gym.envs.evaluate import evaluate_baseline, format_table
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episode-duration", type=float, default=3.0, help="plan length [s]")
-    parser.add_argument("--impact-velocity", type=float, default=-0.5, help="touchdown [m/s]")
+    parser.add_argument("--touchdown-velocity", type=float, default=-0.5, help="touchdown [m/s]")
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
     env_kwargs = {
         "episode_duration": args.episode_duration,
-        "impact_velocity": args.impact_velocity,
+        "touchdown_velocity": args.touchdown_velocity,
     }
     for controller in ("kdc", "idc", "osc"):
         results = evaluate_baseline(controller, args.episodes, args.seed, env_kwargs)

@@ -335,8 +335,8 @@ def test_out_of_box_action_is_clipped() -> None:
         ({"control_ticks_per_step": True}, "control_ticks_per_step"),
         ({"episode_duration": 1.0}, "episode_duration"),
         ({"episode_duration": float("nan")}, "episode_duration"),
-        ({"impact_velocity": 0.0}, "impact_velocity"),
-        ({"impact_velocity": 0.5}, "impact_velocity"),
+        ({"touchdown_velocity": 0.0}, "touchdown_velocity"),
+        ({"touchdown_velocity": 0.5}, "touchdown_velocity"),
         ({"reset_noise_scale": -0.1}, "reset_noise_scale"),
         ({"render_mode": "rgb"}, "render_mode"),
         ({"width": 0}, "width"),
@@ -538,3 +538,10 @@ def test_package_attributes() -> None:
     assert isinstance(etsc_gym.__version__, str)
     with pytest.raises(AttributeError):
         _ = etsc_gym.envs.NoSuchThing  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("old", ["impact_velocity", "impact_velocity_range"])
+def test_removed_touchdown_names_raise_naming_the_new_one(old: str) -> None:
+    """The old impact_velocity argument names are a TypeError naming touchdown_velocity*."""
+    with pytest.raises(TypeError, match=old.replace("impact", "touchdown")):
+        ETSCMarchEnv(**{old: -0.5})

@@ -29,7 +29,7 @@ PUSH_KWARGS = {
         "push_force",
         "push_duration",
         "push_interval",
-        "impact_velocity_range",
+        "touchdown_velocity_range",
         "mass_randomization",
         "friction_range",
         "observation_noise",
@@ -65,14 +65,14 @@ def test_defaults_reproduce_nominal_bitwise() -> None:
         push_force=0.0,
         push_duration=0.1,
         push_interval=(1.0, 2.0),
-        impact_velocity_range=None,
+        touchdown_velocity_range=None,
         mass_randomization=0.0,
         friction_range=None,
         observation_noise=0.0,
     )
     # Degenerate ranges at the nominal values draw, but the episode is still the nominal one.
     degenerate = gym.make(
-        "ETSCMarch-v0", **common, impact_velocity_range=(-0.5, -0.5), friction_range=[1.0, 1.0]
+        "ETSCMarch-v0", **common, touchdown_velocity_range=(-0.5, -0.5), friction_range=[1.0, 1.0]
     )
     first = _rollout(nominal, 60, seed=4)  # through the first swing and touchdown (0.9-1.0 s)
     assert len(first) == 61
@@ -86,7 +86,7 @@ def test_defaults_reproduce_nominal_bitwise() -> None:
         assert np.array_equal(model.geom_friction, fresh.geom_friction)
         assert not env.unwrapped.sim.data.xfrc_applied.any()
     params = first[0][1]["episode_params"]
-    assert params["impact_velocity"] == -0.5 and params["friction"] == 1.0
+    assert params["touchdown_velocity"] == -0.5 and params["friction"] == 1.0
     assert not (params["mass_scale"] != 1.0).any() and params["push_start_times"].size == 0
 
 
@@ -125,13 +125,13 @@ def test_seed_determines_episode() -> None:
     params = first[0][1]["episode_params"]
     assert any(step[4]["push_active"] for step in first[1:])
     # The draws are in effect.
-    assert env.sim.march_config.touchdown_velocity == params["impact_velocity"]
-    assert -0.8 <= params["impact_velocity"] <= -0.3
+    assert env.sim.march_config.touchdown_velocity == params["touchdown_velocity"]
+    assert -0.8 <= params["touchdown_velocity"] <= -0.3
     assert 0.5 <= params["friction"] <= 1.0
     assert env.sim.model.geom_friction[env.sim.model.geom("floor").id, 0] == params["friction"]
     assert_identical(params, env.episode_params)
     other = env.reset(seed=12)[1]["episode_params"]
-    for key in ("impact_velocity", "friction", "total_mass"):
+    for key in ("touchdown_velocity", "friction", "total_mass"):
         assert other[key] != params[key], key
     assert not np.array_equal(other["mass_scale"], params["mass_scale"])
     assert not np.array_equal(other["push_start_times"], params["push_start_times"])
@@ -244,9 +244,9 @@ def test_push_pushes_and_is_cleared() -> None:
         ({"push_interval": (1.0,)}, "push_interval"),
         ({"push_interval": "1,2"}, "push_interval"),
         ({"push_interval": (1.0, math.nan)}, "push_interval"),
-        ({"impact_velocity_range": (-0.3, -0.8)}, "impact_velocity_range"),
-        ({"impact_velocity_range": (-0.5, 0.0)}, "impact_velocity_range"),
-        ({"impact_velocity_range": -0.5}, "impact_velocity_range"),
+        ({"touchdown_velocity_range": (-0.3, -0.8)}, "touchdown_velocity_range"),
+        ({"touchdown_velocity_range": (-0.5, 0.0)}, "touchdown_velocity_range"),
+        ({"touchdown_velocity_range": -0.5}, "touchdown_velocity_range"),
         ({"mass_randomization": 0.5}, "mass_randomization"),
         ({"mass_randomization": -0.1}, "mass_randomization"),
         ({"friction_range": (1.0, 0.5)}, "friction_range"),

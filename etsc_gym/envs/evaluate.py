@@ -218,7 +218,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         key: value
         for key, value in (
             ("episode_duration", args.episode_duration),
-            ("impact_velocity", args.impact_velocity),
+            ("touchdown_velocity", args.touchdown_velocity),
             ("reset_noise_scale", args.reset_noise_scale),
         )
         if value is not None
@@ -294,7 +294,7 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--episode-duration", type=float, default=None, help="length of the march plan [s]"
     )
     p.add_argument(
-        "--impact-velocity", type=float, default=None, help="swing-foot touchdown speed [m/s]"
+        "--touchdown-velocity", type=float, default=None, help="swing-foot touchdown speed [m/s]"
     )
     p.add_argument(
         "--reset-noise-scale",

@@ -48,6 +48,7 @@ __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
 #: Render modes.
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
 _MAX_IMAGE = 4096  # [px] largest render width / height accepted
+_REMOVED: Any = object()  # default of the removed arguments (TypeError naming the new name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -107,7 +108,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     under one of the analytic whole-body controllers of the extended task space (KDC, IDC or
     OSC, 500 Hz, contact forces from a QP), as in `etsc_gym.sim.MarchSimulation`. The plan
     (Sec. 4.1): 0.5 s standing, then alternating steps (0.4 s double support, 0.1 s swing
-    landing at `impact_velocity`), then standing until `episode_duration`. The agent does not
+    landing at `touchdown_velocity`), then standing until `episode_duration`. The agent does not
     replace the controller; it acts on it, in one of three modes:
 
     - `"residual"`: add a residual δẍ_E to the controller's reference acceleration ẍ_E^ref;
@@ -249,7 +250,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `controller`             | `"idc"`      | `"kdc"`, `"idc"`, `"osc"`         | base        |
     | `control_ticks_per_step` | 10           | int in [1, 500]                   | ticks/step  |
     | `episode_duration`       | 6.0          | [1.4, 600] s                      | plan length |
-    | `impact_velocity`        | -0.5         | [-5, 0) m/s                       | touchdown   |
+    | `touchdown_velocity`        | -0.5         | [-5, 0) m/s                       | touchdown   |
     | `reset_noise_scale`      | 0.0          | [0, 0.5] rad, rad/s               | reset noise |
     | `render_mode`            | None         | None, `"human"`, `"rgb_array"`    |             |
     | `width`, `height`        | 640, 480     | int in [1, 4096] px               | image size  |
@@ -263,7 +264,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `push_force`             | 0.0          | [0, 1e4] N                        | push size   |
     | `push_duration`          | 0.1          | [0.002, 10] s                     | push length |
     | `push_interval`          | (1.0, 2.0)   | lo <= hi in [push_duration, 600] s | push period |
-    | `impact_velocity_range`  | None         | None or lo <= hi in [-5, 0) m/s   | touchdown   |
+    | `touchdown_velocity_range`  | None         | None or lo <= hi in [-5, 0) m/s   | touchdown   |
     | `mass_randomization`     | 0.0          | [0, 0.5)                          | mass scale  |
     | `friction_range`         | None         | None or lo <= hi in [0.01, 10]    | friction    |
     | `observation_noise`      | 0.0          | [0, 10] (scaled units)            | obs noise   |
@@ -281,8 +282,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     and actions give bitwise the same episode. At reset, after the `reset_noise_scale` draws,
     in this order (each only when its argument is not at its nominal setting):
 
-    - **touchdown speed**: with `impact_velocity_range` = (lo, hi) the swing foot lands at
-      U(lo, hi) m/s this episode (for every step) instead of `impact_velocity`.
+    - **touchdown speed**: with `touchdown_velocity_range` = (lo, hi) the swing foot lands at
+      U(lo, hi) m/s this episode (for every step) instead of `touchdown_velocity`.
     - **masses**: with `mass_randomization` = x > 0 each MuJoCo body's mass and inertia are
       scaled by one factor U(1 - x, 1 + x) per body (`mujoco.mj_setConst` then updates the
       derived constants). The nominal values are restored at every reset before the draw.
@@ -297,7 +298,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       [t_i, t_i + `push_duration`). It is set before each control tick and cleared as soon as
       the window is over. `push_interval[0] >= push_duration`, so pushes never overlap.
 
-    `info["episode_params"]` of `reset()` holds the draws: `impact_velocity` [m/s],
+    `info["episode_params"]` of `reset()` holds the draws: `touchdown_velocity` [m/s],
     `mass_scale` (per MuJoCo body, 1 for the world body), `total_mass` [kg], `friction`,
     `push_start_times` [s] (k,) and `push_forces` [N] (k, 3) (the nominal values when not
     drawn; `env.unwrapped.episode_params` is the same). Each step's info has `push_active` (a
@@ -332,7 +333,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         controller: str = "idc",
         control_ticks_per_step: int = 10,
         episode_duration: float = 6.0,
-        impact_velocity: float = -0.5,
+        touchdown_velocity: float = -0.5,
         reset_noise_scale: float = 0.0,
         render_mode: str | None = None,
         width: int = 640,
@@ -347,18 +348,32 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         push_force: float = 0.0,
         push_duration: float = 0.1,
         push_interval: tuple[float, float] = (1.0, 2.0),
-        impact_velocity_range: tuple[float, float] | None = None,
+        touchdown_velocity_range: tuple[float, float] | None = None,
         mass_randomization: float = 0.0,
         friction_range: tuple[float, float] | None = None,
         observation_noise: float = 0.0,
+        *,
+        impact_velocity: object = _REMOVED,
+        impact_velocity_range: object = _REMOVED,
     ) -> None:
+        for old, value in (
+            ("impact_velocity", impact_velocity),
+            ("impact_velocity_range", impact_velocity_range),
+        ):
+            if value is not _REMOVED:
+                raise TypeError(
+                    f"ETSCMarchEnv: the argument {old!r} is now "
+                    f"{old.replace('impact', 'touchdown')!r}"
+                )
         self.action_mode: str = _choice("action_mode", action_mode, ACTION_MODES)
         self.controller_kind: str = _choice("controller", controller, CONTROLLERS)
         self.control_ticks_per_step = _int("control_ticks_per_step", control_ticks_per_step, 1, 500)
         defaults = MarchConfig()
         min_duration = defaults.t_settle + defaults.T_D + defaults.t_final
         self.episode_duration = _real("episode_duration", episode_duration, min_duration, 600.0)
-        self.impact_velocity = _real("impact_velocity", impact_velocity, -5.0, 0.0, hi_open=True)
+        self.touchdown_velocity = _real(
+            "touchdown_velocity", touchdown_velocity, -5.0, 0.0, hi_open=True
+        )
         self.reset_noise_scale = _real("reset_noise_scale", reset_noise_scale, 0.0, 0.5)
         self.render_mode = _choice("render_mode", render_mode, RENDER_MODES)
         self.width = _int("width", width, 1, _MAX_IMAGE)
@@ -376,10 +391,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.push_force = _real("push_force", push_force, 0.0, 1e4)
         self.push_duration = _real("push_duration", push_duration, 0.002, 10.0)
         self.push_interval = _range("push_interval", push_interval, self.push_duration, 600.0)
-        self.impact_velocity_range = (
+        self.touchdown_velocity_range = (
             None
-            if impact_velocity_range is None
-            else _range("impact_velocity_range", impact_velocity_range, -5.0, 0.0, hi_open=True)
+            if touchdown_velocity_range is None
+            else _range(
+                "touchdown_velocity_range", touchdown_velocity_range, -5.0, 0.0, hi_open=True
+            )
         )
         self.mass_randomization = _real(
             "mass_randomization", mass_randomization, 0.0, 0.5, hi_open=True
@@ -391,7 +408,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
         self.robot = load_robot()
         self.nominal_gains = Gains()
-        march = MarchConfig(duration=self.episode_duration, touchdown_velocity=self.impact_velocity)
+        march = MarchConfig(
+            duration=self.episode_duration, touchdown_velocity=self.touchdown_velocity
+        )
         self.sim = MarchSimulation(
             ControllerConfig(kind=self.controller_kind, gains=self.nominal_gains),
             march,
@@ -407,7 +426,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             push_force=self.push_force,
             push_duration=self.push_duration,
             push_interval=self.push_interval,
-            touchdown_velocity_range=self.impact_velocity_range,
+            touchdown_velocity_range=self.touchdown_velocity_range,
             mass_randomization=self.mass_randomization,
             friction_range=self.friction_range,
         )
@@ -469,7 +488,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"reset() takes no options, got {sorted(options)}")
         q, v = self._initial_state()
         draw = self.randomization.draw(
-            self.np_random, self.episode_duration, self.impact_velocity, n_bodies=self.sim.n_bodies
+            self.np_random,
+            self.episode_duration,
+            self.touchdown_velocity,
+            n_bodies=self.sim.n_bodies,
         )
         sim = self.sim
         sim.set_controller(self.controller_kind)
@@ -497,7 +519,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         sim = self.sim
         n_bodies = sim.n_bodies
         return {
-            "impact_velocity": draw.touchdown_velocity,
+            "touchdown_velocity": draw.touchdown_velocity,
             "mass_scale": np.ones(n_bodies) if draw.mass_scale is None else draw.mass_scale.copy(),
             "total_mass": sim.total_mass,
             "friction": sim.nominal_friction if draw.friction is None else draw.friction,
