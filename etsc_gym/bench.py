@@ -226,11 +226,12 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
 
 # ------------------------------------------------------------------------------ environments
 def make_march_env() -> Any:
-    """``gymnasium.make("ETSCMarch-v0")`` after ``import etsc_gym`` (picklable for subprocesses)."""
+    """``gymnasium.make("ETSCMarch-v0")``, registering the envs first (picklable for workers)."""
     import gymnasium
 
-    import etsc_gym  # noqa: F401  (registers the environments)
+    from etsc_gym.envs.registration import register_envs
 
+    register_envs()
     return gymnasium.make("ETSCMarch-v0")
 
 

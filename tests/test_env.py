@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 import etsc_gym  # noqa: F401  (registers ETSCMarch-v0)
+from etsc_gym.cli import add_evaluate_parser
 from etsc_gym.control.config import ControllerConfig
 from etsc_gym.control.planner import MarchConfig
-from etsc_gym.envs.evaluate import add_evaluate_parser, evaluate_baseline, format_table
+from etsc_gym.envs.evaluate import evaluate_baseline, format_table
 from etsc_gym.envs.march import (
     ACTION_MODES,
     GAIN_NAMES,
@@ -545,3 +546,14 @@ def test_removed_touchdown_names_raise_naming_the_new_one(old: str) -> None:
     """The old impact_velocity argument names are a TypeError naming touchdown_velocity*."""
     with pytest.raises(TypeError, match=old.replace("impact", "touchdown")):
         ETSCMarchEnv(**{old: -0.5})
+
+
+def test_baseline_evaluation_never_imports_rl() -> None:
+    """envs.evaluate (and the env) import neither etsc_gym.rl nor torch: imports go one way."""
+    code = (
+        "import sys; import etsc_gym.envs.evaluate, etsc_gym.envs.march, etsc_gym.cli; "
+        "bad = [m for m in sys.modules if m.startswith(('etsc_gym.rl', 'torch'))]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr

@@ -1,4 +1,4 @@
-"""Reference planner for marching in place (paper Sec. 4.1, Fig. 4; DESIGN.md section 6).
+"""Reference planner for marching in place (paper Sec. 4.1, Fig. 4; docs/simulation.md).
 
 Timeline
 --------

@@ -1,14 +1,9 @@
 """Evaluate a policy (by default the analytic baseline: the zero residual) through the envs.
 
-:func:`evaluate_baseline` runs episodes and returns one metrics dict per episode;
-:func:`add_evaluate_parser` adds the ``etsc-gym evaluate`` sub-command::
-
-    etsc-gym evaluate --controller idc --episodes 3 [--env ETSCMarch-v0] [--seed 0]
-                      [--video out.mp4] [--json m.json]
-    etsc-gym evaluate --policy runs/ppo [--episodes 10] [--out runs/ppo/eval]
-
-With ``--policy`` (the ``rl`` extra) a trained policy and every analytic baseline run on the
-same seeds and scenarios, see :mod:`etsc_gym.rl.evaluate`.
+:func:`evaluate_baseline` runs episodes and returns one metrics dict per episode; the
+``etsc-gym evaluate`` command (:mod:`etsc_gym.cli`) prints them. This module never imports
+:mod:`etsc_gym.rl`: a trained policy is evaluated by :mod:`etsc_gym.rl.evaluate`, which calls
+:func:`evaluate_baseline` with the policy (the CLI dispatches ``evaluate --policy`` there).
 
 Metrics per episode (the study's, from the env's per-step infos): ``return``, ``length``
 [steps], ``fell``, ``diverged``, ``duration_s`` (simulated), ``com_error_rms_m`` (RMS over the
@@ -22,8 +17,6 @@ to an action (e.g. a trained RL policy's ``predict``).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -50,8 +43,9 @@ TABLE_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
 def _make_env(env_id: str, controller: str, env_kwargs: dict[str, Any] | None, render: bool) -> Any:
     import gymnasium as gym
 
-    import etsc_gym  # noqa: F401  (registers the environments)
+    from etsc_gym.envs.registration import register_envs
 
+    register_envs()
     kwargs = dict(env_kwargs or {})
     for key in ("controller", "render_mode"):
         if key in kwargs:
@@ -210,111 +204,3 @@ def format_table(results: Sequence[dict[str, Any]]) -> str:
         lines.append(row(str(i), r))
     lines.append(row("mean", summarize(results)))
     return "\n".join(lines)
-
-
-def _cmd_evaluate(args: argparse.Namespace) -> int:
-    # Only the options given on the command line override the registered spec's kwargs.
-    env_kwargs: dict[str, Any] = {
-        key: value
-        for key, value in (
-            ("episode_duration", args.episode_duration),
-            ("touchdown_velocity", args.touchdown_velocity),
-            ("reset_noise_scale", args.reset_noise_scale),
-        )
-        if value is not None
-    }
-    if args.policy is not None:
-        from etsc_gym.rl.evaluate import cmd_evaluate_policy
-
-        return cmd_evaluate_policy(args, env_kwargs)
-    if args.video is not None:
-        env_kwargs.update(width=args.width, height=args.height)
-    try:
-        results = evaluate_baseline(
-            controller=args.controller,
-            episodes=args.episodes,
-            seed=args.seed,
-            env_kwargs=env_kwargs,
-            video_path=args.video,
-            env_id=args.env or "ETSCMarch-v0",
-        )
-    except ValueError as exc:  # a bad env argument: the message names it and its range
-        print(f"etsc-gym evaluate: error: {exc}", file=sys.stderr)
-        return 2
-    print(
-        f"{args.env or 'ETSCMarch-v0'}, {args.controller.upper()} baseline (zero residual), "
-        f"{args.episodes} episode(s)"
-    )
-    print(format_table(results))
-    if args.video is not None:
-        print(f"wrote video {results[0]['video']}")
-    if args.json is not None:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        payload = {
-            "controller": args.controller,
-            "env_kwargs": env_kwargs,
-            "seed": args.seed,
-            "episodes": results,
-            "mean": summarize(results),
-        }
-        path.write_text(json.dumps(payload, indent=2))
-        print(f"wrote {path}")
-    return 0
-
-
-def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register the ``evaluate`` sub-command on an ``argparse`` sub-parsers object.
-
-    The command's function is set as ``func`` (``args.func(args)`` returns the exit code).
-    """
-    p: argparse.ArgumentParser = subparsers.add_parser(
-        "evaluate",
-        help="run an analytic baseline (or a trained policy) through the env, print metrics",
-        description=(
-            "Run the analytic baseline (zero residual) through an etsc-gym environment, or, "
-            "with --policy, a trained policy and all three baselines on the same seeds."
-        ),
-    )
-    p.add_argument(
-        "--env",
-        default=None,
-        help="registered environment id (default ETSCMarch-v0, or the policy's training env)",
-    )
-    p.add_argument("--controller", choices=["kdc", "idc", "osc"], default="idc")
-    p.add_argument(
-        "--policy", default=None, help="a trained run directory or checkpoint (rl extra)"
-    )
-    p.add_argument(
-        "--out", default=None, help="with --policy: directory for the JSON, Markdown and plot"
-    )
-    p.add_argument("--episodes", type=_positive_int, default=1, help="number of episodes")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
-    p.add_argument(
-        "--episode-duration", type=float, default=None, help="length of the march plan [s]"
-    )
-    p.add_argument(
-        "--touchdown-velocity", type=float, default=None, help="swing-foot touchdown speed [m/s]"
-    )
-    p.add_argument(
-        "--reset-noise-scale",
-        type=float,
-        default=None,
-        help="joint angle/velocity noise at reset [rad, rad/s] (0: every episode identical)",
-    )
-    p.add_argument("--video", default=None, help="write a video of the episodes (.mp4 or .gif)")
-    p.add_argument("--width", type=_positive_int, default=640, help="video width [px]")
-    p.add_argument("--height", type=_positive_int, default=480, help="video height [px]")
-    p.add_argument("--json", default=None, help="write the metrics as JSON to this path")
-    p.set_defaults(func=_cmd_evaluate)
-    return p
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {text!r}") from exc
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {text!r}")
-    return value

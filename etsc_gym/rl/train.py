@@ -38,7 +38,7 @@ from stable_baselines3.common.callbacks import (
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-import etsc_gym  # noqa: F401  (registers the environments)
+from etsc_gym.envs.registration import register_envs
 
 ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
 MODEL_FILE = "model.zip"
@@ -124,12 +124,14 @@ class TrainConfig:
 def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
     """n_envs Monitor-wrapped environments, in subprocesses when n_envs > 1, seeded seed + i."""
     kwargs = config.env_kwargs_full()
+    register_envs()
     # Build one env here first: a bad argument then raises its ValueError in this process
     # instead of killing the subprocess workers.
     gym.make(config.env_id, **kwargs).close()
 
     def factory(rank: int) -> Any:
         def make() -> gym.Env[Any, Any]:
+            register_envs()  # in a spawned worker too
             env = Monitor(gym.make(config.env_id, **kwargs))
             env.reset(seed=seed + rank)
             env.action_space.seed(seed + rank)

@@ -1,6 +1,6 @@
 """Metrics of one simulated run, computed from its tick log.
 
-Null-space metrics in a common space (DESIGN.md Sec. 5): KDC's and IDC's null coordinates x_N
+Null-space metrics in a common space (docs/simulation.md): KDC's and IDC's null coordinates x_N
 differ (different J_N, Sec. 2.2). ``null_error_*`` use the joint-space null velocity error
 V̂ ė_N [rad/s], a vector of the same joint space with the same basis V̂ for all three controllers
 (V̂ depends only on Ĵ_T). Because V̂ is orthonormal its norm equals the norm of each

@@ -5,7 +5,7 @@
 :class:`EpisodeDraw`, and :meth:`etsc_gym.sim.simulation.MarchSimulation.reset` applies a draw
 (masses and friction on its own ``MjModel``, the touchdown speed to its plan, the
 :class:`Pushes` at each control tick). ``ETSCMarchPush-v0`` is the env with such a draw at
-every reset; see docs/environment.md.
+every reset; see docs/simulation.md.
 
 The draws, in this order and each only when its setting is not nominal:
 
