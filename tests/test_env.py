@@ -74,9 +74,9 @@ def test_registration_idempotent() -> None:
 
 
 def test_make_forms_and_spec() -> None:
-    """Both make forms work; the spec's max_episode_steps is the plan length in env steps."""
+    """Both make forms work; no TimeLimit in the spec, the env's own horizon is the plan's."""
     spec = gym.spec("ETSCMarch-v0")
-    assert spec.max_episode_steps == 300
+    assert spec.max_episode_steps is None
     for env_id in ("ETSCMarch-v0", "etsc_gym:ETSCMarch-v0"):
         env = gym.make(env_id)
         assert isinstance(env.unwrapped, ETSCMarchEnv)
@@ -87,12 +87,13 @@ def test_make_forms_and_spec() -> None:
 
 
 def test_shipped_specs_consistent() -> None:
-    """Each JSON spec's max_episode_steps equals the env's own truncation step count."""
+    """Each JSON spec leaves the horizon to the env (max_episode_steps null), 300 steps here."""
     specs = env_specs()
     assert [s["id"] for s in specs] == ["ETSCMarch-v0", "ETSCMarchPush-v0"]
     for spec in specs:
+        assert spec["max_episode_steps"] is None
         env = gym.make(spec["id"])
-        assert env.unwrapped.n_steps == spec["max_episode_steps"]
+        assert env.unwrapped.n_steps == 300
         env.close()
 
 
@@ -376,10 +377,14 @@ def test_bad_kwarg_name() -> None:
         (np.zeros(10, np.float32), r"shape \(10,\), expected \(28,\)"),
         (np.zeros((1, 28), np.float32), r"shape \(1, 28\), expected \(28,\)"),
         ("left", r"shape \(28,\)"),
+        (np.ones(28, dtype=bool), r"dtype bool"),
+        ([True] * 28, r"dtype bool"),
+        (np.zeros(28, dtype=object), r"dtype object"),
+        (np.full(28, "0.0"), r"dtype <U3"),
     ],
 )
 def test_bad_action(action: Any, match: str) -> None:
-    """A NaN/inf action or one of the wrong shape raises ValueError with the expected shape."""
+    """A NaN/inf, non-numeric (bool, object, str) or mis-shaped action is a ValueError."""
     env = ETSCMarchEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match=match):

@@ -75,9 +75,9 @@ def test_close_releases_renderer() -> None:
     env = ETSCMarchEnv(render_mode="rgb_array", width=32, height=24)
     env.reset(seed=0)
     env.render()
-    assert env._renderer is not None
+    assert env.sim.renderer_open
     env.close()
-    assert env._renderer is None
+    assert not env.sim.renderer_open
     env.close()
     assert env.render().shape == (24, 32, 3)
     env.close()

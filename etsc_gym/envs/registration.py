@@ -3,7 +3,12 @@
 Each ``envs/<id>.json`` holds one spec::
 
     {"id": "ETSCMarch-v0", "entry_point": "etsc_gym.envs.march:ETSCMarchEnv",
-     "max_episode_steps": 300, "kwargs": {...}}
+     "max_episode_steps": null, "kwargs": {...}}
+
+``max_episode_steps`` is null for the shipped envs: they truncate themselves when the plan
+ends (after ceil(episode_duration / dt) steps, whatever ``episode_duration`` and
+``control_ticks_per_step`` are), so no ``TimeLimit`` wrapper can cut a longer plan short. An
+int adds Gymnasium's ``TimeLimit`` with that many steps.
 
 plus the optional keys ``reward_threshold``, ``nondeterministic`` and ``description`` (free
 text, not passed to Gymnasium). The entry point is a string, so registering imports nothing
@@ -23,7 +28,7 @@ import gymnasium
 
 from etsc_gym.model.paths import env_specs_dir
 
-_REQUIRED = {"id": str, "entry_point": str, "max_episode_steps": int, "kwargs": dict}
+_REQUIRED = {"id": str, "entry_point": str, "kwargs": dict}
 _OPTIONAL = {"reward_threshold", "nondeterministic", "description"}
 
 
@@ -39,14 +44,17 @@ def load_spec(path: Path) -> dict[str, Any]:
         value = spec.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
             raise ValueError(f"env spec {path}: {key!r} must be a {kind.__name__}, got {value!r}")
-    unknown = set(spec) - set(_REQUIRED) - _OPTIONAL
+    steps = spec.get("max_episode_steps", "missing")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
+        raise ValueError(
+            f"env spec {path}: 'max_episode_steps' must be null or an int >= 1, got {steps!r}"
+        )
+    unknown = set(spec) - set(_REQUIRED) - _OPTIONAL - {"max_episode_steps"}
     if unknown:
         raise ValueError(
             f"env spec {path}: unknown keys {sorted(unknown)}; "
-            f"valid: {sorted(set(_REQUIRED) | _OPTIONAL)}"
+            f"valid: {sorted(set(_REQUIRED) | _OPTIONAL | {'max_episode_steps'})}"
         )
-    if spec["max_episode_steps"] < 1:
-        raise ValueError(f"env spec {path}: max_episode_steps must be >= 1")
     if path.stem != spec["id"]:
         raise ValueError(f"env spec {path}: the file name must be the id {spec['id']!r}.json")
     return spec

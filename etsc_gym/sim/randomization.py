@@ -26,11 +26,28 @@ from numbers import Real
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-__all__ = ["N_BODIES", "EpisodeDraw", "Pushes", "Randomization"]
+from etsc_gym.model.robot import Robot
+
+__all__ = [
+    "MIN_SOLE_CLEARANCE",
+    "N_BODIES",
+    "EpisodeDraw",
+    "Pushes",
+    "Randomization",
+    "draw_reset_state",
+    "sole_clearance",
+]
 
 #: MuJoCo bodies of the shipped MJCF, the world body included (size of a mass scale).
 N_BODIES: int = 25
+
+#: Smallest lateral clearance between the soles that a reset-noise draw may leave [m]: the
+#: lowest y of the left sole's corners minus the highest y of the right sole's (0.02 m when
+#: standing). Below it the feet would overlap or cross, and the plan needs the left foot at
+#: larger y than the right one.
+MIN_SOLE_CLEARANCE = 0.0
 
 _EPS_T = 1e-9  # [s] MuJoCo's time is a sum of 1 ms steps: window edges up to this tolerance
 
@@ -272,3 +289,76 @@ class Randomization:
         return EpisodeDraw(
             touchdown_velocity=touchdown, mass_scale=mass_scale, friction=friction, pushes=pushes
         )
+
+
+def sole_clearance(robot: Robot, data: pin.Data, q: np.ndarray) -> float:
+    """Lowest y of the left sole's corners minus highest y of the right sole's [m], world.
+
+    Positive when the soles are apart laterally (they can neither cross nor overlap).
+    """
+    pin.framesForwardKinematics(robot.model, data, q)
+    ys = []
+    for f in robot.foot_frames:
+        pose = data.oMf[f]
+        ys.append(pose.rotation[1] @ robot.contact_points.T + pose.translation[1])
+    return float(ys[0].min() - ys[1].max())
+
+
+def _leg_rows(robot: Robot) -> np.ndarray:
+    """Indices into the joint vector q[7:] of the leg joints (hips, knees, ankles)."""
+    rows = []
+    model = robot.model
+    for j in range(2, model.njoints):  # 0: universe, 1: the free flyer
+        name = model.names[j]
+        if any(part in name for part in ("hip", "knee", "ankle")):
+            rows.append(model.joints[j].idx_q - 7)
+    return np.asarray(rows, dtype=np.intp)
+
+
+def draw_reset_state(
+    robot: Robot, rng: np.random.Generator, scale: float, data: pin.Data | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A standing state with joint noise: (q, v) in pinocchio order, soles apart.
+
+    Each joint angle gets U(-scale, scale) [rad] and each joint velocity U(-scale, scale)
+    [rad/s] (two draws of ``n`` from ``rng``, angles first); the base stays level and at rest,
+    shifted in height so that the lower sole origin is on the floor. When the angle noise
+    would leave the soles closer than :data:`MIN_SOLE_CLEARANCE` laterally (crossed or
+    overlapping feet: hip and ankle roll and hip yaw move them sideways), the noise of the leg
+    joints is shrunk by the largest factor in [0, 1] (bisection) that keeps them apart. A
+    draw that leaves the soles apart is used as drawn.
+
+    Args:
+        robot: the model.
+        rng: the generator.
+        scale: the noise bound, >= 0.
+        data: pinocchio scratch data (default: a new one).
+    """
+    if not math.isfinite(scale) or scale < 0:
+        raise ValueError(f"draw_reset_state: scale must be a finite number >= 0, got {scale!r}")
+    data = robot.model.createData() if data is None else data
+    n = robot.n
+    q = robot.q_stand.copy()
+    noise = rng.uniform(-scale, scale, size=n)
+    q[7:] += noise
+    v = np.zeros(robot.nv)
+    v[6:] = rng.uniform(-scale, scale, size=n)
+    if sole_clearance(robot, data, q) < MIN_SOLE_CLEARANCE:
+        legs = 7 + _leg_rows(robot)
+
+        def shrunk(alpha: float) -> np.ndarray:
+            out = q.copy()
+            out[legs] = robot.q_stand[legs] + alpha * noise[legs - 7]
+            return out
+
+        lo, hi = 0.0, 1.0  # the soles are apart at lo (the standing pose), not at hi
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if sole_clearance(robot, data, shrunk(mid)) >= MIN_SOLE_CLEARANCE:
+                lo = mid
+            else:
+                hi = mid
+        q = shrunk(lo)
+    pin.framesForwardKinematics(robot.model, data, q)
+    q[2] -= min(data.oMf[f].translation[2] for f in robot.foot_frames)
+    return q, v

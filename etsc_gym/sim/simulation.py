@@ -507,6 +507,11 @@ class MarchSimulation:
         viewer.cam.fixedcamid = self.model.camera(camera).id
         return viewer
 
+    @property
+    def renderer_open(self) -> bool:
+        """True while an offscreen renderer is held (after :meth:`render`, until :meth:`close`)."""
+        return self._renderer is not None
+
     def close(self) -> None:
         """Release the offscreen renderer (if one was made)."""
         if self._renderer_finalizer is not None:

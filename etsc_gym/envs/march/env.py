@@ -7,16 +7,17 @@ The spaces are in :mod:`etsc_gym.envs.march.spaces`, the rewards in
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import sys
 import time
+from dataclasses import dataclass, field
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
-import pinocchio as pin
 from gymnasium import spaces
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
@@ -40,7 +41,7 @@ from etsc_gym.envs.march.spaces import (
     select_controller,
 )
 from etsc_gym.model.robot import load_robot
-from etsc_gym.sim.randomization import EpisodeDraw, Randomization
+from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
 from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig, TickRecord
 
 __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
@@ -49,6 +50,20 @@ __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
 _MAX_IMAGE = 4096  # [px] largest render width / height accepted
 _REMOVED: Any = object()  # default of the removed arguments (TypeError naming the new name)
+
+
+@dataclass
+class _EpisodeLog:
+    """What replays the current episode.
+
+    The generator at reset, then per step the generator before it and the (checked) action. A
+    pickled or copied env rebuilds itself from its arguments and replays this log (the QP
+    solvers' internal warm starts cannot be copied).
+    """
+
+    rng: np.random.Generator
+    randomization: Randomization
+    steps: list[tuple[np.random.Generator, np.ndarray]] = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------------------------
@@ -356,6 +371,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
     ) -> None:
+        self._init_kwargs: dict[str, Any] = {
+            k: v for k, v in locals().items() if k != "self" and v is not _REMOVED
+        }
         for old, value in (
             ("impact_velocity", impact_velocity),
             ("impact_velocity_range", impact_velocity_range),
@@ -450,6 +468,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._terminated = False
         self._steps = 0
         self._obs_out: ControlOutput | None = None
+        self._log: _EpisodeLog | None = None
         self._measured: Measured | None = None
 
     # ------------------------------------------------------------------ properties
@@ -486,6 +505,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset() takes no options, got {sorted(options)}")
+        self._log = _EpisodeLog(copy.deepcopy(self.np_random), self.randomization)
+        obs, info = self._start_episode()
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _start_episode(self) -> tuple[np.ndarray, dict[str, Any]]:
         q, v = self._initial_state()
         draw = self.randomization.draw(
             self.np_random,
@@ -510,8 +536,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             k: (x.copy() if isinstance(x, np.ndarray) else x)
             for k, x in self.episode_params.items()
         }
-        if self.render_mode == "human":
-            self.render()
         return self._observation(), info
 
     def _episode_params(self, draw: EpisodeDraw) -> dict[str, Any]:
@@ -528,17 +552,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         }
 
     def _initial_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
-        s = self.reset_noise_scale
-        if s == 0.0:
+        if self.reset_noise_scale == 0.0:
             return None, None
-        robot, rng = self.robot, self.np_random
-        q = robot.q_stand.copy()
-        q[7:] += rng.uniform(-s, s, size=robot.n)
-        v = np.zeros(robot.nv)
-        v[6:] = rng.uniform(-s, s, size=robot.n)
-        pin.framesForwardKinematics(robot.model, self._pin_data, q)
-        q[2] -= min(self._pin_data.oMf[f].translation[2] for f in robot.foot_frames)
-        return q, v
+        return draw_reset_state(self.robot, self.np_random, self.reset_noise_scale, self._pin_data)
 
     # ------------------------------------------------------------------ step
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -551,6 +567,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 "call reset() first"
             )
         a = check_action(action, self._action_shape, self.action_mode)
+        if self._log is not None:
+            self._log.steps.append((copy.deepcopy(self.np_random), a.copy()))
+        result = self._step(a)
+        if self.render_mode == "human":
+            self.render()
+        return result
+
+    def _step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         sim = self.sim
         residual: np.ndarray | None = None
         if self.action_mode == "residual":
@@ -594,10 +618,36 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             push_active=summary.push_active,
             push_force_vector=summary.push_force,
         )
-        obs = self._observation()
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, truncated, info
+        return self._observation(), reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ pickle, deepcopy
+    def __getstate__(self) -> dict[str, Any]:
+        """The constructor arguments and the episode's replay log (see :class:`_EpisodeLog`)."""
+        return {
+            "kwargs": self._init_kwargs,
+            "spec": self.spec,
+            "randomization": self.randomization,
+            "log": self._log,
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild from the arguments and replay the episode: bitwise the original's state."""
+        self.__init__(**state["kwargs"])  # type: ignore[misc]
+        self.spec = state["spec"]
+        log: _EpisodeLog | None = state["log"]
+        if log is not None:
+            self.randomization = log.randomization
+            self._np_random = copy.deepcopy(log.rng)
+            self._start_episode()
+            for rng, a in log.steps:
+                self._np_random = copy.deepcopy(rng)
+                self._step(a)
+            self._log = log
+        self.randomization = state["randomization"]
+        self._np_random = state["np_random"]
+        self._np_random_seed = state["np_random_seed"]
 
     # ------------------------------------------------------------------ observation, info
     def _observation(self) -> np.ndarray:
