@@ -143,7 +143,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ## Action Space
 
     Always `Box(-1, 1, (d,), float32)`. An action outside the box is clipped to [-1, 1]; an
-    action with NaN/inf or of the wrong shape raises `ValueError` (naming the expected shape).
+    action with NaN/inf, of a non-numeric dtype (bool, object, str) or of the wrong shape
+    raises `ValueError` (naming the expected shape).
 
     **residual** (d = 28): δẍ_E = `residual_scale` * scale * action, added to ẍ_E^ref at each
     tick, in the rows of x_E (an all-zero action passes no residual at all):
@@ -240,8 +241,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     march is planned from the measured poses. With `reset_noise_scale` = s > 0 each of the 22
     joint angles gets uniform noise U(-s, s) [rad] and each joint velocity U(-s, s) [rad/s]
     (from the env's seeded `np_random`), the base velocity stays zero and the base height is
-    shifted so that the lower sole origin is on the floor. The default s = 0 keeps the nominal
-    task deterministic, and the zero action the analytic baseline, whatever the seed.
+    shifted so that the lower sole origin is on the floor. When the angle noise would leave the
+    soles laterally overlapping or crossed (hip and ankle roll, hip yaw), the 12 leg joints'
+    angle noise is shrunk by the largest factor that keeps them apart
+    (`etsc_gym.sim.randomization.draw_reset_state`), so every `reset_noise_scale` up to 0.5
+    gives a valid plan. The default s = 0 keeps the nominal task deterministic, and the zero
+    action the analytic baseline, whatever the seed.
 
     ## Episode End
 
@@ -252,49 +257,64 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       Calling `step()` again before `reset()` raises `RuntimeError` (so does `step()` before
       the first `reset()`).
     - **Truncated** when the plan's duration is reached: after ceil(`episode_duration` / dt)
-      steps (300 at the defaults), reported by the env itself and, under `gymnasium.make`, by
-      the `TimeLimit` of the spec (`max_episode_steps` = 300; pass `max_episode_steps` to
-      `gymnasium.make` with another `episode_duration` or `control_ticks_per_step`). Stepping
-      on after a truncation holds the final standing reference.
+      steps (300 at the defaults, `env.unwrapped.n_steps`), by the env itself. The registered
+      specs have `max_episode_steps=None` (no `TimeLimit`), so another `episode_duration` or
+      `control_ticks_per_step` runs its whole plan; `gymnasium.make(...,
+      max_episode_steps=k)` still adds a `TimeLimit` of k steps. Stepping on after a
+      truncation holds the final standing reference.
+
+    ## Copies
+
+    `pickle` and `copy.deepcopy` work at any time (Gymnasium's pickle check passes). A copy is
+    rebuilt from the constructor arguments and replays the current episode from its reset
+    (the seeded generator at reset, then each step's generator and action), so a copy made
+    mid-episode and the original, stepped with the same actions, give bitwise the same
+    observations, rewards and infos (the QP solvers' internal warm starts cannot be copied
+    otherwise). A copy costs about the time of the steps replayed. The renderer and viewer are
+    not copied.
 
     ## Arguments
 
-    | kwarg                    | default      | valid                             | meaning     |
-    |--------------------------|--------------|-----------------------------------|-------------|
-    | `action_mode`            | `"residual"` | `"residual"`, `"gains"`, `"select"` | the action  |
-    | `controller`             | `"idc"`      | `"kdc"`, `"idc"`, `"osc"`         | base        |
-    | `control_ticks_per_step` | 10           | int in [1, 500]                   | ticks/step  |
-    | `episode_duration`       | 6.0          | [1.4, 600] s                      | plan length |
-    | `touchdown_velocity`        | -0.5         | [-5, 0) m/s                       | touchdown   |
-    | `reset_noise_scale`      | 0.0          | [0, 0.5] rad, rad/s               | reset noise |
-    | `render_mode`            | None         | None, `"human"`, `"rgb_array"`    |             |
-    | `width`, `height`        | 640, 480     | int in [1, 4096] px               | image size  |
-    | `com_weight`             | 1.0          | [0, 1e6]                          | reward_com  |
-    | `slip_weight`            | 0.1          | [0, 1e6]                          | reward_slip |
-    | `null_weight`            | 0.1          | [0, 1e6]                          | reward_null |
-    | `torque_weight`          | 0.1          | [0, 1e6]                          | torque      |
-    | `healthy_reward`         | 1.0          | [0, 1e6]                          | alive bonus |
-    | `residual_scale`         | 1.0          | [0, 100]                          | residual x  |
-    | `gain_range`             | 4.0          | [1, 100]                          | gains range |
-    | `push_force`             | 0.0          | [0, 1e4] N                        | push size   |
-    | `push_duration`          | 0.1          | [0.002, 10] s                     | push length |
-    | `push_interval`          | (1.0, 2.0)   | lo <= hi in [push_duration, 600] s | push period |
-    | `touchdown_velocity_range`  | None         | None or lo <= hi in [-5, 0) m/s   | touchdown   |
-    | `mass_randomization`     | 0.0          | [0, 0.5)                          | mass scale  |
-    | `friction_range`         | None         | None or lo <= hi in [0.01, 10]    | friction    |
-    | `observation_noise`      | 0.0          | [0, 10] (scaled units)            | obs noise   |
+    | kwarg                      | default      | valid                            | meaning     |
+    |----------------------------|--------------|----------------------------------|-------------|
+    | `action_mode`              | `"residual"` | "residual", "gains", "select"    | the action  |
+    | `controller`               | `"idc"`      | `"kdc"`, `"idc"`, `"osc"`        | base        |
+    | `control_ticks_per_step`   | 10           | int in [1, 500]                  | ticks/step  |
+    | `episode_duration`         | 6.0          | [1.4, 600] s                     | plan length |
+    | `touchdown_velocity`       | -0.5         | [-5, 0) m/s                      | touchdown   |
+    | `reset_noise_scale`        | 0.0          | [0, 0.5] rad, rad/s              | reset noise |
+    | `render_mode`              | None         | None, `"human"`, `"rgb_array"`   |             |
+    | `width`, `height`          | 640, 480     | int in [1, 4096] px              | image size  |
+    | `com_weight`               | 1.0          | [0, 1e6]                         | reward_com  |
+    | `slip_weight`              | 0.1          | [0, 1e6]                         | reward_slip |
+    | `null_weight`              | 0.1          | [0, 1e6]                         | reward_null |
+    | `torque_weight`            | 0.1          | [0, 1e6]                         | torque      |
+    | `healthy_reward`           | 1.0          | [0, 1e6]                         | alive bonus |
+    | `residual_scale`           | 1.0          | [0, 100]                         | residual x  |
+    | `gain_range`               | 4.0          | [1, 100]                         | gains range |
+    | `push_force`               | 0.0          | [0, 1e4] N                       | push size   |
+    | `push_duration`            | 0.1          | [0.002, 10] s                    | push length |
+    | `push_interval`            | (1.0, 2.0)   | [push_duration, 600] s, lo <= hi | push period |
+    | `touchdown_velocity_range` | None         | None or lo <= hi in [-5, 0) m/s  | touchdown   |
+    | `mass_randomization`       | 0.0          | [0, 0.5)                         | mass scale  |
+    | `friction_range`           | None         | None or lo <= hi in [0.01, 10]   | friction    |
+    | `observation_noise`        | 0.0          | [0, 10] (scaled units)           | obs noise   |
 
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The last seven arguments make the
     task harder (see Randomization); their defaults are the nominal task, bitwise. Pairs may
     be given as tuples or lists (JSON).
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
-    unknown argument is a `TypeError`.
+    unknown argument is a `TypeError` (the former names `impact_velocity` and
+    `impact_velocity_range` too, naming `touchdown_velocity` and `touchdown_velocity_range`).
 
     ## Randomization (`ETSCMarchPush-v0`)
 
     Every draw comes from the env's `np_random`, seeded by `reset(seed=...)`: the same seed
-    and actions give bitwise the same episode. At reset, after the `reset_noise_scale` draws,
+    and actions give bitwise the same episode. The arguments make the env's `randomization`
+    (an `etsc_gym.sim.randomization.Randomization`), whose draw the simulation applies at
+    reset; assigning another `Randomization` to `env.unwrapped.randomization` takes effect at
+    the next reset. At reset, after the `reset_noise_scale` draws,
     in this order (each only when its argument is not at its nominal setting):
 
     - **touchdown speed**: with `touchdown_velocity_range` = (lo, hi) the swing foot lands at
