@@ -93,7 +93,7 @@ def test_shipped_specs_consistent() -> None:
     for spec in specs:
         assert spec["max_episode_steps"] is None
         env = gym.make(spec["id"])
-        assert env.unwrapped.n_steps == 300
+        assert env.unwrapped.n_steps == 300  # type: ignore[attr-defined]
         env.close()
 
 
@@ -182,7 +182,7 @@ def test_baseline_action_is_plain_simulation(mode: str, kind: str) -> None:
     )
     for _ in range(steps * env.control_ticks_per_step):
         assert sim.control_step() is not None
-    data = env.unwrapped.sim.data
+    data = env.unwrapped.sim.data  # type: ignore[attr-defined]
     assert np.array_equal(data.qpos, sim.data.qpos)
     assert np.array_equal(data.qvel, sim.data.qvel)
     assert data.time == sim.data.time
@@ -306,7 +306,7 @@ def test_select_switches_and_resets_controller() -> None:
     resets: list[str] = []
     for kind, c in env.controllers.items():
         original = c.reset
-        c.reset = lambda kind=kind, original=original: (resets.append(kind), original())  # type: ignore[method-assign]
+        c.reset = lambda kind=kind, original=original: (resets.append(kind), original())  # type: ignore[method-assign, misc, assignment, func-returns-value]
     a = np.zeros(11, np.float32)
     for a0, kind in [(-1.0, "kdc"), (-0.34, "kdc"), (-0.33, "idc"), (0.3, "idc"), (0.34, "osc")]:
         a[0] = a0
@@ -483,7 +483,7 @@ def test_sb3_subproc_vec_env() -> None:
     )
     try:
         obs = venv.reset()
-        assert obs.shape == (2, 112)
+        assert obs.shape == (2, 112)  # type: ignore[union-attr]
         for _ in range(3):
             obs, reward, done, infos = venv.step(np.zeros((2, 28), dtype=np.float32))
         assert reward.shape == (2,) and np.all(np.isfinite(reward)) and not done.any()
@@ -543,14 +543,14 @@ def test_package_attributes() -> None:
     assert etsc_gym.envs.ETSCMarchEnv is ETSCMarchEnv
     assert isinstance(etsc_gym.__version__, str)
     with pytest.raises(AttributeError):
-        _ = etsc_gym.envs.NoSuchThing  # type: ignore[attr-defined]
+        _ = etsc_gym.envs.NoSuchThing
 
 
 @pytest.mark.parametrize("old", ["impact_velocity", "impact_velocity_range"])
 def test_removed_touchdown_names_raise_naming_the_new_one(old: str) -> None:
     """The old impact_velocity argument names are a TypeError naming touchdown_velocity*."""
     with pytest.raises(TypeError, match=old.replace("impact", "touchdown")):
-        ETSCMarchEnv(**{old: -0.5})
+        ETSCMarchEnv(**{old: -0.5})  # type: ignore[arg-type]
 
 
 def test_baseline_evaluation_never_imports_rl() -> None:

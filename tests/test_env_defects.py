@@ -118,9 +118,10 @@ def test_copy_mid_episode_is_bitwise_the_original(how: str, action_mode: str) ->
 def test_time_limit_follows_the_plan(kwargs: dict[str, Any], steps: int) -> None:
     """gym.make with another step length or duration runs the whole plan, then truncates."""
     env = gym.make("ETSCMarch-v0", **kwargs)
-    assert env.unwrapped.n_steps == steps
+    unwrapped: Any = env.unwrapped
+    assert unwrapped.n_steps == steps
     env.reset(seed=0)
-    zero = env.unwrapped.baseline_action()
+    zero = unwrapped.baseline_action()
     for i in range(steps):
         _, _, terminated, truncated, info = env.step(zero)
         assert not terminated and truncated == (i == steps - 1), i

@@ -60,12 +60,13 @@ def test_render_size_and_camera_track() -> None:
     env = ETSCMarchEnv(render_mode="rgb_array", width=800, height=600)
     env.reset(seed=0)
     frame = env.render()
-    assert frame.shape == (600, 800, 3)
+    assert frame is not None and frame.shape == (600, 800, 3)
     env.sim.data.qpos[0] += 0.05  # move the robot; trackcom keeps it in view
     import mujoco
 
     mujoco.mj_forward(env.sim.model, env.sim.data)
-    assert env.render().std() > 5.0
+    again = env.render()
+    assert again is not None and again.std() > 5.0
     env.close()
 
 

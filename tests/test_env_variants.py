@@ -57,7 +57,7 @@ def _com_velocity(env: ETSCMarchEnv) -> np.ndarray:
 # ------------------------------------------------------------------------------ nominal
 def test_defaults_reproduce_nominal_bitwise() -> None:
     """The variant kwargs at their zero setting reproduce ETSCMarch-v0 bitwise."""
-    common = {"episode_duration": 2.0, "reset_noise_scale": 0.02}
+    common: dict[str, Any] = {"episode_duration": 2.0, "reset_noise_scale": 0.02}
     nominal = gym.make("ETSCMarch-v0", **common)
     explicit = gym.make(
         "ETSCMarch-v0",
@@ -81,10 +81,10 @@ def test_defaults_reproduce_nominal_bitwise() -> None:
         assert_identical(first, run)
     fresh = MarchSimulation(log=False).model
     for env in (nominal, explicit, degenerate):
-        model = env.unwrapped.sim.model
+        model = env.unwrapped.sim.model  # type: ignore[attr-defined]
         assert np.array_equal(model.body_mass, fresh.body_mass)
         assert np.array_equal(model.geom_friction, fresh.geom_friction)
-        assert not env.unwrapped.sim.data.xfrc_applied.any()
+        assert not env.unwrapped.sim.data.xfrc_applied.any()  # type: ignore[attr-defined]
     params = first[0][1]["episode_params"]
     assert params["touchdown_velocity"] == -0.5 and params["friction"] == 1.0
     assert not (params["mass_scale"] != 1.0).any() and params["push_start_times"].size == 0
@@ -187,7 +187,7 @@ def test_masses_restored_at_reset() -> None:
 # ------------------------------------------------------------------------------ pushes
 def test_push_pushes_and_is_cleared() -> None:
     """A push sets the chest's xfrc_applied in its window only, and moves the CoM its way."""
-    kwargs = {"episode_duration": SHORT, "control_ticks_per_step": 5}
+    kwargs: dict[str, Any] = {"episode_duration": SHORT, "control_ticks_per_step": 5}
     env = ETSCMarchEnv(push_force=100.0, push_duration=0.1, push_interval=(0.6, 0.6), **kwargs)
     ref = ETSCMarchEnv(**kwargs)
     params = env.reset(seed=0)[1]["episode_params"]

@@ -107,7 +107,9 @@ class TickRecord:
         output: the controller's output of the tick (torques, errors, QP result).
         reference: the reference the controller tracked.
         measured_before: the contacts measured before the tick (the controller's).
-        measured: the contacts measured after the tick; None when the tick diverged.
+        measured: the contacts measured after the tick; None when the tick diverged. Like the
+            sole positions and velocities, MuJoCo's derived quantities after ``mj_step``: those
+            of the forward pass of the tick's last MuJoCo step (1 ms before its end time).
         sole_positions: (2, 3) sole origins (left, right) after the tick [m], world; None when
             the tick diverged.
         sole_velocities: (2, 3) linear velocities of the sole origins after the tick [m/s],
