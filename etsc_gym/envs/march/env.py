@@ -405,6 +405,11 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 )
         self.action_mode: str = _choice("action_mode", action_mode, ACTION_MODES)
         self.controller_kind: str = _choice("controller", controller, CONTROLLERS)
+        if self.action_mode == "select" and self.controller_kind not in SELECT_CONTROLLERS:
+            raise ValueError(
+                f"controller={controller!r} cannot be selected by the select action; with "
+                f"action_mode='select' the controller must be one of {SELECT_CONTROLLERS}"
+            )
         self.control_ticks_per_step = _int("control_ticks_per_step", control_ticks_per_step, 1, 500)
         defaults = MarchConfig()
         min_duration = defaults.t_settle + defaults.T_D + defaults.t_final
