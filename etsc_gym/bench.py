@@ -37,7 +37,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+from etsc_gym.control.config import CONTROLLERS
+
 #: Per-tick parts reported for each controller (the controller's stages, then MuJoCo).
 TICK_PARTS: tuple[str, ...] = ("pinocchio", "extended", "qp", "torque", "mujoco")
 

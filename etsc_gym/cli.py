@@ -119,6 +119,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``etsc-gym``."""
+    from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS
+
     parser = argparse.ArgumentParser(
         prog="etsc-gym",
         description="Humanoid balance control in the extended task space (KDC, IDC, OSC).",
@@ -130,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp_ = sub.add_parser("compare", help="run the paper's comparison study (KDC, IDC, OSC)")
     cmp_.add_argument(
-        "--controllers", nargs="+", default=["kdc", "idc", "osc"], choices=["kdc", "idc", "osc"]
+        "--controllers", nargs="+", default=list(PAPER_CONTROLLERS), choices=CONTROLLERS
     )
     cmp_.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     cmp_.add_argument(
@@ -159,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--action-mode", choices=["residual", "gains", "select"], default="residual")
     tr.add_argument(
         "--controller",
-        choices=["kdc", "idc", "osc"],
+        choices=CONTROLLERS,
         default="idc",
         help="the analytic base controller",
     )

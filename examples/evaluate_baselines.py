@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 
+from etsc_gym.control.config import PAPER_CONTROLLERS
 from etsc_gym.envs.evaluate import evaluate_baseline, format_table
 
 
@@ -24,7 +25,7 @@ def main() -> None:
         "episode_duration": args.episode_duration,
         "impact_velocity": args.impact_velocity,
     }
-    for controller in ("kdc", "idc", "osc"):
+    for controller in PAPER_CONTROLLERS:
         results = evaluate_baseline(controller, args.episodes, args.seed, env_kwargs)
         print(f"\n{controller.upper()}")
         print(format_table(results))

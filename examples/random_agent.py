@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 import etsc_gym  # noqa: F401  (registers ETSCMarch-v0)
+from etsc_gym.control.config import CONTROLLERS
 
 
 def main() -> None:
@@ -22,7 +23,7 @@ def main() -> None:
     parser.add_argument(
         "--action-mode", choices=["residual", "gains", "select"], default="residual"
     )
-    parser.add_argument("--controller", choices=["kdc", "idc", "osc"], default="idc")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="idc")
     parser.add_argument("--scale", type=float, default=0.3, help="action magnitude in [0, 1]")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

@@ -12,6 +12,7 @@ import argparse
 
 import numpy as np
 
+from etsc_gym.control.config import CONTROLLERS
 from etsc_gym.envs.evaluate import write_video
 from etsc_gym.envs.march import ETSCMarchEnv
 
@@ -19,7 +20,7 @@ from etsc_gym.envs.march import ETSCMarchEnv
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=150, help="env steps (50 Hz)")
-    parser.add_argument("--controller", choices=["kdc", "idc", "osc"], default="idc")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="idc")
     parser.add_argument("--random", action="store_true", help="random actions instead of zero")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)

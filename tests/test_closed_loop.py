@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from etsc_gym.control.config import ControllerConfig
+from etsc_gym.control.config import PAPER_CONTROLLERS, ControllerConfig
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.sim.simulation import MarchSimulation
 
-CONTROLLERS = ("kdc", "idc", "osc")
+CONTROLLERS = PAPER_CONTROLLERS
 
 
 def critically_damped(e0: float, omega: float, t: np.ndarray) -> np.ndarray:

@@ -18,11 +18,12 @@ import pinocchio as pin
 import pytest
 
 from etsc_gym.control import laws
-from etsc_gym.control.config import ControllerConfig
+from etsc_gym.control.config import CONTROLLERS, OSC_KINDS, ControllerConfig
 from etsc_gym.control.contact_qp import ContactQP
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
 from etsc_gym.control.planner import MarchConfig, Reference
 from etsc_gym.control.tasks import N_TASK_ROWS, TaskErrors, orientation_error
+from etsc_gym.dynamics import coupling as cp
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.dynamics.state import (
     FOOT_ROWS,
@@ -72,7 +73,11 @@ def _reference_task_errors(s: DynamicsState, ref: Reference, xdot_task: np.ndarr
 
 
 class ReferenceController:
-    """One tick of KDC, IDC or OSC from the pure functions (Sec. 3), with its own integrator."""
+    """One tick of any controller kind from the pure functions (Sec. 3), with its own integrator.
+
+    For ``osc`` the coupling (Γ_GN; Γ_TN) ẋ_N is taken from the matrix Γ_E (9) with Ṫ_E by a
+    central difference (:mod:`etsc_gym.dynamics.coupling`), not from the controller's formula.
+    """
 
     def __init__(self, robot: Robot, config: ControllerConfig) -> None:
         self.robot, self.config = robot, config
@@ -109,11 +114,21 @@ class ReferenceController:
                 ),
             ]
         )
-        if cfg.kind == "osc":
+        if cfg.kind in OSC_KINDS:
             T_sharp = ext.T_sharp(s.Q_T_t, space.J_hat_T_sharp)
-            y = laws.osc_task_forces(
+            y = laws.osc_task_forces_full(
                 T_sharp, space.T_E_dot_xi[:N_TASK_ROWS], s.M_xi, s.C_xi, xdd_E_ref[:N_TASK_ROWS]
             )
+            if cfg.kind == "osc":  # (20): minus the matrix Γ_E's task rows x null columns
+                G = cp.Gamma_E(
+                    space.T_E_inv,
+                    s.M_xi,
+                    cp.coriolis_matrix_xi(robot, self.fd_data, s),
+                    cp.T_E_rate(robot, self.fd_data, s, cfg.weighting),
+                )
+                y = laws.osc_task_forces(
+                    y, G[:N_TASK_ROWS, N_TASK_ROWS:] @ space.xdot_E[N_TASK_ROWS:]
+                )
             b = laws.osc_base_wrench_demand(y, s.Q_T_t, s.g_xi)
         else:
             xi_dot_ref = laws.xi_dot_reference(space, xdd_E_ref)
@@ -125,7 +140,7 @@ class ReferenceController:
         result = self.qp.solve(b, Q_c, offsets, feet)
         for i, k in enumerate(feet):
             lam[FOOT_ROWS[k]] = result.wrenches[i]
-        if cfg.kind == "osc":
+        if cfg.kind in OSC_KINDS:
             P_N = ext.null_projector(space.J_hat_T_sharp, s.J_hat_T)
             tau_q = laws.osc_null_torque(
                 s.q[7:], s.v[6:], self.q_d, self.eta, cfg.kappa_value, s.M22
@@ -170,7 +185,7 @@ def _march(kind: str, n_ticks: int) -> tuple[Robot, ControllerConfig, list[tuple
 
 
 # ------------------------------------------------------------------------------------ tests
-@pytest.mark.parametrize("kind", ["kdc", "idc", "osc"])
+@pytest.mark.parametrize("kind", CONTROLLERS)
 def test_optimized_controller_matches_reference_on_a_march(kind: str) -> None:
     """On a 350-tick march the optimized τ, ẍ_E^ref, λ̃, δ_G equal the reference's to 1e-7."""
     robot, config, inputs, outputs = _march(kind, 350)

@@ -26,7 +26,13 @@ def _default_qp() -> ContactQPConfig:
     return ContactQPConfig(backend=DEFAULT_QP_BACKEND)
 
 
-CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+#: Every controller kind: KDC, IDC (Sec. 3.1), OSC as the paper's (20) and ``osc_full``, the
+#: OSC variant that also compensates the coupling Γ_TN ẋ_N (docs/controllers.md).
+CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc", "osc_full")
+#: The three controllers the paper compares.
+PAPER_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+#: The kinds whose torque is the OSC form (20)-(22).
+OSC_KINDS: tuple[str, ...] = ("osc", "osc_full")
 
 #: Gain blocks of the task rows of x_E, in row order (sizes 3, 3, 6, 6, 3, 3).
 GAIN_BLOCKS: tuple[str, ...] = ("com", "base", "foot", "hand")
@@ -99,7 +105,9 @@ class ControllerConfig:
     """A whole-body controller of the study (Sec. 3, 4).
 
     Attributes:
-        kind: "kdc", "idc" (both (28)-(29), differing in W_T, W_N) or "osc" ((20)-(22)).
+        kind: one of :data:`CONTROLLERS`: "kdc", "idc" (both (28)-(29), differing in W_T, W_N),
+            "osc" ((20)-(22) as written: the coupling Γ_TN ẋ_N is left in the loop, (24)) or
+            "osc_full" (the same with the task forces on the full ξ, Γ_TN ẋ_N compensated).
         gains: task and null-space gains.
         eta: η_i of the potential U of (26) per joint, paper order [N m / rad]. Sec. 4.1: 1 on
             joints 13, 14, 16, 20, else 0.

@@ -1,4 +1,4 @@
-"""The whole-body balance controllers KDC, IDC (Sec. 3.1) and OSC (Sec. 3.2).
+"""The whole-body balance controllers KDC, IDC (Sec. 3.1), OSC and OSC-full (Sec. 3.2).
 
 A :class:`WholeBodyController` holds what persists between ticks: the null-space integrator
 ∫ė_N dt (17), the previous ẋ_N,d (for ẍ_N,d by a backward difference), the contact-force QP
@@ -8,9 +8,16 @@ joint torques:
 
 - KDC, IDC: ξ̇^ref = T_E^-1 (ẍ_E^ref - Ṫ_E ξ) (29), λ̃^opt from the QP, τ by (28). The two differ
   only in the weights: KDC W_T = E_n, W_N = E_{n+6}; IDC W_T = M_22, W_N = M.
-- OSC: τ = Ĵ_T^T (Λ̃_T ẍ^ref + Γ̃_T ẋ - λ̃^opt) + P_N^T τ_q (20)-(22), with the IDC weighting
-  for Ĵ_T^# and P_N. The null-space quantities (ẋ_N, ė_N) are still computed with the IDC J_N
-  so that its null motion can be reported like the others'.
+- OSC (kind ``osc``): τ = Ĵ_T^T (Λ̃_T ẍ^ref + Γ̃_T ẋ - λ̃^opt) + P_N^T τ_q (20)-(22), with the
+  IDC weighting for Ĵ_T^# and P_N, and Γ̃_T ẋ the task columns of Γ_E times ẋ = (ẋ_G, ẋ_T)
+  only: the task forces are the full-ξ form T^#T (M T^# (ẍ^ref - Ṫ ξ) + C ξ) minus
+  (Γ_GN; Γ_TN) ẋ_N (:func:`laws.osc_null_coupling_forces`, with the exact Coriolis matrix C_ξ of
+  :func:`coriolis_matrix_xi`, one more pinocchio pass per tick), so the coupling -Γ̃_N^T ẋ_N
+  stays in the closed loop as (24) says. The QP demand is Λ̄ ẍ^ref + Γ̄ ẋ + m̄ḡ from the same
+  forces.
+- OSC-full (kind ``osc_full``): the same with the full-ξ forces (Γ_TN ẋ_N compensated).
+- For both OSC kinds the null-space quantities (ẋ_N, ė_N) are computed with the IDC J_N so that
+  their null motion can be reported like the others'.
 
 A residual δẍ_E added to ẍ_E^ref (the RL action of the environments) enters before (29) or (20).
 
@@ -32,11 +39,12 @@ import numpy as np
 from scipy.linalg.lapack import dposv
 
 from etsc_gym.control import laws
-from etsc_gym.control.config import ControllerConfig, Gains
+from etsc_gym.control.config import OSC_KINDS, ControllerConfig, Gains
 from etsc_gym.control.contact_qp import ContactQP
 from etsc_gym.control.planner import Reference
 from etsc_gym.control.tasks import N_TASK_ROWS, task_errors
 from etsc_gym.dynamics import extended as ext
+from etsc_gym.dynamics.coupling import coriolis_matrix_xi
 from etsc_gym.dynamics.state import (
     FOOT_ROWS,
     M_TASK,
@@ -118,7 +126,7 @@ def _no_clock() -> int:
 
 
 class WholeBodyController:
-    """KDC, IDC or OSC with its integrator and QP workspace (Sec. 3)."""
+    """KDC, IDC, OSC or OSC-full with its integrator and QP workspace (Sec. 3)."""
 
     def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
         self.robot = robot
@@ -140,7 +148,7 @@ class WholeBodyController:
 
     @property
     def kind(self) -> str:
-        """The controller: kdc, idc or osc."""
+        """The controller kind, one of :data:`etsc_gym.control.config.CONTROLLERS`."""
         return self.config.kind
 
     def reset(self) -> None:
@@ -224,11 +232,23 @@ class WholeBodyController:
         if xdd_residual is not None:
             xdd_E_ref = xdd_E_ref + xdd_residual
 
-        if cfg.kind == "osc":
+        is_osc = cfg.kind in OSC_KINDS
+        if is_osc:
             T_sharp = ext.T_sharp(s.Q_T_t, space.J_hat_T_sharp)
-            y = laws.osc_task_forces(
+            y = laws.osc_task_forces_full(
                 T_sharp, space.T_E_dot_xi[:N_TASK_ROWS], s.M_xi, s.C_xi, xdd_E_ref[:N_TASK_ROWS]
             )
+            if cfg.kind == "osc":  # (20): leave (Γ_GN; Γ_TN) ẋ_N uncompensated, as (24) does
+                assert s.J_xi_dot is not None
+                coupling = laws.osc_null_coupling_forces(
+                    space.T_E_inv,
+                    s.M_xi,
+                    coriolis_matrix_xi(robot, self._fd_data, s),
+                    s.J_xi_dot,
+                    V_hat,
+                    xdot_N,
+                )
+                y = laws.osc_task_forces(y, coupling)
             b = laws.osc_base_wrench_demand(y, s.Q_T_t, s.g_xi)
         else:
             # (29), then h = M ξ̇^ref + C ξ: its base rows give the QP demand
@@ -242,7 +262,7 @@ class WholeBodyController:
         lambda_tilde, delta_G, status, solved = self._contact_forces(s, b, contact_feet)
         t4 = clock()
 
-        if cfg.kind == "osc":
+        if is_osc:
             P_N = ext.null_projector(space.J_hat_T_sharp, s.J_hat_T)
             tau_q = laws.osc_null_torque(
                 s.q[7:], s.v[6:], self._q_d, self._eta, cfg.kappa_value, s.M22

@@ -1,5 +1,9 @@
 """The control laws of Sec. 3 as pure functions: references (14), (17), (26) and torques.
 
+OSC (20) and its full-ξ variant differ only in the task forces: :func:`osc_task_forces` (the
+paper's, Γ̃ ẋ with ẋ = (ẋ_G, ẋ_T)) is :func:`osc_task_forces_full` minus
+:func:`osc_null_coupling_forces`, (Γ_GN; Γ_TN) ẋ_N.
+
 Each function maps matrices of one tick to a vector; the stateful parts (the null-space
 integrator, the QP workspace) live in :mod:`etsc_gym.control.controller`.
 
@@ -87,18 +91,59 @@ def torque_extended(
     return np.asarray(np.vstack([J_hat_T, J_hat_N]).T @ rows)
 
 
-def osc_task_forces(
+def osc_task_forces_full(
     T_sharp_: np.ndarray,
     T_dot_xi: np.ndarray,
     M_xi: np.ndarray,
     C_xi: np.ndarray,
     xdd_ref: np.ndarray,
 ) -> np.ndarray:
-    """Y = Λ ẍ^ref + Γ ẋ = T^#T (M T^# (ẍ^ref - Ṫ ξ) + C ξ), the operational-space forces of (4).
+    """Y = T^#T (M T^# (ẍ^ref - Ṫ ξ) + C ξ): the operational-space forces of (4) on the full ξ.
 
-    Rows 0:6 are Λ̃_G ẍ^ref + Γ̃_G ẋ, rows 6: are Λ̃_T ẍ^ref + Γ̃_T ẋ (20).
+    The law of ``osc_full``. Its task rows are Λ̃_T ẍ^ref + Γ_T ẋ_E (the whole row block of Γ_E
+    (11), so they include the coupling Γ_TN ẋ_N of the null velocity); its base rows feed the QP
+    demand :func:`osc_base_wrench_demand` [N, N m]. ``T_dot_xi`` is (0, J̇ ξ), the first 6 + m
+    rows of Ṫ_E ξ.
     """
     return np.asarray(T_sharp_.T @ (M_xi @ (T_sharp_ @ (xdd_ref - T_dot_xi)) + C_xi))
+
+
+def osc_null_coupling_forces(
+    T_E_inv: np.ndarray,
+    M_xi: np.ndarray,
+    C_xi_matrix: np.ndarray,
+    J_xi_dot: np.ndarray,
+    V_hat: np.ndarray,
+    xdot_N: np.ndarray,
+) -> np.ndarray:
+    """(Γ_GN; Γ_TN) ẋ_N: the task rows of Γ_E (11) times the null velocity alone [N, N m].
+
+    With u = T_E^-1 (0, 0, ẋ_N) = (0, V̂ ẋ_N), Γ_E (0, 0, ẋ_N) = T_E^-T (C u - M T_E^-1 Ṫ_E u)
+    (9). Its first 6 + m rows use the first 6 + m columns of T_E^-1 as T_E^-T, and since
+    Λ_E[:6+m, 6+m:] = 0 for the IDC weights (Λ̃_N = 0, Sec. 3.1) only the task rows J̇_ξ u of
+    Ṫ_E u matter: (Γ_GN; Γ_TN) ẋ_N = R (C u - M R^T (0, J̇_ξ u)), R = T_E^-1[:, :6+m]^T.
+    ``C_xi_matrix`` is the Coriolis matrix of (1) in ξ (pinocchio's, with Ṁ = C + C^T, so this
+    block equals -Γ̃_N^T ẋ_N, the coupling of (24)). Only valid for the IDC weighting.
+    """
+    k = T_E_inv.shape[1] - V_hat.shape[1]
+    R_t = T_E_inv[:, :k]
+    u = np.zeros(T_E_inv.shape[0])
+    u[6:] = V_hat @ xdot_N
+    task_rate = np.zeros(k)
+    task_rate[6:] = J_xi_dot @ u
+    return np.asarray(R_t.T @ (C_xi_matrix @ u - M_xi @ (R_t @ task_rate)))
+
+
+def osc_task_forces(y_full: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """Y = Λ̃ ẍ^ref + Γ̃ ẋ, the forces of (20) with ẋ = (ẋ_G, ẋ_T) only [N, N m].
+
+    (20) compensates Γ̃_T ẋ, the task columns of Γ_E (11) times the task-space velocity, and not
+    Γ_TN ẋ_N, which (24) keeps in the closed loop as -Γ̃_N^T ẋ_N. So Y is the full-ξ form
+    :func:`osc_task_forces_full` minus :func:`osc_null_coupling_forces`; its task rows
+    Λ̃_T ẍ^ref + Γ̃_T ẋ enter the torque :func:`torque_osc`, its base rows (the base rows of
+    the full form minus Γ_GN ẋ_N) the QP demand Λ̄ ẍ^ref + Γ̄ ẋ + m̄ḡ of Sec. 3.2.
+    """
+    return np.asarray(y_full - coupling)
 
 
 def osc_base_wrench_demand(y: np.ndarray, Q_T_t: np.ndarray, g_xi: np.ndarray) -> np.ndarray:

@@ -1,9 +1,11 @@
 """Full Γ_E and the coupling blocks Λ̃_N, Γ̃_N of (10)-(11), for analysis and logging.
 
 The controllers only need the vector Γ_E ẋ_E; the matrix Γ_E = T_E^-T (C - M T_E^-1 Ṫ_E) T_E^-1
-needs the Coriolis matrix in ξ-coordinates and the matrices Ṫ_E and Ẋ, obtained here by central
-differences along the velocity. This costs two extra evaluations of the extended space per call,
-so the simulation computes it only when asked (the study does).
+needs the Coriolis matrix in ξ-coordinates (:func:`coriolis_matrix_xi`, exact, from pinocchio's
+Coriolis matrix and centroidal map rate) and the matrix Ṫ_E (:func:`T_E_rate`, a central
+difference along the velocity). This costs two extra evaluations of the extended space per call,
+so the simulation computes it only when asked (the study does). OSC's literal (20) uses
+:func:`coriolis_matrix_xi` every tick for the coupling (Γ_GN; Γ_TN) ẋ_N.
 """
 
 from __future__ import annotations
@@ -18,26 +20,25 @@ from etsc_gym.dynamics.state import DynamicsState, compute_state
 from etsc_gym.model.robot import Robot
 
 
-def coriolis_matrix_xi(
-    robot: Robot, data: pin.Data, state: DynamicsState, h: float = 1e-6
-) -> np.ndarray:
-    """C_ξ = X^-T (C_v - M X^-1 Ẋ) X^-1, the Coriolis matrix of (1) in ξ-coordinates.
+def coriolis_matrix_xi(robot: Robot, data: pin.Data, state: DynamicsState) -> np.ndarray:
+    """C_ξ = X^-T (C_v X^-1 - M X^-1 Ẋ X^-1), the Coriolis matrix of (1) in ξ-coordinates.
 
-    C_v is pinocchio's Coriolis matrix (C_v v + g = nle); Ẋ is a central difference of X(q)
-    along v. By construction C_ξ ξ equals ``state.C_xi``.
+    C_v is pinocchio's Coriolis matrix (C_v v + g = nle, Ṁ = C_v + C_v^T, hence
+    Ṁ_ξ = C_ξ + C_ξ^T); Ẋ = d/dt X along v has the rows (J̇_G; [0, R_B [ω]×, 0]; 0) with J̇_G from
+    pinocchio's centroidal map rate (Ȧ_G = m̄ J̇_G in its linear rows). Exact (no differences);
+    two pinocchio passes on `data` (scratch, overwritten). C_ξ ξ equals ``state.C_xi``.
     """
-    C_v = pin.computeCoriolisMatrix(robot.model, data, state.q, state.v).copy()
-    X_p = _xi_map_at(robot, data, pin.integrate(robot.model, state.q, h * state.v))
-    X_m = _xi_map_at(robot, data, pin.integrate(robot.model, state.q, -h * state.v))
-    X_dot = (X_p - X_m) / (2.0 * h)
-    return np.asarray(state.X_inv.T @ (C_v - state.M @ state.X_inv @ X_dot) @ state.X_inv)
-
-
-def _xi_map_at(robot: Robot, data: pin.Data, q: np.ndarray) -> np.ndarray:
-    from etsc_gym.dynamics.coordinates import base_rotation, xi_map
-
-    J_G = pin.jacobianCenterOfMass(robot.model, data, q, False).copy()
-    return xi_map(J_G, base_rotation(q))
+    model = robot.model
+    C_v = pin.computeCoriolisMatrix(model, data, state.q, state.v).copy()
+    pin.computeCentroidalMapTimeVariation(model, data, state.q, state.v)
+    w = state.v[3:6]
+    X_dot_top = np.zeros((6, robot.nv))
+    X_dot_top[0:3] = data.dAg[:3] / state.total_mass  # J̇_G
+    skew = np.array(((0.0, -w[2], w[1]), (w[2], 0.0, -w[0]), (-w[1], w[0], 0.0)))
+    X_dot_top[3:6, 3:6] = state.R_B @ skew
+    X_inv = state.X_inv
+    Y = X_inv[:6, :6] @ X_dot_top @ X_inv  # rows 0:6 of X^-1 Ẋ X^-1 (the rest is zero)
+    return np.asarray(X_inv.T @ (C_v @ X_inv - state.M[:, :6] @ Y))
 
 
 def T_E_rate(

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from etsc_gym.control.config import CONTROLLERS
+
 Policy = Callable[[np.ndarray], np.ndarray]
 
 #: Columns of the printed table: (metric key, header, format, multiplier).
@@ -281,7 +283,7 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="registered environment id (default ETSCMarch-v0, or the policy's training env)",
     )
-    p.add_argument("--controller", choices=["kdc", "idc", "osc"], default="idc")
+    p.add_argument("--controller", choices=CONTROLLERS, default="idc")
     p.add_argument(
         "--policy", default=None, help="a trained run directory or checkpoint (rl extra)"
     )

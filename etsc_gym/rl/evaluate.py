@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from etsc_gym.control.config import PAPER_CONTROLLERS
 from etsc_gym.envs.evaluate import evaluate_baseline
 
 #: (metric key, title, multiplier for display, unit).
@@ -30,7 +31,7 @@ METRICS: tuple[tuple[str, str, float, str], ...] = (
     ("foot_slip_max_m", "foot slip max", 1000.0, "mm"),
     ("torque_rms_Nm", "torque RMS", 1.0, "N m"),
 )
-BASELINES: tuple[str, ...] = ("kdc", "idc", "osc")
+BASELINES: tuple[str, ...] = PAPER_CONTROLLERS
 
 
 def mean_ci(values: list[float], confidence: float = 0.95) -> tuple[float, float]:

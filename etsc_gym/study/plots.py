@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-COLORS = {"kdc": "tab:orange", "idc": "tab:green", "osc": "tab:purple"}
-NAMES = {"kdc": "KDC", "idc": "IDC", "osc": "OSC"}
+COLORS = {"kdc": "tab:orange", "idc": "tab:green", "osc": "tab:purple", "osc_full": "tab:gray"}
+NAMES = {"kdc": "KDC", "idc": "IDC", "osc": "OSC", "osc_full": "OSC (full ξ)"}
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -115,7 +115,7 @@ def fig9_right_foot(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
 def write_figures(runs: dict[str, dict[str, np.ndarray]], out_dir: Path) -> list[Path]:
     """All figures of the study into out_dir; returns their paths."""
     paths = [fig4_plan(next(iter(runs.values())), out_dir / "fig4_zmp_com_plan.png")]
-    for number, kind in ((5, "kdc"), (6, "idc"), (7, "osc")):
+    for number, kind in ((5, "kdc"), (6, "idc"), (7, "osc"), (7, "osc_full")):
         if kind in runs:
             paths.append(
                 fig_null(kind, runs[kind], out_dir / f"fig{number}_null_{kind}.png", number)

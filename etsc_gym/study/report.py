@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from etsc_gym.control.config import PAPER_CONTROLLERS
+
 #: (metric key, column title, format) of the metrics table.
 TABLE: tuple[tuple[str, str, str], ...] = (
     ("fell", "fell", "{}"),
@@ -63,19 +65,19 @@ def _null_osc_vs_idc(c: dict[str, dict[str, Any]]) -> tuple[bool | None, str]:
 
 
 def _com_order(c: dict[str, dict[str, Any]]) -> tuple[bool | None, str]:
-    if not _needs(c, "kdc", "idc", "osc"):
+    if not _needs(c, *PAPER_CONTROLLERS):
         return None, "needs all three runs without falls"
     key = "com_error_rms_m"
-    order = sorted(("kdc", "idc", "osc"), key=lambda k: c[k][key])
+    order = sorted(PAPER_CONTROLLERS, key=lambda k: c[k][key])
     text = ", ".join(f"{k} {1000 * c[k][key]:.3f} mm" for k in order)
     return order[0] == "idc" and order[-1] == "osc", f"{key} ascending: {text}"
 
 
 def _slip_idc_smallest(c: dict[str, dict[str, Any]]) -> tuple[bool | None, str]:
-    if not _needs(c, "kdc", "idc", "osc"):
+    if not _needs(c, *PAPER_CONTROLLERS):
         return None, "needs all three runs without falls"
     key = "foot_slip_max_m"
-    order = sorted(("kdc", "idc", "osc"), key=lambda k: c[k][key])
+    order = sorted(PAPER_CONTROLLERS, key=lambda k: c[k][key])
     text = ", ".join(f"{k} {1000 * c[k][key]:.3f} mm" for k in order)
     return order[0] == "idc", f"{key} ascending: {text}"
 
