@@ -8,7 +8,13 @@ import pytest
 
 from etsc_gym.control import laws
 from etsc_gym.dynamics import extended as ext
-from etsc_gym.dynamics.coordinates import mj_to_pin, pin_to_mj, xi_map, xi_map_inverse
+from etsc_gym.dynamics.coordinates import (
+    base_rotation,
+    mj_to_pin,
+    pin_to_mj,
+    xi_map,
+    xi_map_inverse,
+)
 from etsc_gym.dynamics.state import FOOT_ROWS, HAND_ROWS, compute_state, task_jacobian_xi
 from etsc_gym.model import Robot
 from tests.conftest import N_RANDOM, random_state
@@ -66,12 +72,21 @@ def test_linear_momentum_block(robot: Robot) -> None:
         np.testing.assert_allclose(s.M_xi, s.M_xi.T, atol=1e-10)
 
 
-def test_gravity_only_on_third_row(robot: Robot) -> None:
-    """Gravity in ξ-coordinates is (0, 0, m̄g, 0, ..., 0), as in (1)."""
-    for s in _states(robot):
-        expected = np.zeros(robot.nv)
-        expected[2] = robot.total_mass * 9.81
-        np.testing.assert_allclose(s.g_xi, expected, atol=1e-9)
+def test_gravity_from_pinocchio(robot: Robot) -> None:
+    """X^-T g from pinocchio's generalized gravity is (0, 0, m̄g, 0, ..., 0) = g_xi, as in (1)."""
+    model = robot.model
+    data = model.createData()
+    mass = sum(inertia.mass for inertia in model.inertias)
+    expected = np.zeros(robot.nv)
+    expected[2] = mass * float(np.linalg.norm(model.gravity.linear))
+    for seed in range(N_RANDOM):
+        q, v = random_state(robot, seed)
+        g = pin.computeGeneralizedGravity(model, data, q).copy()
+        J_G = pin.jacobianCenterOfMass(model, data, q, False).copy()
+        g_xi = xi_map_inverse(J_G, base_rotation(q)).T @ g
+        np.testing.assert_allclose(g_xi, expected, rtol=0.0, atol=1e-12 * expected[2])
+        s = compute_state(robot, data, q, v)
+        np.testing.assert_allclose(s.g_xi, g_xi, rtol=0.0, atol=1e-12 * expected[2])
 
 
 def test_equation_of_motion_in_xi(robot: Robot) -> None:
@@ -241,13 +256,14 @@ def test_idc_null_jacobian_identity(robot: Robot) -> None:
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_gamma_matrix_matches_vector_form(robot: Robot, kind: str) -> None:
-    """C_ξ ξ equals the state's C ξ, and the matrix Γ_E times ẋ_E equals the vector Γ_E ẋ_E (9)."""
+    """C_ξ ξ = the state's C ξ, C_ξ + C_ξ^T = Ṁ_ξ, and Γ_E (matrix) ẋ_E = Γ_E ẋ_E (vector) (9)."""
     from etsc_gym.dynamics import coupling as cp
 
     data = robot.model.createData()
     for s in _states(robot):
         C = cp.coriolis_matrix_xi(robot, data, s)
-        np.testing.assert_allclose(C @ s.xi, s.C_xi, atol=1e-5 * max(1.0, np.abs(s.C_xi).max()))
+        np.testing.assert_allclose(C @ s.xi, s.C_xi, atol=1e-12 * max(1.0, np.abs(s.C_xi).max()))
+        np.testing.assert_allclose(C + C.T, s.M_xi_dot, atol=1e-12 * np.abs(s.M_xi_dot).max())
         space = ext.extended_space(robot, s, kind, data)
         G = cp.Gamma_E(space.T_E_inv, s.M_xi, C, cp.T_E_rate(robot, data, s, kind))
         vec = ext.Gamma_E_xdot(space.T_E_inv, s.M_xi, s.C_xi, space.T_E_dot_xi)
