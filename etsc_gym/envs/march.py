@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 from gymnasium import spaces
 
-from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
+from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.planner import MarchConfig, Reference, contact_mode
 from etsc_gym.dynamics import extended as ext
@@ -469,7 +469,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.controller_kind: self.sim.controller
         }
         if self.action_mode == "select":
-            for kind in CONTROLLERS:
+            for kind in PAPER_CONTROLLERS:  # the kinds a[0] selects (_select)
                 if kind not in self.controllers:
                     self.controllers[kind] = WholeBodyController(
                         self.robot, ControllerConfig(kind=kind, gains=self.nominal_gains)
