@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 from gymnasium import spaces
 
-from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
+from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
@@ -44,7 +44,7 @@ ACTION_MODES: tuple[str, ...] = ("residual", "gains", "select")
 #: Render modes.
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
 #: The controllers of the select action, by thirds of [-1, 1].
-SELECT_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+SELECT_CONTROLLERS: tuple[str, ...] = PAPER_CONTROLLERS
 
 #: Residual blocks of δẍ_E in row order of x_E: (name, size, scale per unit action, unit).
 RESIDUAL_BLOCKS: tuple[tuple[str, int, float, str], ...] = (
