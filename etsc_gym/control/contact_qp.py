@@ -89,7 +89,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etsc_gym.dynamics.state import fast_frozen
+from etsc_gym.frozen import fast_frozen
 
 FloatArray = NDArray[np.float64]
 

@@ -42,8 +42,8 @@ from etsc_gym.dynamics.state import (
     M_TASK,
     DynamicsState,
     compute_state,
-    fast_frozen,
 )
+from etsc_gym.frozen import fast_frozen
 from etsc_gym.model.robot import Robot
 
 

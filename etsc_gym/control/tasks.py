@@ -13,7 +13,8 @@ import numpy as np
 import pinocchio as pin
 
 from etsc_gym.control.planner import Reference
-from etsc_gym.dynamics.state import DynamicsState, fast_frozen
+from etsc_gym.dynamics.state import DynamicsState
+from etsc_gym.frozen import fast_frozen
 
 N_TASK_ROWS = 24
 

@@ -29,7 +29,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dpotrf, dpotrs, dtrtri
 
-from etsc_gym.dynamics.state import DynamicsState, fast_frozen, task_jacobian_xi
+from etsc_gym.dynamics.state import DynamicsState, task_jacobian_xi
+from etsc_gym.frozen import fast_frozen
 from etsc_gym.model.robot import Robot
 
 Weighting = Literal["kdc", "idc"]

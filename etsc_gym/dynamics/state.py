@@ -23,12 +23,12 @@ first written; tests compare the two.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TypeVar
 
 import numpy as np
 import pinocchio as pin
 
 from etsc_gym.dynamics.coordinates import base_rotation, xi_map, xi_map_inverse
+from etsc_gym.frozen import fast_frozen
 from etsc_gym.model.robot import Robot
 
 #: Sizes of the task blocks in x_T (Sec. 4: m = 18).
@@ -44,7 +44,6 @@ FOOT_ROWS: tuple[slice, slice] = (slice(0, 6), slice(6, 12))
 HAND_ROWS: tuple[slice, slice] = (slice(12, 15), slice(15, 18))
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -151,18 +150,6 @@ def task_jacobian_xi(
         return J_v @ X_inv, None
     M = _mass_matrix(robot, data, q)
     return J_v @ X_inv, X_inv.T @ M @ X_inv
-
-
-def fast_frozen(cls: type[_T], values: dict[str, object]) -> _T:
-    """An instance of the frozen dataclass `cls` with the given field values (all of them).
-
-    Bypasses the generated ``__init__``, which sets every field through ``object.__setattr__``
-    (≈ 2.5 µs for the 19 fields of :class:`DynamicsState`; this takes ≈ 0.3 µs). For the
-    per-tick outputs only; `cls` must have no ``__post_init__`` and `values` every field.
-    """
-    obj = object.__new__(cls)
-    obj.__dict__.update(values)
-    return obj
 
 
 #: Cached read-only constants: identities and lower-triangle masks by size, g_xi by (nv, m̄, g_0).
