@@ -108,7 +108,6 @@ class ControllerConfig:
             means kd_null, which makes (27) the same null damping as KDC/IDC.
         control_dt: controller period [s] (500 Hz), used by the integrator and ẍ_N,d.
         null_integral_limit: anti-windup bound on each component of ∫ė_N dt.
-        fd_step: time step of the finite difference of J_N along the velocity [s].
         qp: the contact-force QP (15); backend :data:`DEFAULT_QP_BACKEND` by default.
         clip_torque: clip τ to the motor limits of the MJCF (saturation is counted).
     """
@@ -120,7 +119,6 @@ class ControllerConfig:
     kappa: float | None = None
     control_dt: float = 0.002
     null_integral_limit: float = 0.5
-    fd_step: float = 1e-6
     qp: ContactQPConfig = field(default_factory=_default_qp)
     clip_torque: bool = True
 
@@ -137,7 +135,7 @@ class ControllerConfig:
                 )
         if any(x < 0 for x in self.eta):
             raise ValueError("ControllerConfig.eta must be >= 0")
-        for name in ("control_dt", "null_integral_limit", "fd_step"):
+        for name in ("control_dt", "null_integral_limit"):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"ControllerConfig.{name} must be > 0, got {value!r}")

@@ -1,7 +1,7 @@
 """The per-tick dynamics state: every pinocchio quantity the controllers need, computed once.
 
 :func:`compute_state` runs pinocchio's algorithms for one (q, v) and expresses the result in the
-paper's coordinates ξ = (ṗ_G, ω_B, q̇) (Sec. 2, DESIGN.md Sec. 3):
+paper's coordinates ξ = (ṗ_G, ω_B, q̇) (Sec. 2; conventions in docs/model.md, "Coordinates"):
 
 - M_xi = X^-T M X^-1, the inertia matrix of (1);
 - C_xi, the velocity-dependent generalized force "C ξ" of (1), including the coordinate drift;

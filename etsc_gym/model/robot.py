@@ -40,7 +40,7 @@ FOOT_FRAMES: tuple[str, str] = ("left_sole", "right_sole")
 HAND_FRAMES: tuple[str, str] = ("left_hand", "right_hand")
 
 #: Standing pose [rad]. Knees and elbows are bent: straight knees, or a hand that the shoulder
-#: alone places, make the task Jacobian singular (DESIGN.md Sec. 5, pitfalls). The posture
+#: alone places, make the task Jacobian singular (docs/model.md, "Standing pose"). The posture
 #: joints (13, 14, 16, 20) sit at their desired value q_d = 0.
 STANDING_JOINT_ANGLES: dict[str, float] = {
     "left_hip_pitch": -0.35,
