@@ -173,8 +173,8 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
     import numpy as np
 
     from etsc_gym.control.config import ControllerConfig
-    from etsc_gym.control.contact_qp import ContactQP, ContactQPConfig, ContactQPResult
     from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.control.qp import ContactQP, ContactQPConfig, ContactQPResult
     from etsc_gym.sim.simulation import MarchSimulation
 
     d_lam = d_delta = 0.0

@@ -1,22 +1,21 @@
-"""Tests of the contact-force QP (15) in etsc_gym.control.contact_qp."""
+"""Tests of the contact-force QP (15) in etsc_gym.control.qp."""
 
 from __future__ import annotations
 
+import copy
 import importlib
 import math
+import pickle
+from typing import Any
 
 import numpy as np
 import pytest
 from scipy.optimize import minimize, nnls
 
-from etsc_gym.control import contact_qp
-from etsc_gym.control.contact_qp import (
-    ContactQP,
-    ContactQPConfig,
-    ContactQPResult,
-    foot_wrench_map,
-    friction_constraints,
-)
+from etsc_gym.control.qp import ContactQP, ContactQPConfig, ContactQPResult, daqp_backend
+from etsc_gym.control.qp.daqp_backend import DaqpBackend
+from etsc_gym.control.qp.formulation import foot_wrench_map, friction_constraints
+from etsc_gym.control.qp.osqp_backend import OsqpBackend
 
 MASS = 46.0
 GRAVITY = 9.81
@@ -29,8 +28,13 @@ FEET_POS = {0: P_LEFT, 1: P_RIGHT}
 MODES = [(0,), (1,), (0, 1)]
 TOL_FEASIBLE = 1e-6  # [N]
 
-HAS_DAQP = importlib.util.find_spec("daqp") is not None
-BACKENDS = ["osqp", pytest.param("daqp", marks=pytest.mark.skipif(not HAS_DAQP, reason="no daqp"))]
+BACKENDS = ["daqp", "osqp"]
+#: Absolute tolerances of the known solutions: daqp is exact to round-off; OSQP stops on its
+#: residuals (1e-7), before the weakly weighted directions (the split between the feet [N, N m],
+#: the split over the corners [N]) have converged.
+ATOL_WRENCH = {"daqp": 1e-6, "osqp": 1e-2}
+ATOL_CORNER = {"daqp": 1e-4, "osqp": 0.1}
+ATOL_SMALL = {"daqp": 1e-6, "osqp": 1e-3}
 
 
 # ---- helpers -------------------------------------------------------------------------------
@@ -210,13 +214,15 @@ def test_symmetric_double_stance_known_solution(backend):
     # Per foot F minimises (mg - 2F)² + 2 W_C F² + ε·8 (F/4)²: F = mg / (2 + W_C + ε/4).
     w_c = float(np.asarray(cfg.W_C))
     f_expected = WEIGHT / (2.0 + w_c + cfg.regularization / 4.0)
-    np.testing.assert_allclose(res.wrenches[:, 2], f_expected, atol=1e-6)
-    assert abs(res.wrenches[0, 2] - res.wrenches[1, 2]) < 1e-6
+    tol, tol_corner, tol_small = ATOL_WRENCH[backend], ATOL_CORNER[backend], ATOL_SMALL[backend]
+    np.testing.assert_allclose(res.wrenches[:, 2], f_expected, atol=tol)
+    assert abs(res.wrenches[0, 2] - res.wrenches[1, 2]) < 2 * tol
     assert abs(res.wrenches[:, 2].sum() - WEIGHT) < 1e-4 * WEIGHT
-    np.testing.assert_allclose(res.point_forces[..., 2], f_expected / 4.0, atol=1e-4)
-    assert np.abs(res.point_forces[..., :2]).max() < 1e-6
-    assert np.abs(res.wrenches[:, 3:]).max() < 1e-6
-    np.testing.assert_allclose(res.delta_G, [0, 0, WEIGHT - 2 * f_expected, 0, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(res.point_forces[..., 2], f_expected / 4.0, atol=tol_corner)
+    assert np.abs(res.point_forces[..., :2]).max() < tol_small
+    assert np.abs(res.wrenches[:, 3:]).max() < tol
+    expected_delta = [0, 0, WEIGHT - 2 * f_expected, 0, 0, 0]
+    np.testing.assert_allclose(res.delta_G, expected_delta, atol=tol_small)
     assert np.abs(res.delta_G).max() < 1e-4 * WEIGHT
     assert_consistent(res, b, Q_c, offsets)
 
@@ -233,8 +239,12 @@ def test_single_stance_takes_all_weight(backend, foot):
     assert res.solved
     w_c = float(np.asarray(cfg.W_C))
     f_expected = WEIGHT / (1.0 + w_c + cfg.regularization / 4.0)
-    np.testing.assert_allclose(res.wrenches[0], [0, 0, f_expected, 0, 0, 0], atol=1e-6)
-    np.testing.assert_allclose(res.point_forces[0, :, 2], f_expected / 4.0, atol=1e-4)
+    np.testing.assert_allclose(
+        res.wrenches[0], [0, 0, f_expected, 0, 0, 0], atol=ATOL_WRENCH[backend]
+    )
+    np.testing.assert_allclose(
+        res.point_forces[0, :, 2], f_expected / 4.0, atol=ATOL_CORNER[backend]
+    )
     assert abs(res.wrenches[0, 2] - WEIGHT) < 1e-3 * WEIGHT
     assert np.abs(res.delta_G).max() < 1e-3 * WEIGHT
     assert_consistent(res, b, Q_c, [CORNERS])
@@ -256,7 +266,7 @@ def test_lateral_demand_beyond_friction_saturates_the_cone(backend):
     assert_feasible(res, cfg.mu)
     f = res.point_forces.reshape(-1, 3)
     assert abs(f[:, 0].sum() - cfg.mu * f[:, 2].sum()) < 1e-6 * f[:, 2].sum()
-    np.testing.assert_allclose(f[:, 0], cfg.mu * f[:, 2], atol=1e-6)  # every corner saturated
+    np.testing.assert_allclose(f[:, 0], cfg.mu * f[:, 2], atol=ATOL_SMALL[backend])  # saturated
     assert res.delta_G[0] > 0.1 * WEIGHT
     assert_consistent(res, b, Q_c, offsets)
 
@@ -299,8 +309,8 @@ def test_random_problems_are_feasible_and_optimal(f_max):
         v = A @ f
         rows = [A[(v - lower) < 1e-6], -A[(upper - v) < 1e-6]]
         A_act = np.vstack(rows)
-        _, residual = nnls(A_act.T, grad) if A_act.size else (None, np.linalg.norm(grad))
-        assert residual <= 1e-6 * max(1.0, np.linalg.norm(grad)), (trial, residual)
+        residual = float(nnls(A_act.T, grad)[1]) if A_act.size else float(np.linalg.norm(grad))
+        assert residual <= 1e-6 * max(1.0, float(np.linalg.norm(grad))), (trial, residual)
     assert qp.failures == 0
 
 
@@ -327,14 +337,14 @@ def test_warm_started_sequence_matches_cold_solves():
         J_w = objective(cfg, b, Q_c, offsets, res_w.point_forces)
         J_c = objective(cfg, b, Q_c, offsets, res_c.point_forces)
         assert abs(J_w - J_c) <= 1e-9 * J_c
-    assert warm.solves == 50 and warm.failures == 0 and warm.unpolished == 0
+    assert warm.solves == 50 and warm.failures == 0
 
 
-def test_plain_osqp_warm_starts_stay_near_optimal():
-    """polish=False: the warm-started OSQP updates (P values, q) track the optimum (J ±1e-3)."""
+def test_osqp_warm_starts_stay_near_optimal():
+    """The warm-started OSQP updates (P values, q) track daqp's optimum (J within 1e-3)."""
     rng = np.random.default_rng(7)
     b0, Q_c, offsets = random_problem(rng, (0, 1))
-    plain, exact = ContactQP(ContactQPConfig(polish=False)), ContactQP()
+    plain, exact = ContactQP(ContactQPConfig(backend="osqp")), ContactQP()
     for tick in range(50):
         t = tick * 0.02
         b = b0 + np.array([40 * math.sin(t), 30 * math.cos(t), 50 * math.sin(2 * t), 0, 8, 2])
@@ -353,14 +363,17 @@ def test_upper_triangle_values_are_in_csc_order():
     """The Px index puts P's upper triangle in the CSC slots of the fixed OSQP pattern."""
     import scipy.sparse as sp
 
-    qp = ContactQP()
+    qp = ContactQP(ContactQPConfig(backend="osqp"))
     b, Q_c, offsets = random_problem(np.random.default_rng(1), (0, 1))
     qp.solve(b, Q_c, offsets, (0, 1))
-    ws = qp._modes[(0, 1)]
-    P_csc = sp.csc_matrix((ws.Px, ws.triu_csc_rows, ws.triu_csc_indptr), shape=ws.P.shape)
-    assert P_csc.nnz == ws.P.shape[0] * (ws.P.shape[0] + 1) // 2
-    np.testing.assert_array_equal(P_csc.toarray(), np.triu(ws.P))
-    np.testing.assert_allclose(ws.P, ws.P.T, atol=1e-12)
+    mode = qp._modes[(0, 1)]
+    P, backend = mode.problem.P, mode.backend
+    assert isinstance(backend, OsqpBackend)
+    Px = backend.upper_triangle_values(mode.problem)
+    P_csc = sp.csc_matrix((Px, backend.triu_csc_rows, backend.triu_csc_indptr), shape=P.shape)
+    assert P_csc.nnz == P.shape[0] * (P.shape[0] + 1) // 2
+    np.testing.assert_array_equal(P_csc.toarray(), np.triu(P))
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
 
 
 def test_contact_modes_keep_separate_solvers():
@@ -409,7 +422,8 @@ def test_solver_prints_nothing(backend, capfd):
     rng = np.random.default_rng(5)
     for trial in range(6):
         feet = MODES[trial % 3]
-        qp.solve(*random_problem(rng, feet, hard=True), feet)
+        b, Q_c_r, offsets_r = random_problem(rng, feet, hard=True)
+        qp.solve(b, Q_c_r, offsets_r, feet)
     qp.solve(np.full(6, np.nan), Q_c, offsets, (0, 1))  # fallback
     out, err = capfd.readouterr()
     assert out == "" and err == ""
@@ -455,9 +469,10 @@ def test_fallback_reuses_the_last_solution_of_the_mode():
     assert qp.solve(b, Q_c, offsets, (0, 1)).solved
 
 
-def test_fallback_on_max_iter_is_counted():
-    """max_iter=1 without refinement: no raise, feasible forces, status names the reason."""
-    cfg = ContactQPConfig(max_iter=1, eps_abs=1e-12, eps_rel=1e-12, polish=False)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fallback_on_max_iter_is_counted(backend):
+    """max_iter=1: no raise, feasible forces, status names the reason, counters reset."""
+    cfg = ContactQPConfig(max_iter=1, eps_abs=1e-12, eps_rel=1e-12, backend=backend)
     qp = ContactQP(cfg)
     rng = np.random.default_rng(11)
     b, Q_c, offsets = random_problem(rng, (0, 1), hard=True)
@@ -471,21 +486,9 @@ def test_fallback_on_max_iter_is_counted():
     assert qp.failures == 0 and qp.solves == 0 and not qp.failure_reasons
 
 
-def test_unconverged_osqp_is_rescued_by_certified_refinement():
-    """max_iter=1 with refinement: the certified optimum is returned as "refined:...", solved."""
-    cfg = ContactQPConfig(max_iter=1, eps_abs=1e-12, eps_rel=1e-12)
-    qp = ContactQP(cfg)
-    b, Q_c, offsets = symmetric_double_stance()
-    res = qp.solve(b, Q_c, offsets, (0, 1))
-    assert res.solved and res.status == "refined:maximum iterations reached"
-    assert qp.rescued == 1 and qp.failures == 0
-    ref = ContactQP().solve(b, Q_c, offsets, (0, 1))
-    np.testing.assert_allclose(res.lambda_tilde, ref.lambda_tilde, atol=1e-6)
-
-
-@pytest.mark.parametrize(("accept", "polish"), [(True, True), (False, True), (False, False)])
-def test_solved_inaccurate_is_accepted_or_refused(accept, polish, monkeypatch):
-    """OSQP "solved inaccurate": counted success, else certified refinement, else fallback."""
+@pytest.mark.parametrize("accept", [True, False])
+def test_solved_inaccurate_is_accepted_or_refused(accept, monkeypatch):
+    """OSQP "solved inaccurate": a counted success if accepted, else the fallback."""
     import osqp
 
     real_solve = osqp.OSQP.solve
@@ -497,32 +500,30 @@ def test_solved_inaccurate_is_accepted_or_refused(accept, polish, monkeypatch):
         return res
 
     monkeypatch.setattr(osqp.OSQP, "solve", inaccurate_solve)
-    qp = ContactQP(ContactQPConfig(accept_inaccurate=accept, polish=polish))
+    qp = ContactQP(ContactQPConfig(accept_inaccurate=accept, backend="osqp"))
     b, Q_c, offsets = symmetric_double_stance()
     res = qp.solve(b, Q_c, offsets, (0, 1))
     if accept:
         assert res.solved and res.status == "solved inaccurate"
         assert qp.inaccurate == 1 and qp.failures == 0
         np.testing.assert_allclose(res.wrenches[:, 2].sum(), WEIGHT, rtol=1e-4)
-    elif polish:
-        assert res.solved and res.status == "refined:solved inaccurate"
-        assert qp.rescued == 1 and qp.inaccurate == 0 and qp.failures == 0
     else:
         assert not res.solved and res.status == "fallback:solved inaccurate"
         assert qp.inaccurate == 0 and qp.failures == 1
         assert_feasible(res, qp.config.mu)
 
 
-def test_solver_exception_uses_fallback(monkeypatch):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_solver_exception_uses_fallback(backend, monkeypatch):
     """An exception inside the solver is caught, counted, and the solver set up again."""
-    qp = ContactQP()
+    qp = ContactQP(ContactQPConfig(backend=backend))
     b, Q_c, offsets = symmetric_double_stance()
     good = qp.solve(b, Q_c, offsets, (0, 1))
 
-    def boom(self, ws):
+    def boom(self, problem):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(ContactQP, "_solve_osqp", boom)
+    monkeypatch.setattr(DaqpBackend if backend == "daqp" else OsqpBackend, "solve", boom)
     res = qp.solve(b, Q_c, offsets, (0, 1))
     assert res.status == "fallback:solver error: RuntimeError" and not res.solved
     np.testing.assert_array_equal(res.point_forces, good.point_forces)
@@ -547,10 +548,9 @@ def test_reset_forgets_solutions_but_keeps_counters():
 
 
 @pytest.mark.parametrize("f_max", [None, 150.0])
-def test_daqp_agrees_with_osqp(f_max):
-    """On random problems and a warm-started sequence daqp and OSQP give the same solution."""
-    pytest.importorskip("daqp")
-    cfg_o = ContactQPConfig(f_max=f_max)
+def test_osqp_confirms_the_daqp_optimum(f_max):
+    """On warm-started random problems OSQP's objective is within 1e-3 above daqp's optimum."""
+    cfg_o = ContactQPConfig(f_max=f_max, backend="osqp")
     cfg_d = ContactQPConfig(f_max=f_max, backend="daqp")
     osqp_qp, daqp_qp = ContactQP(cfg_o), ContactQP(cfg_d)
     rng = np.random.default_rng(99)
@@ -561,12 +561,11 @@ def test_daqp_agrees_with_osqp(f_max):
         r_d = daqp_qp.solve(b, Q_c, offsets, feet)
         assert r_o.solved and r_d.solved and r_d.status == "solved"
         assert_feasible(r_d, cfg_d.mu, f_max)
-        np.testing.assert_allclose(r_o.lambda_tilde, r_d.lambda_tilde, atol=1e-5)
-        np.testing.assert_allclose(r_o.delta_G, r_d.delta_G, atol=1e-5)
-        np.testing.assert_allclose(r_o.point_forces, r_d.point_forces, atol=1e-3)
+        assert_feasible(r_o, cfg_o.mu, f_max)
         J_o = objective(cfg_o, b, Q_c, offsets, r_o.point_forces)
         J_d = objective(cfg_o, b, Q_c, offsets, r_d.point_forces)
-        assert abs(J_o - J_d) <= 1e-9 * J_d
+        assert J_d <= J_o * (1 + 1e-12)
+        assert J_o - J_d <= 1e-3 * J_d
 
 
 def test_missing_daqp_raises_at_construction(monkeypatch):
@@ -578,7 +577,7 @@ def test_missing_daqp_raises_at_construction(monkeypatch):
             raise ImportError("No module named 'daqp'")
         return real_import(name, *args, **kwargs)
 
-    monkeypatch.setattr(contact_qp.importlib, "import_module", fake_import)
+    monkeypatch.setattr(daqp_backend.importlib, "import_module", fake_import)
     with pytest.raises(ImportError, match="daqp"):
         ContactQP(ContactQPConfig(backend="daqp"))
 
@@ -630,7 +629,6 @@ def test_bad_input_raises_value_error(kwargs, match):
         ("max_iter", 0),
         ("max_iter", 10.5),
         ("accept_inaccurate", 1),
-        ("polish", "yes"),
         ("backend", "cvxpy"),
     ],
 )
@@ -643,8 +641,99 @@ def test_bad_config_raises_value_error(field, value):
 
 def test_config_normalises_weights():
     """Lists and arrays are accepted for the weights and stored as tuples of floats."""
-    cfg = ContactQPConfig(W_G=[1, 2, 3, 4, 5, 6], W_C=np.full(6, 1e-3))
+    W_G: Any = [1, 2, 3, 4, 5, 6]  # normalised by the config
+    W_C: Any = np.full(6, 1e-3)
+    cfg = ContactQPConfig(W_G=W_G, W_C=W_C)
     assert cfg.W_G == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
     assert cfg.W_C == (1e-3,) * 6
     np.testing.assert_array_equal(ContactQPConfig().W_C_diag, np.full(6, 1e-4))
     hash(cfg)  # frozen and hashable
+
+
+# ---- 10: pickling --------------------------------------------------------------------------
+
+
+def drifting_sequence(n_ticks: int, seed: int) -> list[tuple[Any, Any, Any, tuple[int, ...]]]:
+    """Ticks of drifting, constraint-activating problems that switch contact modes."""
+    rng = np.random.default_rng(seed)
+    bases = {feet: random_problem(rng, feet, hard=True) for feet in MODES}
+    ticks = []
+    for tick in range(n_ticks):
+        feet = (0, 1) if tick % 10 < 6 else MODES[(tick // 10) % 2]
+        b0, Q_c, offsets = bases[feet]
+        t = 0.05 * tick
+        b = b0 + np.array(
+            [60 * math.sin(t), 40 * math.cos(t), 80 * math.sin(2 * t), 6 * math.sin(t), 9, 3]
+        )
+        ticks.append((b, Q_c, offsets, feet))
+    return ticks
+
+
+def clone_qp(qp: ContactQP, how: str) -> ContactQP:
+    clone = pickle.loads(pickle.dumps(qp)) if how == "pickle" else copy.deepcopy(qp)
+    assert isinstance(clone, ContactQP)
+    return clone
+
+
+def assert_same_result(a: ContactQPResult, b: ContactQPResult) -> None:
+    for name in ("point_forces", "wrenches", "lambda_tilde", "delta_G"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert (a.status, a.solved, a.iterations) == (b.status, b.solved, b.iterations)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_restored_daqp_qp_continues_bitwise_like_the_original(how):
+    """A daqp ContactQP copied mid-sequence, fed the same data, returns bitwise the same results."""
+    ticks = drifting_sequence(80, seed=21)
+    qp = ContactQP()
+    for b, Q_c, offsets, feet in ticks[:37]:
+        qp.solve(b, Q_c, offsets, feet)
+    qp.solve(np.full(6, np.nan), *ticks[36][1:])  # a fallback in the history
+    backend = qp._modes[(0, 1)].backend
+    assert isinstance(backend, DaqpBackend) and backend._lam is not None
+    assert np.count_nonzero(backend._lam) > 0  # the warm start has active constraints
+    clone = clone_qp(qp, how)
+    clone_backend = clone._modes[(0, 1)].backend
+    assert isinstance(clone_backend, DaqpBackend)
+    assert clone_backend._model is None  # set up again at the next solve
+    iterations = []
+    for b, Q_c, offsets, feet in ticks[37:]:
+        ref = qp.solve(b, Q_c, offsets, feet)
+        assert_same_result(clone.solve(b, Q_c, offsets, feet), ref)
+        iterations.append(ref.iterations)
+    assert max(iterations) > 1  # the active set changes along the way
+    assert (clone.solves, clone.failures, clone.failure_reasons) == (
+        qp.solves,
+        qp.failures,
+        qp.failure_reasons,
+    )
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fresh_and_reset_qps_can_be_pickled(backend):
+    """A QP before any solve and after reset() pickles and then solves like a new one."""
+    b, Q_c, offsets = symmetric_double_stance()
+    cfg = ContactQPConfig(backend=backend)
+    ref = ContactQP(cfg).solve(b, Q_c, offsets, (0, 1))
+    qp = ContactQP(cfg)
+    assert_same_result(clone_qp(qp, "pickle").solve(b, Q_c, offsets, (0, 1)), ref)
+    qp.solve(b, Q_c, offsets, (0, 1))
+    qp.reset()
+    assert_same_result(clone_qp(qp, "deepcopy").solve(b, Q_c, offsets, (0, 1)), ref)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_restored_osqp_qp_continues_to_its_tolerance(how):
+    """An OSQP ContactQP copied mid-sequence stays within 1e-3 of the original's objective."""
+    ticks = drifting_sequence(60, seed=22)
+    cfg = ContactQPConfig(backend="osqp")
+    qp = ContactQP(cfg)
+    for b, Q_c, offsets, feet in ticks[:30]:
+        qp.solve(b, Q_c, offsets, feet)
+    clone = clone_qp(qp, how)
+    for b, Q_c, offsets, feet in ticks[30:]:
+        r_o, r_c = qp.solve(b, Q_c, offsets, feet), clone.solve(b, Q_c, offsets, feet)
+        assert r_o.solved and r_c.solved
+        J_o = objective(cfg, b, Q_c, offsets, r_o.point_forces)
+        J_c = objective(cfg, b, Q_c, offsets, r_c.point_forces)
+        assert abs(J_c - J_o) <= 1e-3 * J_o

@@ -19,9 +19,9 @@ import pytest
 
 from etsc_gym.control import laws
 from etsc_gym.control.config import ControllerConfig
-from etsc_gym.control.contact_qp import ContactQP
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
 from etsc_gym.control.planner import MarchConfig, Reference
+from etsc_gym.control.qp import ContactQP
 from etsc_gym.control.tasks import N_TASK_ROWS, TaskErrors, orientation_error
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.dynamics.state import (

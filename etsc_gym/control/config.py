@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from etsc_gym.control.contact_qp import ContactQPConfig
+from etsc_gym.control.qp import ContactQPConfig
 from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
 
 #: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core

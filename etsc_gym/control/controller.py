@@ -33,8 +33,8 @@ from scipy.linalg.lapack import dposv
 
 from etsc_gym.control import laws
 from etsc_gym.control.config import ControllerConfig, Gains
-from etsc_gym.control.contact_qp import ContactQP
 from etsc_gym.control.planner import Reference
+from etsc_gym.control.qp import ContactQP
 from etsc_gym.control.tasks import N_TASK_ROWS, task_errors
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.dynamics.state import (
