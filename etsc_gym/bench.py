@@ -9,8 +9,9 @@ One run measures, on the study's nominal marching scenario (10 s, -0.5 m/s impac
   :class:`~etsc_gym.control.controller.TickTimer`; the MuJoCo stepping of the tick (its
   ``control_decimation`` calls of ``mj_step``); the whole simulation loop per tick and its
   real-time factor (:class:`~etsc_gym.sim.simulation.MarchSimulation`, ``log=False``);
-- the contact QP backends in lockstep: daqp and OSQP (+ refinement) on the same QP data of the
-  march, their largest difference in λ̃ and δ_G and their median solve times;
+- the contact QP backends in lockstep: daqp (the default) and OSQP (the cross-check) on the
+  same QP data of the march, their largest difference in λ̃ and δ_G and their median solve
+  times;
 - ``ETSCMarch-v0`` (residual mode, default rate, zero action): env steps/s of one env (in a
   fresh process, which then reports its resident memory after 1000 steps) and of two envs in
   stable-baselines3's ``SubprocVecEnv``;
@@ -164,11 +165,11 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
 
 
 def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
-    """daqp and OSQP (+ refinement) in lockstep on the QP data of the march of each controller.
+    """daqp and OSQP in lockstep on the QP data of the march of each controller.
 
-    The march is driven by OSQP; at every tick both solvers, each warm started along the
-    sequence, solve the same (b, Q_c, offsets, feet). Reported: the largest |Δλ̃| [N], the
-    largest |Δδ_G| [N, N m] and each backend's median solve time [µs].
+    The march is driven by the default backend, daqp; at every tick OSQP, warm started along
+    the same sequence, solves the same (b, Q_c, offsets, feet). Reported: the largest |Δλ̃|
+    [N], the largest |Δδ_G| [N, N m] and each backend's median solve time [µs].
     """
     import numpy as np
 
@@ -183,36 +184,36 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
     failures = 0
     for kind in CONTROLLERS:
         sim = MarchSimulation(
-            ControllerConfig(kind=kind, qp=ContactQPConfig(backend="osqp")),
+            ControllerConfig(kind=kind, qp=ContactQPConfig(backend="daqp")),
             MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5),
             log=False,
         )
-        osqp_qp = sim.controller.qp
-        daqp_qp = ContactQP(ContactQPConfig(backend="daqp"))
-        solve_osqp = osqp_qp.solve_stacked
+        daqp_qp = sim.controller.qp
+        osqp_qp = ContactQP(ContactQPConfig(backend="osqp"))
+        solve_daqp = daqp_qp.solve_stacked
 
         def lockstep(
             b: Any,
             Q_c: Any,
             p: Any,
             feet: tuple[int, ...],
-            solve_osqp: Callable[..., ContactQPResult] = solve_osqp,
-            daqp_qp: ContactQP = daqp_qp,
+            solve_daqp: Callable[..., ContactQPResult] = solve_daqp,
+            osqp_qp: ContactQP = osqp_qp,
         ) -> ContactQPResult:
             nonlocal d_lam, d_delta, failures
             t0 = time.perf_counter_ns()
-            r_o = solve_osqp(b, Q_c, p, feet)
+            r_d = solve_daqp(b, Q_c, p, feet)
             t1 = time.perf_counter_ns()
-            r_d = daqp_qp.solve_stacked(b, Q_c, p, feet)
+            r_o = osqp_qp.solve_stacked(b, Q_c, p, feet)
             t2 = time.perf_counter_ns()
-            t_osqp.append(t1 - t0)
-            t_daqp.append(t2 - t1)
+            t_daqp.append(t1 - t0)
+            t_osqp.append(t2 - t1)
             failures += int(not r_o.solved) + int(not r_d.solved)
             d_lam = max(d_lam, float(np.abs(r_o.lambda_tilde - r_d.lambda_tilde).max()))
             d_delta = max(d_delta, float(np.abs(r_o.delta_G - r_d.delta_G).max()))
-            return r_o
+            return r_d
 
-        osqp_qp.solve_stacked = lockstep  # type: ignore[method-assign]
+        daqp_qp.solve_stacked = lockstep  # type: ignore[method-assign]
         sim.run(duration)
     return {
         "qp_lockstep_solves": float(len(t_osqp)),
@@ -505,7 +506,7 @@ def format_report(results: dict[str, Any]) -> str:
         f"{results['qp_lockstep_failures']:.0f}; max |Δλ̃| "
         f"{results['qp_daqp_vs_osqp_max_dlambda_N']:.2e} N, max |Δδ_G| "
         f"{results['qp_daqp_vs_osqp_max_ddelta_G']:.2e}; median solve: daqp "
-        f"{results['qp_daqp_median_us']:.1f} µs, OSQP + refinement "
+        f"{results['qp_daqp_median_us']:.1f} µs, OSQP "
         f"{results['qp_osqp_median_us']:.1f} µs",
         "",
         "environment and references",
