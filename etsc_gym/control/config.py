@@ -15,10 +15,9 @@ from etsc_gym.control.qp import ContactQPConfig
 from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
 
 #: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core
-#: dependency). Over the 10 s study march of each controller, run in lockstep on the same QP
-#: data, daqp and OSQP agree to max |Δλ̃| ≈ 1e-5 N (the corner split that only the ε
-#: regularization fixes) and max |Δδ_G| ≈ 2e-9, and daqp takes about a third of the time
-#: (``etsc-gym bench``, docs/speed.md). ``ContactQPConfig(backend="osqp")`` selects OSQP.
+#: dependency), exact to round-off. ``ContactQPConfig(backend="osqp")`` selects OSQP, a
+#: cross-check accurate to its tolerances only (how far the two agree: the docstring of
+#: :mod:`etsc_gym.control.qp`).
 DEFAULT_QP_BACKEND: str = "daqp"
 
 
