@@ -11,14 +11,13 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from etsc_gym.control.contact_qp import ContactQPConfig
+from etsc_gym.control.qp import ContactQPConfig
 from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
 
 #: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core
-#: dependency). Over the 10 s study march of each controller, run in lockstep on the same QP
-#: data, daqp and OSQP agree to max |Δλ̃| ≈ 1e-5 N (the corner split that only the ε
-#: regularization fixes) and max |Δδ_G| ≈ 2e-9, and daqp takes about a third of the time
-#: (``etsc-gym bench``, docs/speed.md). ``ContactQPConfig(backend="osqp")`` selects OSQP.
+#: dependency), exact to round-off. ``ContactQPConfig(backend="osqp")`` selects OSQP, a
+#: cross-check accurate to its tolerances only (how far the two agree: the docstring of
+#: :mod:`etsc_gym.control.qp`).
 DEFAULT_QP_BACKEND: str = "daqp"
 
 
@@ -116,7 +115,6 @@ class ControllerConfig:
             means kd_null, which makes (27) the same null damping as KDC/IDC.
         control_dt: controller period [s] (500 Hz), used by the integrator and ẍ_N,d.
         null_integral_limit: anti-windup bound on each component of ∫ė_N dt.
-        fd_step: time step of the finite difference of J_N along the velocity [s].
         qp: the contact-force QP (15); backend :data:`DEFAULT_QP_BACKEND` by default.
         clip_torque: clip τ to the motor limits of the MJCF (saturation is counted).
     """
@@ -128,7 +126,6 @@ class ControllerConfig:
     kappa: float | None = None
     control_dt: float = 0.002
     null_integral_limit: float = 0.5
-    fd_step: float = 1e-6
     qp: ContactQPConfig = field(default_factory=_default_qp)
     clip_torque: bool = True
 
@@ -145,7 +142,7 @@ class ControllerConfig:
                 )
         if any(x < 0 for x in self.eta):
             raise ValueError("ControllerConfig.eta must be >= 0")
-        for name in ("control_dt", "null_integral_limit", "fd_step"):
+        for name in ("control_dt", "null_integral_limit"):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"ControllerConfig.{name} must be > 0, got {value!r}")
