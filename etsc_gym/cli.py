@@ -199,7 +199,9 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="registered environment id (default ETSCMarch-v0, or the policy's training env)",
     )
-    p.add_argument("--controller", choices=["kdc", "idc", "osc"], default="idc")
+    from etsc_gym.control.config import CONTROLLERS
+
+    p.add_argument("--controller", choices=CONTROLLERS, default="idc")
     p.add_argument(
         "--policy", default=None, help="a trained run directory or checkpoint (rl extra)"
     )
@@ -240,6 +242,8 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``etsc-gym``."""
+    from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS
+
     parser = argparse.ArgumentParser(
         prog="etsc-gym",
         description="Humanoid balance control in the extended task space (KDC, IDC, OSC).",
@@ -251,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp_ = sub.add_parser("compare", help="run the paper's comparison study (KDC, IDC, OSC)")
     cmp_.add_argument(
-        "--controllers", nargs="+", default=["kdc", "idc", "osc"], choices=["kdc", "idc", "osc"]
+        "--controllers", nargs="+", default=list(PAPER_CONTROLLERS), choices=CONTROLLERS
     )
     cmp_.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     cmp_.add_argument(
@@ -278,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--action-mode", choices=["residual", "gains", "select"], default="residual")
     tr.add_argument(
         "--controller",
-        choices=["kdc", "idc", "osc"],
+        choices=CONTROLLERS,
         default="idc",
         help="the analytic base controller",
     )

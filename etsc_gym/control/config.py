@@ -11,15 +11,14 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from etsc_gym.control.contact_qp import ContactQPConfig
+from etsc_gym.control.qp import ContactQPConfig
 from etsc_gym.dynamics.layout import TASK_ROWS
 from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
 
 #: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core
-#: dependency). Over the 10 s study march of each controller, run in lockstep on the same QP
-#: data, daqp and OSQP agree to max |Δλ̃| ≈ 1e-5 N (the corner split that only the ε
-#: regularization fixes) and max |Δδ_G| ≈ 2e-9, and daqp takes about a third of the time
-#: (``etsc-gym bench``, docs/speed.md). ``ContactQPConfig(backend="osqp")`` selects OSQP.
+#: dependency), exact to round-off. ``ContactQPConfig(backend="osqp")`` selects OSQP, a
+#: cross-check accurate to its tolerances only (how far the two agree: the docstring of
+#: :mod:`etsc_gym.control.qp`).
 DEFAULT_QP_BACKEND: str = "daqp"
 
 
@@ -27,7 +26,13 @@ def _default_qp() -> ContactQPConfig:
     return ContactQPConfig(backend=DEFAULT_QP_BACKEND)
 
 
-CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+#: Every controller kind: KDC, IDC (Sec. 3.1), OSC as the paper's (20) and ``osc_full``, the
+#: OSC variant that also compensates the coupling Γ_TN ẋ_N (docs/controllers.md).
+CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc", "osc_full")
+#: The three controllers the paper compares.
+PAPER_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+#: The kinds whose torque is the OSC form (20)-(22).
+OSC_KINDS: tuple[str, ...] = ("osc", "osc_full")
 
 #: Gain blocks of the task rows of x_E, in row order (sizes 3, 3, 6, 6, 3, 3).
 GAIN_BLOCKS: tuple[str, ...] = ("com", "base", "foot", "hand")
@@ -94,7 +99,9 @@ class ControllerConfig:
     """A whole-body controller of the study (Sec. 3, 4).
 
     Attributes:
-        kind: "kdc", "idc" (both (28)-(29), differing in W_T, W_N) or "osc" ((20)-(22)).
+        kind: one of :data:`CONTROLLERS`: "kdc", "idc" (both (28)-(29), differing in W_T, W_N),
+            "osc" ((20)-(22) as written: the coupling Γ_TN ẋ_N is left in the loop, (24)) or
+            "osc_full" (the same with the task forces on the full ξ, Γ_TN ẋ_N compensated).
         gains: task and null-space gains.
         eta: η_i of the potential U of (26) per joint, paper order [N m / rad]. Sec. 4.1: 1 on
             joints 13, 14, 16, 20, else 0.
@@ -103,7 +110,6 @@ class ControllerConfig:
             means kd_null, which makes (27) the same null damping as KDC/IDC.
         control_dt: controller period [s] (500 Hz), used by the integrator and ẍ_N,d.
         null_integral_limit: anti-windup bound on each component of ∫ė_N dt.
-        fd_step: time step of the finite difference of J_N along the velocity [s].
         qp: the contact-force QP (15); backend :data:`DEFAULT_QP_BACKEND` by default.
         clip_torque: clip τ to the motor limits of the MJCF (saturation is counted).
     """
@@ -115,7 +121,6 @@ class ControllerConfig:
     kappa: float | None = None
     control_dt: float = 0.002
     null_integral_limit: float = 0.5
-    fd_step: float = 1e-6
     qp: ContactQPConfig = field(default_factory=_default_qp)
     clip_torque: bool = True
 
@@ -132,7 +137,7 @@ class ControllerConfig:
                 )
         if any(x < 0 for x in self.eta):
             raise ValueError("ControllerConfig.eta must be >= 0")
-        for name in ("control_dt", "null_integral_limit", "fd_step"):
+        for name in ("control_dt", "null_integral_limit"):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"ControllerConfig.{name} must be > 0, got {value!r}")

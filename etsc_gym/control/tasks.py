@@ -14,7 +14,8 @@ import pinocchio as pin
 
 from etsc_gym.control.planner import Reference
 from etsc_gym.dynamics.layout import N_TASK_ROWS
-from etsc_gym.dynamics.state import DynamicsState, fast_frozen
+from etsc_gym.dynamics.state import DynamicsState
+from etsc_gym.frozen import fast_frozen
 
 __all__ = ["N_TASK_ROWS", "TaskErrors", "orientation_error", "task_errors"]
 

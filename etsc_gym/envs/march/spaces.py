@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from etsc_gym.control.config import Gains
+from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.dynamics.layout import TASK_ROWS, X_E
 from etsc_gym.sim.simulation import Measured, SimObservation
@@ -36,7 +36,7 @@ __all__ = [
 #: The three action modes.
 ACTION_MODES: tuple[str, ...] = ("residual", "gains", "select")
 #: The controllers of the select action, by thirds of [-1, 1].
-SELECT_CONTROLLERS: tuple[str, ...] = ("kdc", "idc", "osc")
+SELECT_CONTROLLERS: tuple[str, ...] = PAPER_CONTROLLERS
 
 # --------------------------------------------------------------------------------------------
 # Actions
