@@ -146,6 +146,17 @@ class WholeBodyController:
         self.timer: TickTimer | None = None
         self.reset()
 
+    def __getstate__(self) -> dict[str, object]:
+        """Without the scratch pinocchio Data (3 MB each pickled; every tick recomputes them)."""
+        state = self.__dict__.copy()
+        state["_data"] = state["_fd_data"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._data = self.robot.model.createData()
+        self._fd_data = self.robot.model.createData()
+
     @property
     def kind(self) -> str:
         """The controller kind, one of :data:`etsc_gym.control.config.CONTROLLERS`."""

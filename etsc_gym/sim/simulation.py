@@ -218,6 +218,17 @@ class MarchSimulation:
         self._init_randomization()
         self.reset()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """All but the renderer (a GL context) and scratch data; a copy continues bitwise."""
+        state = self.__dict__.copy()
+        state.update(_renderer=None, _renderer_size=(0, 0), _renderer_finalizer=None)
+        state["_pin_data"] = None  # scratch, recomputed wherever it is used
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._pin_data = self.robot.model.createData()
+
     # ------------------------------------------------------------------ set-up
     def _check_tick(self, config: ControllerConfig) -> None:
         tick = self.model.opt.timestep * self.sim_config.control_decimation

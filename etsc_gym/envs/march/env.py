@@ -7,12 +7,10 @@ The spaces are in :mod:`etsc_gym.envs.march.spaces`, the rewards in
 
 from __future__ import annotations
 
-import copy
 import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
 from numbers import Integral, Real
 from typing import Any, ClassVar
 
@@ -50,20 +48,6 @@ __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
 _MAX_IMAGE = 4096  # [px] largest render width / height accepted
 _REMOVED: Any = object()  # default of the removed arguments (TypeError naming the new name)
-
-
-@dataclass
-class _EpisodeLog:
-    """What replays the current episode.
-
-    The generator at reset, then per step the generator before it and the (checked) action. A
-    pickled or copied env rebuilds itself from its arguments and replays this log (the QP
-    solvers' internal warm starts cannot be copied).
-    """
-
-    rng: np.random.Generator
-    randomization: Randomization
-    steps: list[tuple[np.random.Generator, np.ndarray]] = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------------------------
@@ -391,9 +375,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
     ) -> None:
-        self._init_kwargs: dict[str, Any] = {
-            k: v for k, v in locals().items() if k != "self" and v is not _REMOVED
-        }
         for old, value in (
             ("impact_velocity", impact_velocity),
             ("impact_velocity_range", impact_velocity_range),
@@ -493,7 +474,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._terminated = False
         self._steps = 0
         self._obs_out: ControlOutput | None = None
-        self._log: _EpisodeLog | None = None
         self._measured: Measured | None = None
 
     # ------------------------------------------------------------------ properties
@@ -530,7 +510,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset() takes no options, got {sorted(options)}")
-        self._log = _EpisodeLog(copy.deepcopy(self.np_random), self.randomization)
         obs, info = self._start_episode()
         if self.render_mode == "human":
             self.render()
@@ -592,8 +571,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 "call reset() first"
             )
         a = check_action(action, self._action_shape, self.action_mode)
-        if self._log is not None:
-            self._log.steps.append((copy.deepcopy(self.np_random), a.copy()))
         result = self._step(a)
         if self.render_mode == "human":
             self.render()
@@ -647,32 +624,15 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ pickle, deepcopy
     def __getstate__(self) -> dict[str, Any]:
-        """The constructor arguments and the episode's replay log (see :class:`_EpisodeLog`)."""
-        return {
-            "kwargs": self._init_kwargs,
-            "spec": self.spec,
-            "randomization": self.randomization,
-            "log": self._log,
-            "np_random": self._np_random,
-            "np_random_seed": self._np_random_seed,
-        }
+        """Everything but the viewer; a copy steps on bitwise like the original.
 
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        """Rebuild from the arguments and replay the episode: bitwise the original's state."""
-        self.__init__(**state["kwargs"])  # type: ignore[misc]
-        self.spec = state["spec"]
-        log: _EpisodeLog | None = state["log"]
-        if log is not None:
-            self.randomization = log.randomization
-            self._np_random = copy.deepcopy(log.rng)
-            self._start_episode()
-            for rng, a in log.steps:
-                self._np_random = copy.deepcopy(rng)
-                self._step(a)
-            self._log = log
-        self.randomization = state["randomization"]
-        self._np_random = state["np_random"]
-        self._np_random_seed = state["np_random_seed"]
+        The simulation pickles its whole state (MuJoCo's data, the controllers' integrators and
+        QP warm starts). A copy starts without a viewer (render() opens one again).
+        """
+        state = self.__dict__.copy()
+        state["_viewer"] = None
+        state["_last_frame_wall"] = None
+        return state
 
     # ------------------------------------------------------------------ observation, info
     def _observation(self) -> np.ndarray:
