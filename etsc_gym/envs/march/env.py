@@ -249,13 +249,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     ## Copies
 
-    `pickle` and `copy.deepcopy` work at any time (Gymnasium's pickle check passes). A copy is
-    rebuilt from the constructor arguments and replays the current episode from its reset
-    (the seeded generator at reset, then each step's generator and action), so a copy made
-    mid-episode and the original, stepped with the same actions, give bitwise the same
-    observations, rewards and infos (the QP solvers' internal warm starts cannot be copied
-    otherwise). A copy costs about the time of the steps replayed. The renderer and viewer are
-    not copied.
+    `pickle` and `copy.deepcopy` work at any time (Gymnasium's pickle check passes). A copy
+    holds the whole state: MuJoCo's data, the plan, each controller's integrator and the QP
+    solvers' warm starts (the daqp backend rebuilds its model with the last active set), and
+    the env's generator, so a copy made mid-episode and the original, stepped with the same
+    actions, give bitwise the same observations, rewards and infos. The renderer and viewer
+    are not copied (a copy opens its own on the next `render()`); a pickled env is about 4.5 MB.
 
     ## Arguments
 
