@@ -28,20 +28,19 @@ import numpy as np
 import pinocchio as pin
 
 from etsc_gym.dynamics.coordinates import base_rotation, xi_map, xi_map_inverse
+from etsc_gym.dynamics.layout import X_E
 from etsc_gym.frozen import fast_frozen
 from etsc_gym.model.robot import Robot
 
-#: Sizes of the task blocks in x_T (Sec. 4: m = 18).
-TASK_BLOCKS: tuple[tuple[str, int], ...] = (
-    ("left_foot", 6),
-    ("right_foot", 6),
-    ("left_hand", 3),
-    ("right_hand", 3),
-)
-M_TASK = sum(size for _, size in TASK_BLOCKS)
+#: The task x_T (m = 18 rows of x_E after the 6 of x_G), laid out by :data:`X_E`.
+X_T = X_E.sub(*X_E.names[2:-1])
+M_TASK: int = X_T.size
 #: Row slices of each foot's 6D wrench/velocity inside x_T.
-FOOT_ROWS: tuple[slice, slice] = (slice(0, 6), slice(6, 12))
-HAND_ROWS: tuple[slice, slice] = (slice(12, 15), slice(15, 18))
+FOOT_ROWS: tuple[slice, slice] = (
+    slice(X_T["left_foot_linear"].start, X_T["left_foot_angular"].stop),
+    slice(X_T["right_foot_linear"].start, X_T["right_foot_angular"].stop),
+)
+HAND_ROWS: tuple[slice, slice] = (X_T["left_hand"].rows, X_T["right_hand"].rows)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
