@@ -33,10 +33,10 @@ def main() -> None:
     env.reset(seed=args.seed)
     episode_return, episodes, falls = 0.0, 0, 0
     for step in range(args.steps):
-        low, high = env.action_space.low, env.action_space.high
-        action = (args.scale * rng.uniform(low, high)).astype(np.float32)
+        shape = env.action_space.shape
+        action = (args.scale * rng.uniform(-1.0, 1.0, shape)).astype(np.float32)
         _, reward, terminated, truncated, info = env.step(action)
-        episode_return += reward
+        episode_return += float(reward)
         if step % 50 == 0 or terminated or truncated:
             terms = "  ".join(f"{k[7:]} {info[k]:+.3f}" for k in info if k.startswith("reward_"))
             print(

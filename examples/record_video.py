@@ -17,6 +17,12 @@ from etsc_gym.envs.evaluate import write_video
 from etsc_gym.envs.march import ETSCMarchEnv
 
 
+def _frame(env: ETSCMarchEnv) -> np.ndarray:
+    image = env.render()
+    assert image is not None  # render_mode="rgb_array"
+    return image
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=150, help="env steps (50 Hz)")
@@ -33,13 +39,13 @@ def main() -> None:
     )
     rng = np.random.default_rng(args.seed)
     env.reset(seed=args.seed)
-    frames = [env.render()]
+    frames = [_frame(env)]
     for _ in range(args.steps):
         action = env.baseline_action()
         if args.random:
             action = (0.3 * rng.uniform(-1.0, 1.0, env.action_space.shape)).astype(np.float32)
         _, _, terminated, truncated, _ = env.step(action)
-        frames.append(env.render())
+        frames.append(_frame(env))
         if terminated or truncated:
             env.reset()
     path = write_video(args.out, frames, env.metadata["render_fps"])

@@ -172,7 +172,7 @@ def _march(kind: str, n_ticks: int) -> tuple[Robot, ControllerConfig, list[tuple
     outputs: list[ControlOutput] = []
     compute = controller.compute
 
-    def recording(q, v, ref, feet, xdd_residual=None):  # type: ignore[no-untyped-def]
+    def recording(q, v, ref, feet, xdd_residual=None):
         out = compute(q, v, ref, feet, xdd_residual)
         inputs.append((q.copy(), v.copy(), ref, feet))
         outputs.append(out)
