@@ -1,4 +1,4 @@
-"""The ``etsc-gym`` command line: info, compare, evaluate, train, bench.
+"""The ``etsc-gym`` command line: info, compare, sweep, evaluate, train, bench.
 
 Each sub-command imports its machinery lazily, so ``etsc-gym info`` stays fast and never loads
 torch or stable-baselines3.
@@ -65,6 +65,78 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             f"paper {where}: {'holds' if holds else 'does not hold' if holds is False else 'n/a'}"
         )
     print(f"wrote {out / 'metrics.json'}, {out / 'metrics.md'} and figures in {out}")
+    return 0
+
+
+#: SweepGrid fields and the sweep's flags, for the error messages.
+_SWEEP_FLAGS = {
+    "controllers": "--controllers",
+    "touchdown_velocities": "--touchdown-velocity",
+    "pushes": "--push",
+    "seeds": "--seeds",
+    "duration": "--duration",
+    "mass_randomization": "--mass-randomization",
+    "friction_range": "--friction-range",
+}
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from etsc_gym.study.sweep import SweepGrid, run_sweep
+    from etsc_gym.study.sweep_report import cell_summary, group_cells
+
+    prefix = "etsc-gym sweep: error:"
+    if args.serial and (args.address is not None or args.workers is not None):
+        print(f"{prefix} --serial runs without Ray; drop --address/--workers", file=sys.stderr)
+        return 2
+    if args.address is not None and args.workers is not None:
+        print(
+            f"{prefix} --workers sets the local Ray instance; with --address the cluster decides",
+            file=sys.stderr,
+        )
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(f"{prefix} --workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
+    try:
+        grid = SweepGrid(
+            controllers=tuple(args.controllers),
+            touchdown_velocities=tuple(args.touchdown_velocity),
+            pushes=tuple(args.push),
+            seeds=args.seeds,
+            duration=args.duration,
+            mass_randomization=args.mass_randomization,
+            friction_range=None if args.friction_range is None else tuple(args.friction_range),
+        )
+    except (TypeError, ValueError) as exc:
+        message = str(exc)
+        for field, flag in _SWEEP_FLAGS.items():
+            message = message.replace(f"SweepGrid.{field}", flag)
+        print(f"{prefix} {message}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    print(
+        f"sweep: {grid.n_runs} simulations ({grid.n_cells} cells x {grid.seeds} seeds) -> {out}",
+        file=sys.stderr,
+    )
+    try:
+        records = run_sweep(
+            grid,
+            out,
+            address=args.address,
+            workers=args.workers,
+            serial=args.serial,
+            progress=not args.quiet,
+        )
+    except (ImportError, ValueError) as exc:
+        print(f"{prefix} {exc}", file=sys.stderr)
+        return 2
+    for (c, v, f), rs in group_cells(grid.to_json(), records).items():
+        s = cell_summary(rs)
+        errors = f", {s['errors']} errors" if s["errors"] else ""
+        print(f"{c.upper():>8s} {v:+.2f} m/s {f:6.1f} N: survived {s['survived']}/{s['n']}{errors}")
+    print(f"wrote {out / 'sweep.json'}, {out / 'sweep.md'} and the figures in {out}")
     return 0
 
 
@@ -266,6 +338,54 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--no-coupling", action="store_true", help="skip logging ‖Λ̃_N‖, ‖Γ̃_N‖")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bar")
     cmp_.set_defaults(func=_cmd_compare)
+
+    from etsc_gym.study.sweep import DEFAULT_PUSHES, DEFAULT_TOUCHDOWN_VELOCITIES
+
+    sw = sub.add_parser(
+        "sweep", help="robustness map: controllers x touchdown speed x push x seeds (Ray)"
+    )
+    sw.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    sw.add_argument(
+        "--touchdown-velocity",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_TOUCHDOWN_VELOCITIES),
+        metavar="V",
+        help="swing-foot touchdown speeds [m/s], each < 0",
+    )
+    sw.add_argument(
+        "--push",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_PUSHES),
+        metavar="N",
+        help="largest push force of a cell [N] (each push: N x U(0.5, 1)); 0: no pushes",
+    )
+    sw.add_argument("--seeds", type=int, default=10, help="seeds per cell")
+    sw.add_argument("--duration", type=float, default=6.0, help="simulated seconds per run [s]")
+    sw.add_argument(
+        "--mass-randomization",
+        type=float,
+        default=0.0,
+        metavar="X",
+        help="scale each body's mass and inertia by U(1 - X, 1 + X), X in [0, 0.5)",
+    )
+    sw.add_argument(
+        "--friction-range",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LO", "HI"),
+        help="floor and sole friction U(LO, HI) (default: nominal 1.0)",
+    )
+    sw.add_argument("--out", default="results/sweep", help="output directory (resumed if present)")
+    sw.add_argument("--address", default=None, help="join this Ray cluster (default: local Ray)")
+    sw.add_argument(
+        "--workers", type=int, default=None, help="CPUs of the local Ray instance (default: all)"
+    )
+    sw.add_argument("--serial", action="store_true", help="run in this process, without Ray")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
 
     add_evaluate_parser(sub)
 

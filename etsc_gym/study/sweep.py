@@ -1,0 +1,745 @@
+"""Robustness sweep: controller x touchdown speed x push magnitude x seed, one simulation each.
+
+Each record is one :class:`~etsc_gym.sim.simulation.MarchSimulation` run (the simulation loop,
+not the environment) of one *cell-seed*: a controller, a swing-foot touchdown speed, a push
+magnitude and a seed. The seed draws the episode from
+:class:`~etsc_gym.sim.randomization.Randomization` exactly as ``ETSCMarchPush-v0`` draws it:
+horizontal pushes on the chest (push i has a magnitude ``push_N`` x U(0.5, 1), a uniform
+direction, 0.1 s long, starting every U(1, 2) s), and optionally the mass error and the floor
+friction. ``push_N`` is therefore the largest push force of a cell [N].
+
+Seeds: the random generator of a record is ``default_rng(SeedSequence((SWEEP_ENTROPY, seed)))``.
+It depends on the seed only, not on the order of execution nor on the worker, so a Ray run and a
+serial run give bitwise the same records. It deliberately does not depend on the controller, the
+touchdown speed or the push magnitude: seed k is the *same* episode (the same push times and
+directions, the same mass and friction draws, the forces scaled by ``push_N``) in every cell, so
+controllers are compared on paired episodes and the survival map varies only with the cell's
+parameters (common random numbers).
+
+Engines: :func:`run_sweep` runs the grid with Ray tasks (``ray.init()`` local by default, or an
+existing cluster with ``address``) or in one process (``serial=True``, Ray is never imported).
+Each finished record is written to ``DIR/sweep.json`` at once (atomically), and a re-run with the
+same ``DIR`` skips the records already there (resumable; records with an ``error`` are tried
+again). A fall or a divergence is a record (``fell``, ``diverged``); an exception inside a
+simulation becomes a record with an ``error`` field; neither stops the sweep.
+
+Mechanism measures of a record (besides :func:`~etsc_gym.sim.metrics.run_metrics`' ones):
+
+- ``Lambda_N_norm_max``, ``Gamma_N_norm_max``: the largest ‖Λ̃_N‖_F and ‖Γ̃_N‖_F (10)-(11) over the
+  run, evaluated every ``COUPLING_EVERY`` ticks (the full evaluation costs about two control
+  ticks; every tick would triple the run time), and at the last tick.
+- ``delta_C_peak_N`` (run_metrics), ``delta_G_max``: the largest ‖δ_C‖ (force rows) and ‖δ_G‖.
+- QP saturation, fractions of the ticks: ``delta_G_saturation_frac`` (‖δ_G‖ above
+  ``DELTA_G_SATURATION``: the constraints keep the contact forces from producing the required
+  base wrench), ``friction_saturation_frac`` (a contact foot's planned tangential force at the
+  friction pyramid's limit, max(|F_x|, |F_y|) >= ``SATURATION_LEVEL`` μ F_z, only possible
+  when every corner of that foot is at the limit), ``cop_saturation_frac`` (a contact foot's
+  planned centre of pressure within ``1 - SATURATION_LEVEL`` of the sole's edge: corners have
+  lost their unilateral f_z >= 0 margin; the QP does this in every double-support weight
+  shift, so ``cop_saturation_single_frac`` counts single-support ticks only, where it means the
+  stance foot is about to tip) and ``qp_saturation_frac`` (any of the three).
+- ``*_final``: the same maxima and fractions over the last ``FAILURE_WINDOW`` seconds of the
+  run, i.e. just before the fall for a run that fell.
+- ``time_since_push_s`` and ``time_since_touchdown_s``: at the end of a run that fell, the
+  time since the start of the last push and since the last planned touchdown (None if none).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from etsc_gym.control.config import CONTROLLERS
+
+#: Root entropy of the sweep's seed sequences (with the seed: the generator of a record).
+SWEEP_ENTROPY: int = 20_251_111
+#: The documented grid's touchdown speeds [m/s] and push magnitudes [N].
+DEFAULT_TOUCHDOWN_VELOCITIES: tuple[float, ...] = (-0.3, -0.6, -0.9, -1.2, -1.5)
+DEFAULT_PUSHES: tuple[float, ...] = (0.0, 50.0, 100.0, 150.0)
+#: Ticks between two evaluations of the coupling blocks Λ̃_N, Γ̃_N (20 ms at 500 Hz).
+COUPLING_EVERY: int = 10
+#: ‖δ_G‖ [N, N m] above which a tick counts as saturated (nominal marches stay below 0.25).
+DELTA_G_SATURATION: float = 1.0
+#: Fraction of a constraint's range from which a friction or CoP bound counts as active.
+SATURATION_LEVEL: float = 0.99
+#: Window before the end of a run (the fall) in which the ``*_final`` measures are taken [s].
+FAILURE_WINDOW: float = 0.3
+#: Settings that must agree between a sweep.json and a run that resumes it.
+SETTINGS: tuple[str, ...] = (
+    "duration",
+    "push_duration",
+    "push_interval",
+    "mass_randomization",
+    "friction_range",
+)
+
+
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"SweepGrid.{name} must be a real number, got {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ValueError(f"SweepGrid.{name} must be finite, got {value!r}")
+    return out
+
+
+def _axis(name: str, values: object, check: Callable[[float], bool], valid: str) -> tuple:
+    if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        raise TypeError(f"SweepGrid.{name} must be a sequence of numbers, got {values!r}")
+    out = tuple(_real(name, v) for v in values)
+    if not out:
+        raise ValueError(f"SweepGrid.{name} must not be empty")
+    bad = [v for v in out if not check(v)]
+    if bad:
+        raise ValueError(f"SweepGrid.{name}: {bad} not valid; each value must be {valid}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"SweepGrid.{name} must not repeat values, got {out}")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepGrid:
+    """The sweep's grid and the settings shared by all its simulations.
+
+    Attributes:
+        controllers: controllers to compare, a subset of ``CONTROLLERS`` without repeats.
+        touchdown_velocities: swing-foot vertical speeds at touchdown [m/s], each in [-5, 0).
+        pushes: largest push force of a cell [N], each in [0, 1e4] (0: no pushes).
+        seeds: seeds per cell (seed k = 0 ... seeds - 1), >= 1.
+        duration: simulated time per run [s], >= 2 (settle, one step, final stand).
+        push_duration: length of each push [s], in [0.002, 10].
+        push_interval: (lo, hi) of the uniform time between push starts [s],
+            push_duration <= lo <= hi <= 600.
+        mass_randomization: x, each MuJoCo body's mass and inertia scaled by U(1 - x, 1 + x)
+            (the controller keeps its nominal model), in [0, 0.5).
+        friction_range: None (nominal floor friction 1.0) or (lo, hi) of the uniform floor and
+            sole friction, 0.01 <= lo <= hi <= 10.
+    """
+
+    controllers: tuple[str, ...] = CONTROLLERS
+    touchdown_velocities: tuple[float, ...] = DEFAULT_TOUCHDOWN_VELOCITIES
+    pushes: tuple[float, ...] = DEFAULT_PUSHES
+    seeds: int = 10
+    duration: float = 6.0
+    push_duration: float = 0.1
+    push_interval: tuple[float, float] = (1.0, 2.0)
+    mass_randomization: float = 0.0
+    friction_range: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        controllers = self.controllers
+        if isinstance(controllers, str) or not isinstance(controllers, Iterable):
+            raise TypeError(
+                f"SweepGrid.controllers must be a sequence of names, got {controllers!r}"
+            )
+        controllers = tuple(controllers)
+        bad = [c for c in controllers if c not in CONTROLLERS]
+        if bad or not controllers:
+            raise ValueError(
+                f"SweepGrid.controllers must be a non-empty subset of {list(CONTROLLERS)}, "
+                f"got {list(controllers)}"
+            )
+        if len(set(controllers)) != len(controllers):
+            raise ValueError(f"SweepGrid.controllers must not repeat, got {list(controllers)}")
+        set_ = object.__setattr__
+        set_(self, "controllers", controllers)
+        set_(
+            self,
+            "touchdown_velocities",
+            _axis(
+                "touchdown_velocities",
+                self.touchdown_velocities,
+                lambda v: -5.0 <= v < 0.0,
+                "in [-5, 0) m/s",
+            ),
+        )
+        set_(
+            self,
+            "pushes",
+            _axis("pushes", self.pushes, lambda f: 0.0 <= f <= 1e4, "in [0, 1e4] N"),
+        )
+        if isinstance(self.seeds, bool) or not isinstance(self.seeds, (int, np.integer)):
+            raise TypeError(f"SweepGrid.seeds must be an integer, got {self.seeds!r}")
+        if self.seeds < 1:
+            raise ValueError(f"SweepGrid.seeds must be >= 1, got {self.seeds}")
+        set_(self, "seeds", int(self.seeds))
+        duration = _real("duration", self.duration)
+        if duration < 2.0:
+            raise ValueError(f"SweepGrid.duration must be >= 2 s, got {duration}")
+        set_(self, "duration", duration)
+        push_duration = _real("push_duration", self.push_duration)
+        if not 0.002 <= push_duration <= 10.0:
+            raise ValueError(
+                f"SweepGrid.push_duration must be in [0.002, 10] s, got {push_duration}"
+            )
+        set_(self, "push_duration", push_duration)
+        set_(
+            self,
+            "push_interval",
+            _range("push_interval", self.push_interval, push_duration, 600.0),
+        )
+        mass = _real("mass_randomization", self.mass_randomization)
+        if not 0.0 <= mass < 0.5:
+            raise ValueError(f"SweepGrid.mass_randomization must be in [0, 0.5), got {mass}")
+        set_(self, "mass_randomization", mass)
+        if self.friction_range is not None:
+            set_(
+                self,
+                "friction_range",
+                _range("friction_range", self.friction_range, 0.01, 10.0),
+            )
+
+    @property
+    def n_cells(self) -> int:
+        """Number of (controller, touchdown speed, push) cells."""
+        return len(self.controllers) * len(self.touchdown_velocities) * len(self.pushes)
+
+    @property
+    def n_runs(self) -> int:
+        """Number of simulations (cells x seeds)."""
+        return self.n_cells * self.seeds
+
+    def runs(self) -> list[RunKey]:
+        """Every cell-seed of the grid, in the grid's order."""
+        return [
+            RunKey(c, v, f, s)
+            for c in self.controllers
+            for v in self.touchdown_velocities
+            for f in self.pushes
+            for s in range(self.seeds)
+        ]
+
+    def settings(self) -> dict[str, Any]:
+        """The settings shared by every run (what a resumed sweep must agree on)."""
+        d = self.to_json()
+        return {k: d[k] for k in SETTINGS}
+
+    def to_json(self) -> dict[str, Any]:
+        """The grid as plain JSON data (``"grid"`` of sweep.json)."""
+        d = dataclasses.asdict(self)
+        d["controllers"] = list(self.controllers)
+        d["touchdown_velocities"] = list(self.touchdown_velocities)
+        d["pushes"] = list(self.pushes)
+        d["push_interval"] = list(self.push_interval)
+        d["friction_range"] = None if self.friction_range is None else list(self.friction_range)
+        return d
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> SweepGrid:
+        """The grid of a sweep.json's ``"grid"``."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown sweep grid keys {sorted(unknown)}; valid: {sorted(names)}")
+        kwargs = dict(data)
+        for key in ("controllers", "touchdown_velocities", "pushes", "push_interval"):
+            if key in kwargs:
+                kwargs[key] = tuple(kwargs[key])
+        if kwargs.get("friction_range") is not None:
+            kwargs["friction_range"] = tuple(kwargs["friction_range"])
+        return cls(**kwargs)
+
+
+def _range(name: str, value: object, lo: float, hi: float) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+        raise TypeError(f"SweepGrid.{name} must be two numbers (lo, hi), got {value!r}")
+    pair = tuple(_real(name, v) for v in value)
+    if len(pair) != 2 or not lo <= pair[0] <= pair[1] <= hi:
+        raise ValueError(
+            f"SweepGrid.{name} must be (lo, hi) with {lo:g} <= lo <= hi <= {hi:g}, got {value!r}"
+        )
+    return (pair[0], pair[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class RunKey:
+    """One cell-seed: the identity of one simulation (and of its record)."""
+
+    controller: str
+    touchdown_velocity: float
+    push_N: float
+    seed: int
+
+    def as_tuple(self) -> tuple[str, float, float, int]:
+        """(controller, touchdown_velocity, push_N, seed)."""
+        return (self.controller, self.touchdown_velocity, self.push_N, self.seed)
+
+    @classmethod
+    def of(cls, record: dict[str, Any]) -> RunKey:
+        """The key of a record."""
+        return cls(
+            str(record["controller"]),
+            float(record["touchdown_velocity"]),
+            float(record["push_N"]),
+            int(record["seed"]),
+        )
+
+
+def run_rng(seed: int) -> np.random.Generator:
+    """The random generator of every record with this seed (see the module docstring)."""
+    return np.random.default_rng(np.random.SeedSequence((SWEEP_ENTROPY, int(seed))))
+
+
+def _num(x: float | np.floating | None) -> float | None:
+    """A JSON-safe float: NaN and infinities become None."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+# --------------------------------------------------------------------------------------------
+# One simulation
+# --------------------------------------------------------------------------------------------
+
+
+def _randomization(grid: SweepGrid, push_N: float) -> Any:
+    from etsc_gym.sim.randomization import Randomization
+
+    return Randomization(
+        push_force=push_N,
+        push_duration=grid.push_duration,
+        push_interval=grid.push_interval,
+        mass_randomization=grid.mass_randomization,
+        friction_range=grid.friction_range,
+    )
+
+
+class _NominalPushes:  # TEMPORARY
+    start_times = np.zeros(0)
+    forces = np.zeros((0, 3))
+
+
+class _NominalDraw:  # TEMPORARY
+    friction = 1.0
+    mass_scale = np.ones(1)
+    pushes = _NominalPushes()
+
+
+def _draw(grid: SweepGrid, key: RunKey) -> Any:
+    try:
+        randomization = _randomization(grid, key.push_N)
+    except ImportError:  # TEMPORARY
+        if key.push_N or grid.mass_randomization or grid.friction_range:
+            raise
+        return None
+    return randomization.draw(run_rng(key.seed), grid.duration, key.touchdown_velocity)
+
+
+def simulate_run(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
+    """The record of one cell-seed; never raises (an exception becomes the ``error`` field)."""
+    try:
+        return _simulate(grid, key)
+    except Exception as exc:  # one broken simulation must not lose the sweep
+        record = _base_record(key)
+        record["error"] = f"{type(exc).__name__}: {exc}"
+        record["traceback"] = traceback.format_exc(limit=8)
+        return record
+
+
+def _base_record(key: RunKey) -> dict[str, Any]:
+    return {
+        "controller": key.controller,
+        "touchdown_velocity": key.touchdown_velocity,
+        "push_N": key.push_N,
+        "seed": key.seed,
+    }
+
+
+def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
+    from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.dynamics.coupling import coupling
+    from etsc_gym.sim.metrics import run_metrics
+    from etsc_gym.sim.simulation import MarchSimulation
+
+    march = MarchConfig(duration=grid.duration, touchdown_velocity=key.touchdown_velocity)
+    sim = MarchSimulation(ControllerConfig(kind=key.controller), march)
+    draw = _draw(grid, key)
+    if draw is None:  # TEMPORARY until etsc_gym.sim.randomization lands
+        sim.reset(march=march)
+        draw = _NominalDraw()
+    else:
+        sim.reset(march=march, draw=draw)  # type: ignore[call-arg]
+    robot = sim.robot
+    pin_data = robot.model.createData()
+    mu = float(sim.controller.config.qp.mu)
+    half = np.abs(robot.contact_points[:, :2]).max(axis=0)  # sole half length, half width [m]
+
+    n_ticks = round(grid.duration / sim.dt)
+    coupling_t: list[float] = []
+    coupling_L: list[float] = []
+    coupling_G: list[float] = []
+    friction_sat: list[bool] = []
+    cop_sat: list[bool] = []
+    single_sat: list[bool] = []
+    last_out: Any = None
+    for k in range(n_ticks):
+        t = sim.time
+        tick = sim.control_step()
+        if tick is None:
+            break
+        out = getattr(tick, "output", tick)
+        last_out = out
+        if k % COUPLING_EVERY == 0:
+            c = coupling(robot, pin_data, out.state, out.space)
+            coupling_t.append(t)
+            coupling_L.append(c.Lambda_norm)
+            coupling_G.append(c.Gamma_norm)
+        f_sat, c_sat = _contact_saturation(out, mu, half)
+        friction_sat.append(f_sat)
+        cop_sat.append(c_sat)
+        single_sat.append(c_sat and len(out.contact_feet) == 1)
+    if last_out is not None and (not coupling_t or coupling_t[-1] != sim.log.records["t"][-1]):
+        c = coupling(robot, pin_data, last_out.state, last_out.space)
+        coupling_t.append(float(sim.log.records["t"][-1]))
+        coupling_L.append(c.Lambda_norm)
+        coupling_G.append(c.Gamma_norm)
+
+    record = _base_record(key)
+    arrays = sim.log.arrays()
+    touchdowns = [t for t, _ in sim.planner.touchdown_times]
+    record["fell"] = bool(sim.fell)
+    record["diverged"] = bool(sim.diverged)
+    record["fall_time_s"] = round(sim.time, 9) if sim.fell else None
+    if len(arrays.get("t", ())) < 2:
+        record["ticks"] = len(arrays.get("t", ()))
+        record["error"] = None
+        return record
+    metrics = run_metrics(
+        arrays,
+        fell=sim.fell,
+        diverged=sim.diverged,
+        touchdowns=touchdowns,
+        qp_failures=sim.controller.qp.failures,
+        torque_saturations=sim.controller.torque_saturations,
+    )
+    for name in (
+        "ticks",
+        "duration_s",
+        "com_error_rms_m",
+        "com_error_max_m",
+        "null_error_rms",
+        "null_error_peak_after_landing",
+        "posture_error_rms_rad",
+        "foot_slip_max_m",
+        "torque_rms_Nm",
+        "delta_C_rms_N",
+        "delta_C_peak_N",
+        "delta_G_rms",
+        "qp_failures",
+        "torque_saturations",
+    ):
+        value = metrics[name]
+        record[name] = value if isinstance(value, (bool, int)) else _num(value)
+
+    t_log = arrays["t"]
+    final = t_log >= t_log[-1] - FAILURE_WINDOW
+    dG = np.linalg.norm(arrays["delta_G"], axis=1)
+    dC = np.linalg.norm(arrays["delta_C"][:, :, :3].reshape(len(t_log), -1), axis=1)
+    g_sat = dG > DELTA_G_SATURATION
+    fr_sat = np.asarray(friction_sat, dtype=bool)
+    cp_sat = np.asarray(cop_sat, dtype=bool)
+    any_sat = g_sat | fr_sat | cp_sat
+    ct = np.asarray(coupling_t)
+    c_final = ct >= t_log[-1] - FAILURE_WINDOW
+    L, G = np.asarray(coupling_L), np.asarray(coupling_G)
+    record.update(
+        delta_G_max=_num(dG.max()),
+        delta_G_saturation_frac=_num(g_sat.mean()),
+        friction_saturation_frac=_num(fr_sat.mean()),
+        cop_saturation_frac=_num(cp_sat.mean()),
+        cop_saturation_single_frac=_num(np.mean(single_sat)),
+        qp_saturation_frac=_num(any_sat.mean()),
+        Lambda_N_norm_max=_num(L.max()),
+        Gamma_N_norm_max=_num(G.max()),
+        Lambda_N_norm_max_final=_num(L[c_final].max()),
+        Gamma_N_norm_max_final=_num(G[c_final].max()),
+        delta_C_peak_final_N=_num(dC[final].max()),
+        delta_G_max_final=_num(dG[final].max()),
+        qp_saturation_frac_final=_num(any_sat[final].mean()),
+    )
+    pushes = draw.pushes
+    starts = np.asarray(pushes.start_times, dtype=float)
+    forces = np.asarray(pushes.forces, dtype=float).reshape(-1, 3)
+    end = float(sim.time)
+    past_push = starts[starts <= end]
+    past_td = [td for td in touchdowns if td <= end]
+    record.update(
+        n_pushes=int(np.count_nonzero(starts < grid.duration)),
+        push_max_drawn_N=_num(np.linalg.norm(forces, axis=1).max()) if len(forces) else 0.0,
+        friction=_num(draw.friction),
+        mass_scale_max_error=_num(np.abs(np.asarray(draw.mass_scale) - 1.0).max()),
+        time_since_push_s=(
+            round(end - float(past_push[-1]), 9) if sim.fell and len(past_push) else None
+        ),
+        time_since_touchdown_s=(
+            round(end - float(past_td[-1]), 9) if sim.fell and past_td else None
+        ),
+        error=None,
+    )
+    return record
+
+
+def _contact_saturation(out: Any, mu: float, half: np.ndarray) -> tuple[bool, bool]:
+    """(friction, CoP) saturation of the QP's planned wrenches of the feet in contact."""
+    friction = cop = False
+    lam = out.lambda_tilde
+    for k in out.contact_feet:
+        w = lam[6 * k : 6 * k + 6]
+        fz = float(w[2])
+        if fz <= 1e-6:
+            cop = True
+            continue
+        R = out.state.foot_poses[k].rotation
+        f_local = R.T @ w[0:3]
+        m_local = R.T @ w[3:6]
+        if max(abs(f_local[0]), abs(f_local[1])) >= SATURATION_LEVEL * mu * f_local[2]:
+            friction = True
+        # Centre of pressure in the sole frame (the corners lie in its z = 0 plane).
+        cop_x, cop_y = -m_local[1] / f_local[2], m_local[0] / f_local[2]
+        if abs(cop_x) >= SATURATION_LEVEL * half[0] or abs(cop_y) >= SATURATION_LEVEL * half[1]:
+            cop = True
+    return friction, cop
+
+
+# --------------------------------------------------------------------------------------------
+# sweep.json
+# --------------------------------------------------------------------------------------------
+
+
+def load_sweep(path: Path) -> dict[str, Any]:
+    """Read a sweep.json (``{"grid": ..., "records": [...]}``); ValueError if it is not one."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read it as a sweep.json ({exc})") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("records"), list):
+        raise ValueError(f"{path}: not a sweep.json (needs 'grid' and 'records')")
+    SweepGrid.from_json(data["grid"])  # validates
+    return data
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+class _RecordStore:
+    """The records of DIR/sweep.json, rewritten atomically after each new record."""
+
+    def __init__(self, grid: SweepGrid, out: Path | None) -> None:
+        self.grid = grid
+        self.path = None if out is None else Path(out) / "sweep.json"
+        self.records: dict[tuple[str, float, float, int], dict[str, Any]] = {}
+        if self.path is not None and self.path.exists():
+            data = load_sweep(self.path)
+            old = SweepGrid.from_json(data["grid"])
+            if old.settings() != grid.settings():
+                raise ValueError(
+                    f"{self.path} was written with other settings {old.settings()}; this run "
+                    f"has {grid.settings()}. Use another output directory, or the same settings."
+                )
+            for r in data["records"]:
+                if r.get("error") is None:  # errored runs are tried again
+                    self.records[RunKey.of(r).as_tuple()] = r
+
+    def done(self, key: RunKey) -> bool:
+        return key.as_tuple() in self.records
+
+    def add(self, record: dict[str, Any]) -> None:
+        self.records[RunKey.of(record).as_tuple()] = record
+        self.write()
+
+    def ordered(self) -> list[dict[str, Any]]:
+        """Records of the grid in grid order, then any others kept from earlier runs."""
+        in_grid = [self.records[k.as_tuple()] for k in self.grid.runs() if self.done(k)]
+        grid_keys = {k.as_tuple() for k in self.grid.runs()}
+        others = [r for k, r in sorted(self.records.items()) if k not in grid_keys]
+        return in_grid + others
+
+    def write(self) -> None:
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        _write_json(self.path, {"grid": self.grid.to_json(), "records": self.ordered()})
+
+
+# --------------------------------------------------------------------------------------------
+# Execution
+# --------------------------------------------------------------------------------------------
+
+
+class _Progress:
+    """tqdm's bar when tqdm is installed, else a line on stderr every 10 %."""
+
+    def __init__(self, total: int, initial: int, enabled: bool) -> None:
+        self.total, self.done, self.enabled = total, initial, enabled
+        self.started = time.perf_counter()
+        self.bar: Any = None
+        self._shown = -1
+        if not enabled:
+            return
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            return
+        self.bar = tqdm(
+            total=total,
+            initial=initial,
+            unit="run",
+            desc="sweep",
+            dynamic_ncols=True,
+            smoothing=0.05,
+        )
+
+    def update(self, record: dict[str, Any]) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        label = (
+            f"{record['controller']} {record['touchdown_velocity']:+.2f} m/s "
+            f"{record['push_N']:.0f} N"
+        )
+        if self.bar is not None:
+            self.bar.set_postfix_str(label, refresh=False)
+            self.bar.update(1)
+            return
+        tenth = 10 * self.done // max(self.total, 1)
+        if tenth != self._shown:
+            self._shown = tenth
+            elapsed = time.perf_counter() - self.started
+            print(f"sweep: {self.done}/{self.total} runs, {elapsed:.0f} s", file=sys.stderr)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_sweep(
+    grid: SweepGrid,
+    out: Path | str | None = None,
+    *,
+    address: str | None = None,
+    workers: int | None = None,
+    serial: bool = False,
+    progress: bool = True,
+    report: bool = True,
+) -> list[dict[str, Any]]:
+    """Run every cell-seed of the grid; returns the grid's records in grid order.
+
+    Args:
+        grid: the sweep.
+        out: directory of sweep.json (written after each record, resumed from if present);
+            None keeps the records in memory only (e.g. in a notebook).
+        address: Ray cluster address to join (``ray.init(address=...)``); None starts a local
+            Ray instance on this machine.
+        workers: CPUs of the local Ray instance (default: all of this machine's); ignored
+            with ``address`` and ``serial``.
+        serial: run in this process, one simulation after another, without Ray.
+        progress: show a progress bar (runs done and the ETA) on stderr.
+        report: with ``out``, also write sweep.md and the figures when the grid is done.
+    """
+    if not isinstance(grid, SweepGrid):
+        raise TypeError(f"grid must be a SweepGrid, got {type(grid).__name__}")
+    if workers is not None and (
+        isinstance(workers, bool) or int(workers) != workers or workers < 1
+    ):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if serial and address is not None:
+        raise ValueError("serial=True runs without Ray; it cannot be combined with address")
+    store = _RecordStore(grid, None if out is None else Path(out))
+    todo = [k for k in grid.runs() if not store.done(k)]
+    store.write()
+    bar = _Progress(grid.n_runs, grid.n_runs - len(todo), progress)
+    try:
+        if serial:
+            for key in todo:
+                record = simulate_run(grid, key)
+                store.add(record)
+                bar.update(record)
+        elif todo:
+            _run_ray(grid, todo, store, bar, address, workers)
+    finally:
+        bar.close()
+    if out is not None and report:
+        from etsc_gym.study.sweep_report import write_report
+
+        write_report({"grid": grid.to_json(), "records": store.ordered()}, Path(out))
+    return [store.records[k.as_tuple()] for k in grid.runs() if store.done(k)]
+
+
+def _ray_task(grid_json: dict[str, Any], keys: list[tuple[str, float, float, int]]) -> list:
+    grid = SweepGrid.from_json(grid_json)
+    return [simulate_run(grid, RunKey(*k)) for k in keys]
+
+
+def _run_ray(
+    grid: SweepGrid,
+    todo: Sequence[RunKey],
+    store: _RecordStore,
+    bar: _Progress,
+    address: str | None,
+    workers: int | None,
+) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(
+            f"the sweep runs on Ray: pip install 'etsc-gym[sweep]' (or run it with --serial): {exc}"
+        ) from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        options: dict[str, Any] = {
+            "include_dashboard": False,
+            "logging_level": logging.ERROR,
+            "log_to_driver": False,
+            "configure_logging": True,
+        }
+        if address is not None:
+            ray.init(address=address, **options)
+        else:
+            ray.init(num_cpus=workers if workers is not None else os.cpu_count() or 1, **options)
+    try:
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        task = ray.remote(num_cpus=1, max_retries=1)(_ray_task)
+        grid_ref = ray.put(grid.to_json())
+        queue = list(todo)
+        pending: dict[Any, tuple[str, float, float, int]] = {}
+        window = max(2 * cpus, 4)
+
+        def submit() -> None:
+            while queue and len(pending) < window:
+                key = queue.pop(0).as_tuple()
+                pending[task.remote(grid_ref, [key])] = key
+
+        submit()
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                key = pending.pop(ref)
+                try:
+                    records = ray.get(ref)
+                except Exception as exc:  # a worker crash: a record, never a lost sweep
+                    record = _base_record(RunKey(*key))
+                    record["error"] = f"{type(exc).__name__}: {exc}"[:2000]
+                    records = [record]
+                for record in records:
+                    store.add(record)
+                    bar.update(record)
+            submit()
+    finally:
+        if started_here:
+            ray.shutdown()
