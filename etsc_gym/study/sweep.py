@@ -479,8 +479,10 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     record.update(
         n_pushes=int(np.count_nonzero(starts < grid.duration)),
         push_max_drawn_N=_num(np.linalg.norm(forces, axis=1).max()) if len(forces) else 0.0,
-        friction=_num(draw.friction),
-        mass_scale_max_error=_num(np.abs(np.asarray(draw.mass_scale) - 1.0).max()),
+        friction=_num(sim.sim_config.floor_friction if draw.friction is None else draw.friction),
+        mass_scale_max_error=(
+            0.0 if draw.mass_scale is None else _num(np.abs(draw.mass_scale - 1.0).max())
+        ),
         time_since_push_s=(
             round(end - float(past_push[-1]), 9) if sim.fell and len(past_push) else None
         ),
