@@ -40,6 +40,11 @@ Mechanism measures of a record (besides :func:`~etsc_gym.sim.metrics.run_metrics
   stance foot is about to tip) and ``qp_saturation_frac`` (any of the three).
 - ``*_final``: the same maxima and fractions over the last ``FAILURE_WINDOW`` seconds of the
   run, i.e. just before the fall for a run that fell.
+- ``*_after_push``: the same over the ``PUSH_WINDOW`` seconds after each push start (before
+  the end of the run), the like-for-like comparison of runs that survived a push with runs
+  that fell after one; None without pushes.
+- ``fall_com_height_m``, ``fall_tilt_rad``: the CoM height and the pelvis tilt when a run
+  ended in a fall (the failure check's two criteria; None if it did not fall).
 - ``time_since_push_s`` and ``time_since_touchdown_s``: at the end of a run that fell, the
   time since the start of the last push and since the last planned touchdown (None if none).
 """
@@ -75,6 +80,8 @@ DELTA_G_SATURATION: float = 1.0
 SATURATION_LEVEL: float = 0.99
 #: Window before the end of a run (the fall) in which the ``*_final`` measures are taken [s].
 FAILURE_WINDOW: float = 0.3
+#: Window after each push start in which the ``*_after_push`` measures are taken [s].
+PUSH_WINDOW: float = 0.4
 #: Settings that must agree between a sweep.json and a run that resumes it.
 SETTINGS: tuple[str, ...] = (
     "duration",
@@ -476,6 +483,17 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     end = float(sim.time)
     past_push = starts[starts <= end]
     past_td = [td for td in touchdowns if td <= end]
+    after = _windows(t_log, past_push, PUSH_WINDOW)
+    c_after = _windows(ct, past_push, PUSH_WINDOW)
+    record.update(
+        Lambda_N_norm_max_after_push=_num(L[c_after].max()) if c_after.any() else None,
+        Gamma_N_norm_max_after_push=_num(G[c_after].max()) if c_after.any() else None,
+        delta_C_peak_after_push_N=_num(dC[after].max()) if after.any() else None,
+        delta_G_max_after_push=_num(dG[after].max()) if after.any() else None,
+        qp_saturation_frac_after_push=_num(any_sat[after].mean()) if after.any() else None,
+        fall_com_height_m=_num(sim.data.subtree_com[1, 2]) if sim.fell else None,
+        fall_tilt_rad=_num(_tilt(sim)) if sim.fell else None,
+    )
     record.update(
         n_pushes=int(np.count_nonzero(starts < grid.duration)),
         push_max_drawn_N=_num(np.linalg.norm(forces, axis=1).max()) if len(forces) else 0.0,
@@ -492,6 +510,20 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
         error=None,
     )
     return record
+
+
+def _windows(t: np.ndarray, starts: np.ndarray, length: float) -> np.ndarray:
+    """Mask of the times t within [s, s + length) of any start s."""
+    mask = np.zeros(t.shape, dtype=bool)
+    for s in starts:
+        mask |= (t >= s) & (t < s + length)
+    return mask
+
+
+def _tilt(sim: Any) -> float:
+    """Angle of the pelvis z axis from the vertical [rad]."""
+    up_z = float(sim.data.xmat[sim.model.body("pelvis").id, 8])
+    return math.acos(max(-1.0, min(1.0, up_z)))
 
 
 def _contact_saturation(out: Any, mu: float, half: np.ndarray) -> tuple[bool, bool]:

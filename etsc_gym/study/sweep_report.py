@@ -49,11 +49,11 @@ TRACKING: tuple[tuple[str, str, float, str], ...] = (
 
 #: (record key of fallen runs, record key of surviving runs, title, format) at the failures.
 MECHANISM: tuple[tuple[str, str, str, str], ...] = (
-    ("Lambda_N_norm_max_final", "Lambda_N_norm_max", "max ‖Λ̃_N‖", "{:.3g}"),
-    ("Gamma_N_norm_max_final", "Gamma_N_norm_max", "max ‖Γ̃_N‖", "{:.3g}"),
-    ("delta_C_peak_final_N", "delta_C_peak_N", "δ_C peak [N]", "{:.0f}"),
-    ("delta_G_max_final", "delta_G_max", "max ‖δ_G‖", "{:.3g}"),
-    ("qp_saturation_frac_final", "qp_saturation_frac", "QP saturation", "{:.2f}"),
+    ("Lambda_N_norm_max_final", "Lambda_N_norm_max_after_push", "max ‖Λ̃_N‖", "{:.3g}"),
+    ("Gamma_N_norm_max_final", "Gamma_N_norm_max_after_push", "max ‖Γ̃_N‖", "{:.3g}"),
+    ("delta_C_peak_final_N", "delta_C_peak_after_push_N", "δ_C peak [N]", "{:.0f}"),
+    ("delta_G_max_final", "delta_G_max_after_push", "max ‖δ_G‖", "{:.3g}"),
+    ("qp_saturation_frac_final", "qp_saturation_frac_after_push", "QP saturation", "{:.2f}"),
 )
 
 Cell = tuple[str, float, float]
@@ -271,8 +271,10 @@ def markdown(data: dict[str, Any]) -> str:
 
     lines += ["", "## At the failures", ""]
     lines += [
-        f"Over the runs that fell, the largest value in the last {_final_window()} s before the "
-        "fall; in brackets the whole-run maximum of the runs that survived the same cells.",
+        f"Over the runs that fell, the largest value (the fraction of ticks for the QP "
+        f"saturation) in the last {_final_window()} s before the fall; in brackets the same "
+        f"over the {_push_window()} s after each push of the runs that survived the same cells "
+        "(- where no run survived a push there).",
         "",
         "| controller | falls | diverged | time since push [s] | time since touchdown [s] | "
         + " | ".join(t for _, _, t, _ in MECHANISM)
@@ -347,6 +349,12 @@ def _final_window() -> str:
     from etsc_gym.study.sweep import FAILURE_WINDOW
 
     return f"{FAILURE_WINDOW:g}"
+
+
+def _push_window() -> str:
+    from etsc_gym.study.sweep import PUSH_WINDOW
+
+    return f"{PUSH_WINDOW:g}"
 
 
 def _median(values: Sequence[Any]) -> float:
