@@ -38,15 +38,19 @@ Mechanism measures of a record (besides :func:`~etsc_gym.sim.metrics.run_metrics
   lost their unilateral f_z >= 0 margin; the QP does this in every double-support weight
   shift, so ``cop_saturation_single_frac`` counts single-support ticks only, where it means the
   stance foot is about to tip) and ``qp_saturation_frac`` (any of the three).
-- ``*_final``: the same maxima and fractions over the last ``FAILURE_WINDOW`` seconds of the
-  run, i.e. just before the fall for a run that fell.
+- ``onset_time_s``: for a run that fell, the start of the fall: the tick after the last one at
+  which the pelvis tilt was below ``ONSET_TILT`` and the CoM no lower than ``ONSET_DROP`` under
+  its initial height (the failure check itself fires later, at 0.7 rad or 0.55 m, when the
+  robot is already tumbling and every measure is dominated by the tumble).
+- ``*_onset``: the same maxima and fractions over the ``ONSET_WINDOW`` seconds up to the
+  onset: what the controller and the QP were doing when the fall began (None if no fall).
 - ``*_after_push``: the same over the ``PUSH_WINDOW`` seconds after each push start (before
-  the end of the run), the like-for-like comparison of runs that survived a push with runs
-  that fell after one; None without pushes.
+  the onset for a run that fell), the like-for-like measure of the runs that survived a push;
+  None without pushes.
 - ``fall_com_height_m``, ``fall_tilt_rad``: the CoM height and the pelvis tilt when a run
   ended in a fall (the failure check's two criteria; None if it did not fall).
-- ``time_since_push_s`` and ``time_since_touchdown_s``: at the end of a run that fell, the
-  time since the start of the last push and since the last planned touchdown (None if none).
+- ``time_since_push_s`` and ``time_since_touchdown_s``: at the onset of a fall, the time since
+  the start of the last push and since the last planned touchdown (None if none or no fall).
 """
 
 from __future__ import annotations
@@ -78,10 +82,14 @@ COUPLING_EVERY: int = 10
 DELTA_G_SATURATION: float = 1.0
 #: Fraction of a constraint's range from which a friction or CoP bound counts as active.
 SATURATION_LEVEL: float = 0.99
-#: Window before the end of a run (the fall) in which the ``*_final`` measures are taken [s].
-FAILURE_WINDOW: float = 0.3
+#: A fall's onset: the pelvis tilt exceeds this [rad] ...
+ONSET_TILT: float = 0.15
+#: ... or the CoM drops this far below its initial height [m].
+ONSET_DROP: float = 0.1
+#: Window up to a fall's onset in which the ``*_onset`` measures are taken [s].
+ONSET_WINDOW: float = 0.2
 #: Window after each push start in which the ``*_after_push`` measures are taken [s].
-PUSH_WINDOW: float = 0.4
+PUSH_WINDOW: float = 0.3
 #: Settings that must agree between a sweep.json and a run that resumes it.
 SETTINGS: tuple[str, ...] = (
     "duration",
@@ -391,6 +399,10 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     friction_sat: list[bool] = []
     cop_sat: list[bool] = []
     single_sat: list[bool] = []
+    tilts: list[float] = []
+    com_z: list[float] = []
+    pelvis = sim.model.body("pelvis").id
+    z0 = float(sim.data.subtree_com[1, 2])
     last_out: Any = None
     for k in range(n_ticks):
         t = sim.time
@@ -408,6 +420,8 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
         friction_sat.append(f_sat)
         cop_sat.append(c_sat)
         single_sat.append(c_sat and len(out.contact_feet) == 1)
+        tilts.append(_tilt(sim, pelvis))
+        com_z.append(float(sim.data.subtree_com[1, 2]))
     if last_out is not None and (not coupling_t or coupling_t[-1] != sim.log.records["t"][-1]):
         c = coupling(robot, pin_data, last_out.state, last_out.space)
         coupling_t.append(float(sim.log.records["t"][-1]))
@@ -452,7 +466,9 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
         record[name] = value if isinstance(value, (bool, int)) else _num(value)
 
     t_log = arrays["t"]
-    final = t_log >= t_log[-1] - FAILURE_WINDOW
+    onset = _onset_time(t_log, np.asarray(tilts), np.asarray(com_z), z0) if sim.fell else None
+    before_onset = t_log < (math.inf if onset is None else onset)
+    final = (t_log >= (onset or 0.0) - ONSET_WINDOW) & (t_log <= (onset or 0.0))
     dG = np.linalg.norm(arrays["delta_G"], axis=1)
     dC = np.linalg.norm(arrays["delta_C"][:, :, :3].reshape(len(t_log), -1), axis=1)
     g_sat = dG > DELTA_G_SATURATION
@@ -460,7 +476,7 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     cp_sat = np.asarray(cop_sat, dtype=bool)
     any_sat = g_sat | fr_sat | cp_sat
     ct = np.asarray(coupling_t)
-    c_final = ct >= t_log[-1] - FAILURE_WINDOW
+    c_final = (ct >= (onset or 0.0) - ONSET_WINDOW) & (ct <= (onset or 0.0))
     L, G = np.asarray(coupling_L), np.asarray(coupling_G)
     record.update(
         delta_G_max=_num(dG.max()),
@@ -471,20 +487,27 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
         qp_saturation_frac=_num(any_sat.mean()),
         Lambda_N_norm_max=_num(L.max()),
         Gamma_N_norm_max=_num(G.max()),
-        Lambda_N_norm_max_final=_num(L[c_final].max()),
-        Gamma_N_norm_max_final=_num(G[c_final].max()),
-        delta_C_peak_final_N=_num(dC[final].max()),
-        delta_G_max_final=_num(dG[final].max()),
-        qp_saturation_frac_final=_num(any_sat[final].mean()),
+    )
+    fell = onset is not None
+    record.update(
+        onset_time_s=None if onset is None else round(onset, 9),
+        Lambda_N_norm_max_onset=_num(L[c_final].max()) if fell and c_final.any() else None,
+        Gamma_N_norm_max_onset=_num(G[c_final].max()) if fell and c_final.any() else None,
+        delta_C_peak_onset_N=_num(dC[final].max()) if fell else None,
+        delta_G_max_onset=_num(dG[final].max()) if fell else None,
+        qp_saturation_frac_onset=_num(any_sat[final].mean()) if fell else None,
+        cop_saturation_single_frac_onset=(
+            _num(np.asarray(single_sat)[final].mean()) if fell else None
+        ),
     )
     pushes = draw.pushes
     starts = np.asarray(pushes.start_times, dtype=float)
     forces = np.asarray(pushes.forces, dtype=float).reshape(-1, 3)
-    end = float(sim.time)
+    end = float(sim.time) if onset is None else onset
     past_push = starts[starts <= end]
     past_td = [td for td in touchdowns if td <= end]
-    after = _windows(t_log, past_push, PUSH_WINDOW)
-    c_after = _windows(ct, past_push, PUSH_WINDOW)
+    after = _windows(t_log, past_push, PUSH_WINDOW) & before_onset
+    c_after = _windows(ct, past_push, PUSH_WINDOW) & (ct < (math.inf if onset is None else onset))
     record.update(
         Lambda_N_norm_max_after_push=_num(L[c_after].max()) if c_after.any() else None,
         Gamma_N_norm_max_after_push=_num(G[c_after].max()) if c_after.any() else None,
@@ -492,7 +515,7 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
         delta_G_max_after_push=_num(dG[after].max()) if after.any() else None,
         qp_saturation_frac_after_push=_num(any_sat[after].mean()) if after.any() else None,
         fall_com_height_m=_num(sim.data.subtree_com[1, 2]) if sim.fell else None,
-        fall_tilt_rad=_num(_tilt(sim)) if sim.fell else None,
+        fall_tilt_rad=_num(tilts[-1]) if sim.fell and tilts else None,
     )
     record.update(
         n_pushes=int(np.count_nonzero(starts < grid.duration)),
@@ -520,10 +543,20 @@ def _windows(t: np.ndarray, starts: np.ndarray, length: float) -> np.ndarray:
     return mask
 
 
-def _tilt(sim: Any) -> float:
-    """Angle of the pelvis z axis from the vertical [rad]."""
-    up_z = float(sim.data.xmat[sim.model.body("pelvis").id, 8])
-    return math.acos(max(-1.0, min(1.0, up_z)))
+def _tilt(sim: Any, pelvis: int) -> float:
+    """Angle of the pelvis z axis from the vertical [rad] (nan if not finite)."""
+    up_z = float(sim.data.xmat[pelvis, 8])
+    return math.acos(max(-1.0, min(1.0, up_z))) if math.isfinite(up_z) else math.nan
+
+
+def _onset_time(t: np.ndarray, tilt: np.ndarray, com_z: np.ndarray, z0: float) -> float:
+    """Start of a fall: the tick after the last upright one (see the module docstring)."""
+    upright = (tilt <= ONSET_TILT) & (com_z >= z0 - ONSET_DROP)  # nan compares False
+    idx = np.flatnonzero(upright)
+    if idx.size == 0:
+        return float(t[0])
+    i = min(int(idx[-1]) + 1, len(t) - 1)
+    return float(t[i])
 
 
 def _contact_saturation(out: Any, mu: float, half: np.ndarray) -> tuple[bool, bool]:

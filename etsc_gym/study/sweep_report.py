@@ -4,8 +4,9 @@ Survival of a cell (controller, touchdown speed, push) is the fraction of its se
 fell nor diverged, with a 95 % Wilson score interval (``scipy.stats.binomtest``); records with an
 ``error`` are left out of it and counted apart. The tracking metrics are averaged over the runs
 that survived (a run that fell is shorter and ends in the fall), the mechanism measures of the
-``*_final`` window over the runs that fell. The *limit* of a controller along one axis is the
-largest value up to which every cell of the axis keeps a survival of at least
+``*_onset`` window (up to the start of the fall) over the runs that fell. The *limit* of a
+controller along one axis is the largest value up to which every cell of the axis keeps a
+survival of at least
 ``LIMIT_SURVIVAL`` (the cell before the first one that fails it). The paper's claims
 (:data:`etsc_gym.study.report.CLAIMS`) are checked per seed: seed k is the same episode for
 every controller (common random numbers), so each seed where the controllers a claim needs all
@@ -49,11 +50,11 @@ TRACKING: tuple[tuple[str, str, float, str], ...] = (
 
 #: (record key of fallen runs, record key of surviving runs, title, format) at the failures.
 MECHANISM: tuple[tuple[str, str, str, str], ...] = (
-    ("Lambda_N_norm_max_final", "Lambda_N_norm_max_after_push", "max ‖Λ̃_N‖", "{:.3g}"),
-    ("Gamma_N_norm_max_final", "Gamma_N_norm_max_after_push", "max ‖Γ̃_N‖", "{:.3g}"),
-    ("delta_C_peak_final_N", "delta_C_peak_after_push_N", "δ_C peak [N]", "{:.0f}"),
-    ("delta_G_max_final", "delta_G_max_after_push", "max ‖δ_G‖", "{:.3g}"),
-    ("qp_saturation_frac_final", "qp_saturation_frac_after_push", "QP saturation", "{:.2f}"),
+    ("Lambda_N_norm_max_onset", "Lambda_N_norm_max_after_push", "max ‖Λ̃_N‖", "{:.3g}"),
+    ("Gamma_N_norm_max_onset", "Gamma_N_norm_max_after_push", "max ‖Γ̃_N‖", "{:.3g}"),
+    ("delta_C_peak_onset_N", "delta_C_peak_after_push_N", "δ_C peak [N]", "{:.0f}"),
+    ("delta_G_max_onset", "delta_G_max_after_push", "max ‖δ_G‖", "{:.3g}"),
+    ("qp_saturation_frac_onset", "qp_saturation_frac_after_push", "QP saturation", "{:.2f}"),
 )
 
 Cell = tuple[str, float, float]
@@ -272,11 +273,12 @@ def markdown(data: dict[str, Any]) -> str:
     lines += ["", "## At the failures", ""]
     lines += [
         f"Over the runs that fell, the largest value (the fraction of ticks for the QP "
-        f"saturation) in the last {_final_window()} s before the fall; in brackets the same "
+        f"saturation) in the {_final_window()} s up to the onset of the fall (the tilt "
+        "passing 0.15 rad or the CoM dropping 0.1 m); in brackets the same "
         f"over the {_push_window()} s after each push of the runs that survived the same cells "
         "(- where no run survived a push there).",
         "",
-        "| controller | falls | diverged | time since push [s] | time since touchdown [s] | "
+        "| controller | falls | diverged | push to onset [s] | touchdown to onset [s] | "
         + " | ".join(t for _, _, t, _ in MECHANISM)
         + " |",
         "|---|---|---|---|---|" + "---|" * len(MECHANISM),
@@ -346,9 +348,9 @@ def markdown(data: dict[str, Any]) -> str:
 
 
 def _final_window() -> str:
-    from etsc_gym.study.sweep import FAILURE_WINDOW
+    from etsc_gym.study.sweep import ONSET_WINDOW
 
-    return f"{FAILURE_WINDOW:g}"
+    return f"{ONSET_WINDOW:g}"
 
 
 def _push_window() -> str:
