@@ -24,7 +24,8 @@ from etsc_gym.study.sweep_report import (
     write_report,
 )
 
-SMALL = {"touchdown_velocities": (-0.5,), "pushes": (0.0,), "seeds": 2, "duration": 2.0}
+#: A grid of short runs with and without a push (the first push starts in [1, 2) s).
+SMALL = {"touchdown_velocities": (-0.5,), "pushes": (0.0, 300.0), "seeds": 1, "duration": 2.0}
 
 
 def _fake_record(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
@@ -196,7 +197,8 @@ def test_ray_and_serial_give_bitwise_the_same_records(tmp_path: Path) -> None:
     assert (tmp_path / "serial" / "sweep.json").read_bytes() == (
         tmp_path / "ray" / "sweep.json"
     ).read_bytes()
-    assert all(r["error"] is None and not r["fell"] for r in serial)
+    assert all(r["error"] is None for r in serial)
+    assert [r["fell"] for r in serial] == [False, True, False, True]  # the 300 N pushes fell
     for name in ("sweep.md", "survival.png", "limits.png"):
         assert (tmp_path / "ray" / name).stat().st_size > 0
 
@@ -235,3 +237,30 @@ def test_import_and_serial_sweep_do_not_import_ray() -> None:
         "assert 'ray' not in sys.modules, 'ray was imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_push_record_is_a_fall_after_the_drawn_push() -> None:
+    """A strong push gives a fall record: onset after the push, the fall after the onset."""
+    grid = SweepGrid(duration=3.0, pushes=(300.0,), mass_randomization=0.05)
+    record = sweep.simulate_run(grid, RunKey("idc", -0.5, 300.0, 0))
+    draw = sweep._randomization(grid, 300.0).draw(run_rng(0), 3.0, -0.5)
+    assert record["error"] is None and record["fell"] and not record["diverged"]
+    assert record["n_pushes"] == len(draw.pushes) >= 1
+    assert 150.0 <= record["push_max_drawn_N"] <= 300.0
+    first = float(draw.pushes.start_times[0])
+    assert first <= record["onset_time_s"] <= record["fall_time_s"] <= 3.0
+    assert record["time_since_push_s"] == pytest.approx(record["onset_time_s"] - first, abs=1e-6)
+    for key in ("delta_G_max_onset", "qp_saturation_frac_onset", "Gamma_N_norm_max_onset"):
+        assert record[key] is not None and record[key] >= 0.0
+    json.dumps(record, allow_nan=False)  # JSON-safe: no NaN
+
+
+def test_seed_is_the_same_episode_in_every_cell() -> None:
+    """Seed k draws the same push times, directions and masses whatever the cell's push size."""
+    grid = SweepGrid(mass_randomization=0.1, friction_range=(0.5, 1.0))
+    a = sweep._randomization(grid, 50.0).draw(run_rng(7), grid.duration, -0.3)
+    b = sweep._randomization(grid, 150.0).draw(run_rng(7), grid.duration, -1.5)
+    np.testing.assert_array_equal(a.pushes.start_times, b.pushes.start_times)
+    np.testing.assert_allclose(3.0 * a.pushes.forces, b.pushes.forces, rtol=1e-15)
+    np.testing.assert_array_equal(a.mass_scale, b.mass_scale)
+    assert a.friction == b.friction

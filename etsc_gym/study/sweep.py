@@ -70,6 +70,7 @@ from typing import Any
 import numpy as np
 
 from etsc_gym.control.config import CONTROLLERS
+from etsc_gym.sim.randomization import Randomization
 
 #: Root entropy of the sweep's seed sequences (with the seed: the generator of a record).
 SWEEP_ENTROPY: int = 20_251_111
@@ -319,9 +320,8 @@ def _num(x: float | np.floating | None) -> float | None:
 # --------------------------------------------------------------------------------------------
 
 
-def _randomization(grid: SweepGrid, push_N: float) -> Any:
-    from etsc_gym.sim.randomization import Randomization
-
+def _randomization(grid: SweepGrid, push_N: float) -> Randomization:
+    """The episode randomization of a cell: ETSCMarchPush-v0's draws with the grid's settings."""
     return Randomization(
         push_force=push_N,
         push_duration=grid.push_duration,
@@ -329,27 +329,6 @@ def _randomization(grid: SweepGrid, push_N: float) -> Any:
         mass_randomization=grid.mass_randomization,
         friction_range=grid.friction_range,
     )
-
-
-class _NominalPushes:  # TEMPORARY
-    start_times = np.zeros(0)
-    forces = np.zeros((0, 3))
-
-
-class _NominalDraw:  # TEMPORARY
-    friction = 1.0
-    mass_scale = np.ones(1)
-    pushes = _NominalPushes()
-
-
-def _draw(grid: SweepGrid, key: RunKey) -> Any:
-    try:
-        randomization = _randomization(grid, key.push_N)
-    except ImportError:  # TEMPORARY
-        if key.push_N or grid.mass_randomization or grid.friction_range:
-            raise
-        return None
-    return randomization.draw(run_rng(key.seed), grid.duration, key.touchdown_velocity)
 
 
 def simulate_run(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
@@ -381,12 +360,10 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
 
     march = MarchConfig(duration=grid.duration, touchdown_velocity=key.touchdown_velocity)
     sim = MarchSimulation(ControllerConfig(kind=key.controller), march)
-    draw = _draw(grid, key)
-    if draw is None:  # TEMPORARY until etsc_gym.sim.randomization lands
-        sim.reset(march=march)
-        draw = _NominalDraw()
-    else:
-        sim.reset(march=march, draw=draw)  # type: ignore[call-arg]
+    draw = _randomization(grid, key.push_N).draw(
+        run_rng(key.seed), grid.duration, key.touchdown_velocity
+    )
+    sim.reset(march=march, draw=draw)
     robot = sim.robot
     pin_data = robot.model.createData()
     mu = float(sim.controller.config.qp.mu)
@@ -409,7 +386,7 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
         tick = sim.control_step()
         if tick is None:
             break
-        out = getattr(tick, "output", tick)
+        out = tick.output
         last_out = out
         if k % COUPLING_EVERY == 0:
             c = coupling(robot, pin_data, out.state, out.space)
