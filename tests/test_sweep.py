@@ -20,6 +20,7 @@ from etsc_gym.study.sweep_report import (
     group_cells,
     limits,
     markdown,
+    paired_survival,
     survival_interval,
     write_report,
 )
@@ -185,6 +186,20 @@ def test_report_limits_and_claims_on_a_known_map() -> None:
     assert claims[(-1.5, 0.0)][0] == (0, 0)  # both fell: nothing to test
     text = markdown(data)
     assert "| -1.5 | 0 | 0/2 (0-66) | 0/2 (0-66) |" in text
+    assert "| KDC | IDC | 0 | 0 | - |" in text  # same map for both: no discordant episode
+
+
+def test_paired_survival_counts_discordant_episodes() -> None:
+    """Paired survival counts episodes one controller survived and the other did not."""
+    grid = SweepGrid(controllers=("kdc", "idc"), touchdown_velocities=(-0.5,), pushes=(0,), seeds=6)
+    records = []
+    for k in grid.runs():
+        r = _fake_record(grid, k)
+        r["fell"] = k.seed < (1 if k.controller == "idc" else 5)  # IDC falls in 1, KDC in 5
+        records.append(r)
+    ((a, b, a_only, b_only, p),) = paired_survival(grid.to_json(), records)
+    assert (a, b, a_only, b_only) == ("kdc", "idc", 0, 4)
+    assert p == pytest.approx(2 * 0.5**4)  # exact two-sided binomial, 4 of 4 discordant
 
 
 def test_ray_and_serial_give_bitwise_the_same_records(tmp_path: Path) -> None:

@@ -186,6 +186,35 @@ def claims_across_map(
     return out
 
 
+def paired_survival(
+    grid: dict[str, Any], records: Sequence[dict[str, Any]]
+) -> list[tuple[str, str, int, int, float]]:
+    """Per controller pair (A, B): episodes only A survived, only B survived, McNemar's p."""
+    alive: dict[tuple[str, float, float, int], bool] = {}
+    for r in records:
+        if _ok(r):
+            key = (r["controller"], float(r["touchdown_velocity"]), float(r["push_N"]), r["seed"])
+            alive[key] = _survived(r)
+    episodes = {k[1:] for k in alive}
+    out = []
+    controllers = list(grid["controllers"])
+    for i, a in enumerate(controllers):
+        for b in controllers[i + 1 :]:
+            a_only = b_only = 0
+            for v, f, seed in episodes:
+                ka, kb = (a, v, f, seed), (b, v, f, seed)
+                if ka in alive and kb in alive:
+                    a_only += alive[ka] and not alive[kb]
+                    b_only += alive[kb] and not alive[ka]
+            p = math.nan
+            if a_only + b_only:
+                from scipy.stats import binomtest
+
+                p = float(binomtest(a_only, a_only + b_only, 0.5).pvalue)
+            out.append((a, b, a_only, b_only, p))
+    return out
+
+
 def _fmt(value: float | None, fmt: str, scale: float = 1.0) -> str:
     if value is None or not math.isfinite(value):
         return "-"
@@ -300,12 +329,12 @@ def markdown(data: dict[str, Any]) -> str:
             _fmt(_median([r.get("time_since_touchdown_s") for r in fallen]), "{:.2f}"),
         ]
         for key_f, key_s, _, fmt in MECHANISM:
-            a = _mean([r.get(key_f) for r in fallen])
-            b = _mean([r.get(key_s) for r in alive_same])
+            a = _median([r.get(key_f) for r in fallen])
+            b = _median([r.get(key_s) for r in alive_same])
             row.append(f"{_fmt(a, fmt)} ({_fmt(b, fmt)})")
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
-    lines.append("Time since push / touchdown: medians. The other columns: means.")
+    lines.append("All columns: medians over the runs (a few violent falls dominate the means).")
 
     lines += ["", "## Means over the runs that survived", ""]
     for key, title, scale, fmt in TRACKING:
@@ -321,6 +350,21 @@ def markdown(data: dict[str, Any]) -> str:
                 lines.append(f"| {v:g} | {f:g} | " + " | ".join(row) + " |")
         lines.append("")
 
+    lines += [
+        "## Paired survival",
+        "",
+        "Seed k is the same episode for every controller, so each (touchdown, push, seed) is a "
+        "paired trial. A > B: episodes A survived and B fell; p: exact two-sided McNemar test "
+        "(binomial on the discordant episodes).",
+        "",
+        "| A | B | A > B | B > A | p |",
+        "|---|---|---|---|---|",
+    ]
+    for c_a, c_b, a_only, b_only, p in paired_survival(grid, in_grid):
+        lines.append(
+            f"| {c_a.upper()} | {c_b.upper()} | {a_only} | {b_only} | {_fmt(p, '{:.2g}')} |"
+        )
+    lines.append("")
     claims = claims_across_map(grid, in_grid)
     lines += [
         "## The paper's claims across the map",
