@@ -362,13 +362,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="largest push force of a cell [N] (each push: N x U(0.5, 1)); 0: no pushes",
     )
     sw.add_argument("--seeds", type=int, default=10, help="seeds per cell")
-    sw.add_argument("--duration", type=float, default=6.0, help="simulated seconds per run [s]")
+    sw.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run [s]")
     sw.add_argument(
         "--mass-randomization",
         type=float,
-        default=0.0,
+        default=0.05,
         metavar="X",
-        help="scale each body's mass and inertia by U(1 - X, 1 + X), X in [0, 0.5)",
+        help="scale each body's mass and inertia by U(1 - X, 1 + X), X in [0, 0.5); 0: nominal",
     )
     sw.add_argument(
         "--friction-range",

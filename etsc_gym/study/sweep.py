@@ -74,9 +74,9 @@ from etsc_gym.sim.randomization import Randomization
 
 #: Root entropy of the sweep's seed sequences (with the seed: the generator of a record).
 SWEEP_ENTROPY: int = 20_251_111
-#: The documented grid's touchdown speeds [m/s] and push magnitudes [N].
-DEFAULT_TOUCHDOWN_VELOCITIES: tuple[float, ...] = (-0.3, -0.6, -0.9, -1.2, -1.5)
-DEFAULT_PUSHES: tuple[float, ...] = (0.0, 50.0, 100.0, 150.0)
+#: The documented grid's touchdown speeds [m/s] and push magnitudes [N] (docs/results.md).
+DEFAULT_TOUCHDOWN_VELOCITIES: tuple[float, ...] = (-0.3, -0.7, -1.1, -1.5)
+DEFAULT_PUSHES: tuple[float, ...] = (0.0, 50.0, 75.0, 100.0, 150.0)
 #: Ticks between two evaluations of the coupling blocks Λ̃_N, Γ̃_N (20 ms at 500 Hz).
 COUPLING_EVERY: int = 10
 #: ‖δ_G‖ [N, N m] above which a tick counts as saturated (nominal marches stay below 0.25).
@@ -128,6 +128,10 @@ def _axis(name: str, values: object, check: Callable[[float], bool], valid: str)
 class SweepGrid:
     """The sweep's grid and the settings shared by all its simulations.
 
+    The defaults are the documented run of docs/results.md. Its ±5 % mass error makes the
+    seeds of a push-free cell different episodes (without any randomization they would all be
+    the same simulation).
+
     Attributes:
         controllers: controllers to compare, a subset of ``CONTROLLERS`` without repeats.
         touchdown_velocities: swing-foot vertical speeds at touchdown [m/s], each in [-5, 0).
@@ -147,10 +151,10 @@ class SweepGrid:
     touchdown_velocities: tuple[float, ...] = DEFAULT_TOUCHDOWN_VELOCITIES
     pushes: tuple[float, ...] = DEFAULT_PUSHES
     seeds: int = 10
-    duration: float = 6.0
+    duration: float = 5.0
     push_duration: float = 0.1
     push_interval: tuple[float, float] = (1.0, 2.0)
-    mass_randomization: float = 0.0
+    mass_randomization: float = 0.05
     friction_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
