@@ -26,7 +26,13 @@ from etsc_gym.study.sweep_report import (
 )
 
 #: A grid of short runs with and without a push (the first push starts in [1, 2) s).
-SMALL = {"touchdown_velocities": (-0.5,), "pushes": (0.0, 300.0), "seeds": 1, "duration": 2.0}
+SMALL = {
+    "touchdown_velocities": (-0.5,),
+    "pushes": (0.0, 300.0),
+    "seeds": 1,
+    "duration": 2.0,
+    "mass_randomization": 0.0,
+}
 
 
 def _fake_record(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
