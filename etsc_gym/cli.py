@@ -129,7 +129,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             serial=args.serial,
             progress=not args.quiet,
         )
-    except (ImportError, ValueError) as exc:
+    except (ImportError, ValueError, ConnectionError) as exc:
         print(f"{prefix} {exc}", file=sys.stderr)
         return 2
     for (c, v, f), rs in group_cells(grid.to_json(), records).items():

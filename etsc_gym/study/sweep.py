@@ -757,7 +757,12 @@ def _run_ray(
             "configure_logging": True,
         }
         if address is not None:
-            ray.init(address=address, **options)
+            try:
+                ray.init(address=address, **options)
+            except Exception as exc:  # Ray raises ConnectionError, RuntimeError, auth errors
+                raise ConnectionError(
+                    f"cannot join the Ray cluster at {address!r}: {type(exc).__name__}: {exc}"
+                ) from exc
         else:
             ray.init(num_cpus=workers if workers is not None else os.cpu_count() or 1, **options)
     try:
