@@ -379,7 +379,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="floor and sole friction U(LO, HI) (default: nominal 1.0)",
     )
     sw.add_argument("--out", default="results/sweep", help="output directory (resumed if present)")
-    sw.add_argument("--address", default=None, help="join this Ray cluster (default: local Ray)")
+    sw.add_argument(
+        "--address",
+        default=None,
+        help="join this Ray cluster ('auto': a `ray start` one here; default: a new local Ray)",
+    )
     sw.add_argument(
         "--workers", type=int, default=None, help="CPUs of the local Ray instance (default: all)"
     )

@@ -692,8 +692,8 @@ def run_sweep(
         grid: the sweep.
         out: directory of sweep.json (written after each record, resumed from if present);
             None keeps the records in memory only (e.g. in a notebook).
-        address: Ray cluster address to join (``ray.init(address=...)``); None starts a local
-            Ray instance on this machine.
+        address: Ray cluster address to join (``ray.init(address=...)``; ``"auto"`` joins a
+            ``ray start`` cluster of this machine); None starts a new local Ray instance.
         workers: CPUs of the local Ray instance (default: all of this machine's); ignored
             with ``address`` and ``serial``.
         serial: run in this process, one simulation after another, without Ray.
@@ -764,7 +764,9 @@ def _run_ray(
                     f"cannot join the Ray cluster at {address!r}: {type(exc).__name__}: {exc}"
                 ) from exc
         else:
-            ray.init(num_cpus=workers if workers is not None else os.cpu_count() or 1, **options)
+            # "local": always a new embedded instance, even if a `ray start` cluster runs here.
+            cpus = workers if workers is not None else os.cpu_count() or 1
+            ray.init(address="local", num_cpus=cpus, **options)
     try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         task = ray.remote(num_cpus=1, max_retries=1)(_ray_task)
