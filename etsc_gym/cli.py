@@ -1,4 +1,4 @@
-"""The ``etsc-gym`` command line: info, compare, evaluate, train, bench.
+"""The ``etsc-gym`` command line: info, compare, evaluate, train, rl-experiment, bench.
 
 Each sub-command imports its machinery lazily, so ``etsc-gym info`` stays fast and never loads
 torch or stable-baselines3.
@@ -83,7 +83,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     try:
-        from etsc_gym.rl.train import TrainConfig, train
+        from etsc_gym.rl.train import MODEL_FILE, NORMALIZE_FILE, TrainConfig, train, train_seeds
     except ImportError as exc:  # the rl extra is missing
         print(
             f"etsc-gym train needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
@@ -103,17 +103,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
             checkpoint_every=args.checkpoint_every,
             eval_every=args.eval_every,
             eval_episodes=args.eval_episodes,
+            learning_rate=args.learning_rate,
+            lr_schedule=args.lr_schedule,
+            target_kl=args.target_kl,
         )
+        if args.seeds is None and (args.address is not None or args.backend != "auto"):
+            raise ValueError("--address and --backend need --seeds")
+        if args.seeds is not None and args.resume:
+            raise ValueError("--resume continues one run: it cannot be combined with --seeds")
+        if args.seeds is not None:
+            from etsc_gym.rl.parallel import resolve_backend
+
+            resolve_backend(args.backend, args.address)
     except ValueError as exc:
         print(f"etsc-gym train: error: {exc}", file=sys.stderr)
         return 2
+    out = Path(args.out)
+    if args.seeds is not None:
+        runs = train_seeds(config, args.seeds, out, backend=args.backend, address=args.address)
+        for run in runs:
+            print(f"wrote {run / MODEL_FILE} and {run / NORMALIZE_FILE}")
+        print(f"evaluate one: etsc-gym evaluate --policy {runs[0]} --episodes 10")
+        return 0
     out = train(
         config,
-        Path(args.out),
+        out,
         resume=Path(args.resume) if args.resume else None,
         progress_bar=not args.no_progress,
     )
-    print(f"wrote {out / 'model.zip'} and {out / 'vecnormalize.pkl'}")
+    print(f"wrote {out / MODEL_FILE} and {out / NORMALIZE_FILE}")
     print(f"evaluate it: etsc-gym evaluate --policy {out} --episodes 10")
     return 0
 
@@ -240,6 +258,41 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _cmd_rl_experiment(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    try:
+        from etsc_gym.rl.experiment import ExperimentConfig, markdown_summary, run_experiment
+        from etsc_gym.rl.parallel import resolve_backend
+    except ImportError as exc:  # the rl extra is missing
+        print(
+            f"etsc-gym rl-experiment needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        config = ExperimentConfig.from_json(Path(args.config))
+        resolve_backend(args.backend, args.address)
+    except (ValueError, TypeError) as exc:
+        print(f"etsc-gym rl-experiment: error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    summary = run_experiment(
+        config,
+        out,
+        summary_dir=Path(args.summary_dir) if args.summary_dir else None,
+        backend=args.backend,
+        address=args.address,
+        train_only=args.train_only,
+    )
+    if args.train_only:
+        print(f"trained {', '.join(summary['runs'])}")
+        return 0
+    print(markdown_summary(summary))
+    print(f"wrote {Path(args.summary_dir or out) / 'summary.json'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``etsc-gym``."""
     from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS
@@ -279,6 +332,22 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--timesteps", type=int, default=200_000, help="environment steps")
     tr.add_argument("--n-envs", type=int, default=2, help="parallel envs (SubprocVecEnv)")
     tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="train one run per seed into OUT/seed<k>/, in parallel on Ray (sweep extra)",
+    )
+    tr.add_argument(
+        "--backend",
+        choices=["auto", "ray", "serial"],
+        default="auto",
+        help="with --seeds: Ray tasks (auto: when Ray is installed) or one after the other",
+    )
+    tr.add_argument(
+        "--address", default=None, help="with --seeds: join this Ray cluster (e.g. auto)"
+    )
     tr.add_argument("--action-mode", choices=["residual", "gains", "select"], default="residual")
     tr.add_argument(
         "--controller",
@@ -294,6 +363,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="extra env argument (repeatable; JSON value)",
     )
+    tr.add_argument("--learning-rate", type=float, default=3e-4)
+    tr.add_argument(
+        "--lr-schedule",
+        choices=["constant", "linear"],
+        default="constant",
+        help="linear: from --learning-rate down to 0 at the end of --timesteps",
+    )
+    tr.add_argument(
+        "--target-kl", type=float, default=None, help="PPO: stop an update early above this KL"
+    )
     tr.add_argument("--out", default="runs/residual", help="output directory")
     tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")
     tr.add_argument("--checkpoint-every", type=int, default=25_000, help="steps per checkpoint")
@@ -301,6 +380,26 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--eval-episodes", type=int, default=4)
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=_cmd_train)
+
+    ex = sub.add_parser(
+        "rl-experiment",
+        help="train seeds, select on validation, test against every baseline (rl extra)",
+        description=(
+            "The residual-RL experiment of docs/rl.md in one command: train every seed (Ray "
+            "tasks), select each seed's checkpoint on the validation episodes, evaluate the "
+            "selected policies and every analytic baseline on the held-out test episodes, "
+            "write summary.json, summary.md and plots. Seeds already trained are kept."
+        ),
+    )
+    ex.add_argument("--config", required=True, help="experiment config (JSON)")
+    ex.add_argument("--out", default="runs/rl_experiment", help="runs and per-episode details")
+    ex.add_argument(
+        "--summary-dir", default=None, help="where summary.json, .md and plots go (default OUT)"
+    )
+    ex.add_argument("--backend", choices=["auto", "ray", "serial"], default="auto")
+    ex.add_argument("--address", default=None, help="join this Ray cluster (e.g. auto)")
+    ex.add_argument("--train-only", action="store_true", help="stop after training")
+    ex.set_defaults(func=_cmd_rl_experiment)
     return parser
 
 

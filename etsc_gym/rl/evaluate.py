@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +80,93 @@ def paired_differences(
     return out
 
 
+@dataclass(frozen=True)
+class Agent:
+    """One agent of an evaluation: a base controller, and a trained policy or none.
+
+    Attributes:
+        controller: the analytic base controller (a name of `CONTROLLERS`).
+        policy: a run directory or policy file (see `checkpoint_files`), or None for the
+            analytic baseline (the zero residual).
+        action_mode: the env's action mode the policy acts in ("residual" for a baseline).
+    """
+
+    controller: str
+    policy: str | None = None
+    action_mode: str = "residual"
+
+
+def _episodes_job(
+    agent: Agent, env_id: str, env_kwargs: dict[str, Any], seed: int, episodes: int
+) -> list[dict[str, Any]]:
+    """Episodes seed .. seed + episodes - 1 of one agent (one Ray task or serial job)."""
+    policy = None
+    if agent.policy is not None:
+        import torch
+
+        from etsc_gym.rl.train import load_policy, policy_action
+
+        torch.set_num_threads(1)
+        model, norm = load_policy(Path(agent.policy))
+
+        def policy(obs: np.ndarray) -> np.ndarray:
+            return policy_action(model, norm, obs)
+
+    return evaluate_baseline(
+        controller=agent.controller,
+        episodes=episodes,
+        seed=seed,
+        policy=policy,
+        env_id=env_id,
+        env_kwargs={**env_kwargs, "action_mode": agent.action_mode},
+    )
+
+
+def evaluate_agents(
+    agents: dict[str, Agent],
+    episodes: int,
+    seed: int,
+    env_id: str,
+    env_kwargs: dict[str, Any] | None = None,
+    chunk: int = 10,
+    backend: str = "serial",
+    address: str | None = None,
+    label: str | None = None,
+) -> dict[str, list[dict[str, Any]]]:
+    """Every agent on the episodes with seeds seed .. seed + episodes - 1, in chunks.
+
+    The (agent, chunk of at most `chunk` episodes) pairs run as parallel jobs (Ray tasks with
+    `backend` "ray" / "auto", see `etsc_gym.rl.parallel`). Each episode is reset with its own
+    seed, so the per-episode results are the same for any chunking and backend (tested).
+    Returns agent name -> per-episode metrics in seed order.
+    """
+    from etsc_gym.rl.parallel import print_progress, run_jobs
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk must be an int >= 1, got {chunk!r}")
+    kwargs = dict(env_kwargs or {})
+    starts = list(range(0, episodes, chunk))
+    keys: list[str] = []
+    jobs: list[tuple[Any, ...]] = []
+    for name, agent in agents.items():
+        for start in starts:
+            keys.append(name)
+            jobs.append((agent, env_id, kwargs, seed + start, min(chunk, episodes - start)))
+    results = run_jobs(
+        _episodes_job,
+        jobs,
+        backend=backend,
+        address=address,
+        progress=print_progress(label) if label else None,
+    )
+    out: dict[str, list[dict[str, Any]]] = {name: [] for name in agents}
+    for name, chunk_result in zip(keys, results, strict=True):
+        out[name].extend(chunk_result)
+    return out
+
+
 def compare_policy(
     policy_path: Path,
     episodes: int = 10,
@@ -86,41 +174,28 @@ def compare_policy(
     env_id: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
     baselines: tuple[str, ...] = BASELINES,
+    chunk: int = 10,
+    backend: str = "serial",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate a trained policy and the baselines on seeds seed, ..., seed + episodes - 1.
 
     The environment, action mode and base controller default to the policy's training run.
+    `chunk`, `backend` and `address` run the episodes in parallel (see `evaluate_agents`).
     """
-    from etsc_gym.rl.train import load_policy, policy_action, run_config
+    from etsc_gym.rl.train import checkpoint_files, run_config
 
-    model, norm = load_policy(policy_path)
+    checkpoint_files(policy_path)  # a missing file is a FileNotFoundError naming it, here
     train_cfg = run_config(policy_path)
     env_id = env_id or train_cfg.get("env_id", "ETSCMarch-v0")
     kwargs = {**train_cfg.get("env_kwargs", {}), **(env_kwargs or {})}
     mode = train_cfg.get("action_mode", "residual")
     base = train_cfg.get("controller", "idc")
-
-    def policy(obs: np.ndarray) -> np.ndarray:
-        return policy_action(model, norm, obs)
-
-    results: dict[str, list[dict[str, Any]]] = {
-        "policy": evaluate_baseline(
-            controller=base,
-            episodes=episodes,
-            seed=seed,
-            policy=policy,
-            env_id=env_id,
-            env_kwargs={**kwargs, "action_mode": mode},
-        )
-    }
-    for kind in baselines:
-        results[kind] = evaluate_baseline(
-            controller=kind,
-            episodes=episodes,
-            seed=seed,
-            env_id=env_id,
-            env_kwargs={**kwargs, "action_mode": "residual"},
-        )
+    agents = {"policy": Agent(base, str(policy_path), mode)}
+    agents.update({kind: Agent(kind) for kind in baselines})
+    results = evaluate_agents(
+        agents, episodes, seed, env_id, kwargs, chunk=chunk, backend=backend, address=address
+    )
     return {
         "env_id": env_id,
         "env_kwargs": kwargs,

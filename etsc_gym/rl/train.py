@@ -20,6 +20,7 @@ import dataclasses
 import json
 import math
 import pickle
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,8 @@ MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
 BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
+LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
+_CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,10 @@ class TrainConfig:
         eval_episodes: episodes per evaluation.
         learning_rate, n_steps, batch_size, gamma, gae_lambda, n_epochs, log_std_init,
         net_arch: PPO/SAC hyperparameters (n_steps, gae_lambda, n_epochs are PPO only).
+        lr_schedule: "constant", or "linear" (from learning_rate at the start to 0 at the end
+            of `timesteps`; SB3's progress_remaining schedule).
+        target_kl: PPO only: stop an update's epochs early when the approximate KL divergence
+            from the rollout's policy exceeds 1.5 target_kl (None: never; SB3's rule).
         device: torch device ("cpu": no GPU is assumed).
         torch_threads: torch intra-op threads (1 leaves the cores to the simulations).
     """
@@ -88,6 +95,8 @@ class TrainConfig:
     n_epochs: int = 10
     log_std_init: float = -2.0
     net_arch: tuple[int, ...] = (256, 256)
+    lr_schedule: str = "constant"
+    target_kl: float | None = None
     device: str = "cpu"
     torch_threads: int = 1
 
@@ -112,6 +121,12 @@ class TrainConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0 < value <= 1):
                 raise ValueError(f"TrainConfig.{name} must be in (0, 1], got {value!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if self.target_kl is not None and not (
+            math.isfinite(self.target_kl) and self.target_kl > 0
+        ):
+            raise ValueError(f"TrainConfig.target_kl must be None or > 0, got {self.target_kl!r}")
         if self.env_id not in gym.registry:
             known = sorted(k for k in gym.registry if k.startswith("ETSC"))
             raise ValueError(f"unknown env_id {self.env_id!r}; registered: {known}")
@@ -158,6 +173,24 @@ def zero_residual_init(model: BaseAlgorithm) -> None:
             param.zero_()
 
 
+class LinearSchedule:
+    """learning_rate * progress_remaining: from learning_rate at the start to 0 at the end."""
+
+    def __init__(self, learning_rate: float) -> None:
+        self.learning_rate = learning_rate
+
+    def __call__(self, progress_remaining: float) -> float:
+        """The learning rate at progress_remaining (1 at the start, 0 at the end)."""
+        return self.learning_rate * progress_remaining
+
+
+def learning_rate_schedule(config: TrainConfig) -> float | LinearSchedule:
+    """SB3's learning_rate argument: a constant or a LinearSchedule."""
+    if config.lr_schedule == "linear":
+        return LinearSchedule(config.learning_rate)
+    return config.learning_rate
+
+
 def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseAlgorithm:
     """A fresh PPO or SAC model whose initial mean action is zero."""
     tensorboard_log = None
@@ -170,7 +203,7 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             tensorboard_log = str(log_dir / "tb")
     policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
     common: dict[str, Any] = {
-        "learning_rate": config.learning_rate,
+        "learning_rate": learning_rate_schedule(config),
         "gamma": config.gamma,
         "seed": config.seed,
         "device": config.device,
@@ -187,6 +220,7 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             batch_size=config.batch_size,
             gae_lambda=config.gae_lambda,
             n_epochs=config.n_epochs,
+            target_kl=config.target_kl,
             policy_kwargs=policy_kwargs,
             **common,
         )
@@ -293,31 +327,122 @@ def train(
     return out
 
 
-def checkpoint_files(path: Path) -> tuple[Path, Path]:
-    """(model .zip, vecnormalize .pkl) of a run directory or of a checkpoint file.
+def config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    """A TrainConfig from its JSON form (train_config.json, an experiment config's "train").
 
-    A run directory holds model.zip and vecnormalize.pkl; SB3's CheckpointCallback writes
-    model_<N>_steps.zip beside model_vecnormalize_<N>_steps.pkl; the evaluation's best model is
-    best/best_model.zip beside best/vecnormalize.pkl.
+    Unknown keys raise a TypeError naming them; missing keys take the defaults.
+    """
+    valid = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(data) - valid)
+    if unknown:
+        raise TypeError(f"unknown TrainConfig keys {unknown}; valid: {sorted(valid)}")
+    kwargs = dict(data)
+    if "net_arch" in kwargs:
+        kwargs["net_arch"] = tuple(kwargs["net_arch"])
+    return TrainConfig(**kwargs)
+
+
+def seed_dir(out: Path, seed: int) -> Path:
+    """The directory of training seed `seed` in a multi-seed run: out/seed<k>."""
+    return out / f"seed{seed}"
+
+
+def _train_job(config_data: dict[str, Any], out: str, skip_done: bool) -> str:
+    """One training seed (a Ray task or a serial job): train and return its directory."""
+    config = config_from_dict(config_data)
+    path = Path(out)
+    if skip_done and _is_trained(path):
+        return str(path)
+    return str(train(config, path, progress_bar=False))
+
+
+def train_seeds(
+    config: TrainConfig,
+    seeds: list[int],
+    out: Path,
+    backend: str = "auto",
+    address: str | None = None,
+    skip_done: bool = False,
+) -> list[Path]:
+    """Train one run per seed, in parallel as Ray tasks (or serially), into out/seed<k>/.
+
+    Each seed is `config` with its `seed` replaced, an independent SB3 run with its own
+    directory (model.zip, vecnormalize.pkl, checkpoints/, best/, train_config.json). Each Ray
+    task requests `config.n_envs` CPUs. With `skip_done` a seed whose directory already holds
+    model.zip and vecnormalize.pkl is not trained again (resume a long experiment).
+    """
+    from etsc_gym.rl.parallel import print_progress, run_jobs
+
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be a non-empty list of distinct ints, got {seeds!r}")
+    dirs = [seed_dir(out, seed) for seed in seeds]
+    jobs = [
+        (_config_json(dataclasses.replace(config, seed=seed)), str(path), skip_done)
+        for seed, path in zip(seeds, dirs, strict=True)
+        if not (skip_done and _is_trained(path))
+    ]
+    run_jobs(
+        _train_job,
+        jobs,
+        backend=backend,
+        address=address,
+        cpus_per_job=float(config.n_envs),
+        progress=print_progress("training seeds done"),
+    )
+    return dirs
+
+
+def _is_trained(path: Path) -> bool:
+    return (path / MODEL_FILE).is_file() and (path / NORMALIZE_FILE).is_file()
+
+
+def checkpoint_files(path: Path) -> tuple[Path, Path]:
+    """(model .zip, vecnormalize .pkl) of a run directory or of any policy file a run writes.
+
+    Every policy file ``train`` writes is accepted:
+
+    - a run directory: its model.zip and vecnormalize.pkl;
+    - ``model_<N>_steps.zip`` (SB3's CheckpointCallback) beside
+      ``model_vecnormalize_<N>_steps.pkl``;
+    - any other ``.zip`` (the final ``model.zip``, the evaluation's best
+      ``best/best_model.zip``) beside ``vecnormalize.pkl``.
     """
     if not path.exists():
         raise FileNotFoundError(
             f"no such run directory or checkpoint: {path} (expected a run directory with "
-            f"{MODEL_FILE} and {NORMALIZE_FILE}, a model_<N>_steps.zip checkpoint or "
-            f"best/{BEST_MODEL_FILE})"
+            f"{MODEL_FILE} and {NORMALIZE_FILE}, a model_<N>_steps.zip checkpoint, "
+            f"{MODEL_FILE} or best/{BEST_MODEL_FILE})"
         )
     if path.is_dir():
         model, norm = path / MODEL_FILE, path / NORMALIZE_FILE
-    elif path.name == BEST_MODEL_FILE:
-        model, norm = path, path.with_name(NORMALIZE_FILE)
     else:
         model = path
-        steps = path.stem.removeprefix("model_")
-        norm = path.with_name(f"model_vecnormalize_{steps}.pkl")
+        match = _CHECKPOINT_RE.fullmatch(path.name)
+        if match is not None:
+            norm = path.with_name(f"model_vecnormalize_{match.group(1)}_steps.pkl")
+        else:
+            norm = path.with_name(NORMALIZE_FILE)
     missing = [str(p) for p in (model, norm) if not p.is_file()]
     if missing:
         raise FileNotFoundError(f"checkpoint files not found: {missing}")
     return model, norm
+
+
+def checkpoint_steps(path: Path) -> int | None:
+    """N of a model_<N>_steps.zip checkpoint, None for any other file."""
+    match = _CHECKPOINT_RE.fullmatch(path.name)
+    return None if match is None else int(match.group(1))
+
+
+def policy_files(run: Path) -> list[Path]:
+    """Every policy file of a run directory: checkpoints by step, best, then model.zip."""
+    found = (run / "checkpoints").glob("model_*_steps.zip")
+    checkpoints = sorted(
+        (p for p in found if checkpoint_steps(p) is not None),
+        key=lambda p: checkpoint_steps(p) or 0,
+    )
+    others = [run / "best" / BEST_MODEL_FILE, run / MODEL_FILE]
+    return [*checkpoints, *(p for p in others if p.is_file())]
 
 
 def run_config(path: Path) -> dict[str, Any]:

@@ -1,0 +1,508 @@
+"""The residual-RL experiment: train seeds, select on validation, test against every baseline.
+
+One command reproduces it (``etsc-gym rl-experiment --config CONFIG.json``):
+
+1. **train** every training seed (an independent SB3 run into ``out/seed<k>/``, in parallel as
+   Ray tasks, see :func:`etsc_gym.rl.train.train_seeds`); a seed already trained is kept;
+2. **select** each seed's policy among all its policy files (every checkpoint, the training's
+   best model, the final model) on the validation episodes (seeds ``validation_seed`` ..
+   ``validation_seed + validation_episodes - 1``, disjoint from the test seeds): fewest falls,
+   ties broken by the higher mean return, then by the earlier checkpoint;
+3. **test** every seed's selected policy and every analytic baseline (zero residual) on the
+   same held-out test episodes (seeds ``test_seed`` ..), as parallel Ray tasks over episode
+   chunks (per-episode results are the same as a serial run);
+4. **report**: per seed, the policy's and every baseline's metrics (mean, 95 % Student-t
+   half-width), the paired differences against every baseline, the best baseline (fewest test
+   falls, ties: lower CoM error), the paired 95 % interval of the fall difference against it,
+   an exact McNemar test on the discordant episodes, and whether the issue's target is met
+   (the fall interval lies below 0 and the CoM error interval does not lie above 0). Written
+   as ``summary.json``, ``summary.md`` and plots into the summary directory, the per-episode
+   details into ``out/``.
+
+The config is JSON (see ``examples/rl_experiment.json``): ``{"train": {TrainConfig fields},
+"seeds": [0, 1, 2], "validation_seed": 10000, "validation_episodes": 20, "test_seed": 20000,
+"test_episodes": 100, ...}``; see :class:`ExperimentConfig`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from etsc_gym.rl.evaluate import METRICS, Agent, evaluate_agents, mean_ci, paired_differences
+
+SUMMARY_FILE = "summary.json"
+VALIDATION_FILE = "validation.json"
+TEST_FILE = "test_episodes.json"
+
+
+def _int_at_least(name: str, value: Any, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ValueError(f"ExperimentConfig.{name} must be an int >= {lo}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The whole experiment.
+
+    Attributes:
+        train: the training run of every seed, as `TrainConfig` keyword arguments (JSON form;
+            its `seed` is replaced by each of `seeds`).
+        seeds: the training seeds.
+        validation_seed, validation_episodes: the selection episodes' seeds.
+        test_seed, test_episodes: the held-out test episodes' seeds (disjoint from validation).
+        baselines: the analytic controllers compared (default: every name of `CONTROLLERS`).
+        chunk: episodes per evaluation job.
+        description: free text, copied into the summary.
+    """
+
+    train: dict[str, Any] = field(default_factory=dict)
+    seeds: tuple[int, ...] = (0, 1, 2)
+    validation_seed: int = 10_000
+    validation_episodes: int = 20
+    test_seed: int = 20_000
+    test_episodes: int = 100
+    baselines: tuple[str, ...] = ()
+    chunk: int = 10
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        from etsc_gym.control.config import CONTROLLERS
+        from etsc_gym.rl.train import config_from_dict
+
+        object.__setattr__(self, "seeds", tuple(self.seeds))
+        object.__setattr__(self, "baselines", tuple(self.baselines) or tuple(CONTROLLERS))
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"ExperimentConfig.seeds must be distinct ints, got {self.seeds!r}")
+        for s in self.seeds:
+            _int_at_least("seeds", s, 0)
+        _int_at_least("validation_seed", self.validation_seed, 0)
+        _int_at_least("test_seed", self.test_seed, 0)
+        _int_at_least("validation_episodes", self.validation_episodes, 1)
+        _int_at_least("test_episodes", self.test_episodes, 2)
+        _int_at_least("chunk", self.chunk, 1)
+        val = range(self.validation_seed, self.validation_seed + self.validation_episodes)
+        test = range(self.test_seed, self.test_seed + self.test_episodes)
+        if val.start < test.stop and test.start < val.stop:
+            raise ValueError(
+                f"validation seeds {val.start}..{val.stop - 1} overlap the test seeds "
+                f"{test.start}..{test.stop - 1}: they must be disjoint"
+            )
+        bad = [b for b in self.baselines if b not in CONTROLLERS]
+        if bad:
+            raise ValueError(f"unknown baselines {bad}; valid: {CONTROLLERS}")
+        config_from_dict(self.train)  # validates the training run
+
+    @classmethod
+    def from_json(cls, path: Path) -> ExperimentConfig:
+        """Read a config file; unknown keys raise a TypeError naming them."""
+        data = json.loads(Path(path).read_text())
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: the experiment config must be a JSON object")
+        valid = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise TypeError(f"{path}: unknown experiment keys {unknown}; valid: {sorted(valid)}")
+        return cls(**data)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON form (what from_json reads)."""
+        data = dataclasses.asdict(self)
+        data["seeds"] = list(self.seeds)
+        data["baselines"] = list(self.baselines)
+        return data
+
+
+# --------------------------------------------------------------------------------------------
+# Statistics
+# --------------------------------------------------------------------------------------------
+def interval(values: list[float]) -> list[float]:
+    """[lo, hi] of the 95 % Student-t interval of the mean (NaN half-width for 1 value)."""
+    mean, half = mean_ci(values)
+    return [mean - half, mean + half]
+
+
+def mcnemar_exact(policy_only: int, baseline_only: int) -> float:
+    """Two-sided exact McNemar p-value: binomial(n = discordant pairs, 1/2) test.
+
+    policy_only: episodes where only the policy fell; baseline_only: only the baseline fell.
+    """
+    n = policy_only + baseline_only
+    if n == 0:
+        return 1.0
+    k = min(policy_only, baseline_only)
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
+    return float(min(1.0, 2.0 * tail))
+
+
+def agent_summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """Falls (count), fall rate and every metric's mean and 95 % half-width over episodes."""
+    out: dict[str, Any] = {
+        "episodes": len(episodes),
+        "falls": int(sum(bool(e["fell"]) for e in episodes)),
+        "diverged": int(sum(bool(e.get("diverged", False)) for e in episodes)),
+    }
+    out["fall_rate"] = out["falls"] / max(len(episodes), 1)
+    for key, *_ in METRICS:
+        mean, half = mean_ci([float(e[key]) for e in episodes])
+        out[key] = {"mean": mean, "ci95": half}
+    return out
+
+
+def best_baseline(summaries: dict[str, dict[str, Any]]) -> str:
+    """The baseline with the fewest falls; ties broken by the lower mean CoM error."""
+    return min(
+        summaries,
+        key=lambda k: (summaries[k]["falls"], summaries[k]["com_error_rms_m"]["mean"]),
+    )
+
+
+def compare_to_baselines(
+    policy: list[dict[str, Any]], baselines: dict[str, list[dict[str, Any]]]
+) -> dict[str, Any]:
+    """One seed's test comparison: summaries, paired differences, the target's verdict."""
+    summaries = {k: agent_summary(v) for k, v in baselines.items()}
+    best = best_baseline(summaries)
+    paired: dict[str, Any] = paired_differences({"policy": policy, **baselines})
+    for stats in paired.values():
+        for stat in stats.values():
+            stat["interval"] = [stat["mean"] - stat["ci95"], stat["mean"] + stat["ci95"]]
+    ref = baselines[best]
+    pairs = [(bool(a["fell"]), bool(b["fell"])) for a, b in zip(policy, ref, strict=True)]
+    policy_only = sum(a and not b for a, b in pairs)
+    baseline_only = sum(b and not a for a, b in pairs)
+    falls_iv = paired[best]["fell"]["interval"]
+    com_iv = paired[best]["com_error_rms_m"]["interval"]
+    fewer = bool(falls_iv[1] < 0.0)
+    com_ok = not bool(com_iv[0] > 0.0)
+    return {
+        "policy": agent_summary(policy),
+        "baselines": summaries,
+        "best_baseline": best,
+        "paired_falls_vs_best": falls_iv,
+        "paired_com_error_vs_best_m": com_iv,
+        "paired_vs_baselines": paired,
+        "mcnemar_vs_best": {
+            "policy_only_fell": int(policy_only),
+            "baseline_only_fell": int(baseline_only),
+            "p_value": mcnemar_exact(int(policy_only), int(baseline_only)),
+        },
+        "fewer_falls_resolved": fewer,
+        "com_not_resolvably_worse": com_ok,
+        "target_met": fewer and com_ok,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Selection
+# --------------------------------------------------------------------------------------------
+def _candidate_key(run: Path, path: Path) -> str:
+    return str(path.relative_to(run))
+
+
+def select_policy(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The validation row with the fewest falls, then the highest mean return, then earliest.
+
+    Each row has "falls", "return" (mean) and "order" (its position by training progress).
+    """
+    return min(rows, key=lambda r: (r["falls"], -r["return"], r["order"]))
+
+
+def validate_seed(
+    run: Path,
+    config: ExperimentConfig,
+    backend: str,
+    address: str | None,
+) -> list[dict[str, Any]]:
+    """Every policy file of a run on the validation episodes; cached in run/validation.json."""
+    from etsc_gym.rl.train import checkpoint_steps, policy_files, run_config
+
+    cache_path = run / VALIDATION_FILE
+    settings = {"seed": config.validation_seed, "episodes": config.validation_episodes}
+    cache: dict[str, Any] = {}
+    if cache_path.is_file():
+        data = json.loads(cache_path.read_text())
+        if data.get("settings") == settings:
+            cache = data["rows"]
+    train_cfg = run_config(run)
+    files = policy_files(run)
+    if not files:
+        raise FileNotFoundError(f"no policy files in {run}")
+    todo = {
+        _candidate_key(run, p): Agent(
+            train_cfg.get("controller", "idc"), str(p), train_cfg.get("action_mode", "residual")
+        )
+        for p in files
+        if _candidate_key(run, p) not in cache
+        or cache[_candidate_key(run, p)]["mtime"] != p.stat().st_mtime
+    }
+    if todo:
+        results = evaluate_agents(
+            todo,
+            config.validation_episodes,
+            config.validation_seed,
+            train_cfg["env_id"],
+            train_cfg.get("env_kwargs", {}),
+            chunk=config.chunk,
+            backend=backend,
+            address=address,
+            label=f"validation episode chunks of {run.name}",
+        )
+        for key, episodes in results.items():
+            summary = agent_summary(episodes)
+            cache[key] = {
+                "falls": summary["falls"],
+                "return": summary["return"]["mean"],
+                "com_error_rms_m": summary["com_error_rms_m"]["mean"],
+                "mtime": (run / key).stat().st_mtime,
+            }
+        cache_path.write_text(json.dumps({"settings": settings, "rows": cache}, indent=2) + "\n")
+    rows = []
+    for order, p in enumerate(files):
+        key = _candidate_key(run, p)
+        rows.append(
+            {"path": key, "steps": checkpoint_steps(p), "order": order}
+            | {k: cache[key][k] for k in ("falls", "return", "com_error_rms_m")}
+        )
+    return rows
+
+
+# --------------------------------------------------------------------------------------------
+# The experiment
+# --------------------------------------------------------------------------------------------
+def run_experiment(
+    config: ExperimentConfig,
+    out: Path,
+    summary_dir: Path | None = None,
+    backend: str = "auto",
+    address: str | None = None,
+    train_only: bool = False,
+) -> dict[str, Any]:
+    """Train, select, test and report (module docs); returns the summary.
+
+    Args:
+        config: the experiment.
+        out: the runs (out/seed<k>/) and the per-episode details.
+        summary_dir: where summary.json, summary.md and the plots go (default out).
+        backend: "auto", "ray" or "serial" (see `etsc_gym.rl.parallel.run_jobs`).
+        address: join this Ray cluster instead of starting a local one.
+        train_only: stop after training (e.g. to evaluate later on another machine).
+    """
+    from etsc_gym.rl.parallel import resolve_backend
+    from etsc_gym.rl.train import config_from_dict, train_seeds
+
+    backend = resolve_backend(backend, address)
+    summary_dir = summary_dir or out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
+    train_config = config_from_dict(config.train)
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    runs = train_seeds(
+        train_config, list(config.seeds), out, backend=backend, address=address, skip_done=True
+    )
+    timings["train_s"] = time.perf_counter() - t0
+    if train_only:
+        return {"runs": [str(r) for r in runs], "timings_s": timings}
+
+    t0 = time.perf_counter()
+    validation = {
+        seed: validate_seed(run, config, backend, address)
+        for seed, run in zip(config.seeds, runs, strict=True)
+    }
+    selected = {seed: select_policy(rows) for seed, rows in validation.items()}
+    timings["validation_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    agents: dict[str, Agent] = {
+        f"seed{seed}": Agent(
+            train_config.controller, str(run / selected[seed]["path"]), train_config.action_mode
+        )
+        for seed, run in zip(config.seeds, runs, strict=True)
+    }
+    agents.update({kind: Agent(kind) for kind in config.baselines})
+    test = evaluate_agents(
+        agents,
+        config.test_episodes,
+        config.test_seed,
+        train_config.env_id,
+        train_config.env_kwargs,
+        chunk=config.chunk,
+        backend=backend,
+        address=address,
+        label="test episode chunks",
+    )
+    timings["test_s"] = time.perf_counter() - t0
+    (out / TEST_FILE).write_text(json.dumps(test, indent=2) + "\n")
+
+    baselines = {kind: test[kind] for kind in config.baselines}
+    seeds = []
+    for seed, run in zip(config.seeds, runs, strict=True):
+        row: dict[str, Any] = {
+            "seed": seed,
+            "run": str(run),
+            "selected": selected[seed],
+            "validation": validation[seed],
+        }
+        row.update(compare_to_baselines(test[f"seed{seed}"], baselines))
+        seeds.append(row)
+    summary: dict[str, Any] = {
+        "env_id": train_config.env_id,
+        "env_kwargs": train_config.env_kwargs,
+        "test_episodes": config.test_episodes,
+        "test_seed": config.test_seed,
+        "validation_episodes": config.validation_episodes,
+        "validation_seed": config.validation_seed,
+        "baselines": list(config.baselines),
+        "seeds": seeds,
+        "target_met_every_seed": all(s["target_met"] for s in seeds),
+        "config": config.to_json(),
+        "backend": backend,
+        "timings_s": timings,
+    }
+    write_summary(summary, summary_dir)
+    return summary
+
+
+# --------------------------------------------------------------------------------------------
+# Report
+# --------------------------------------------------------------------------------------------
+def _pm(stat: dict[str, float], mult: float = 1.0, digits: int = 2) -> str:
+    mean, half = stat["mean"] * mult, stat["ci95"] * mult
+    if not math.isfinite(half):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def _iv(values: list[float], mult: float = 1.0, digits: int = 2) -> str:
+    lo, hi = (v * mult for v in values)
+    return f"[{lo:+.{digits}f}, {hi:+.{digits}f}]"
+
+
+def markdown_summary(summary: dict[str, Any]) -> str:
+    """The summary's tables in Markdown."""
+    n = summary["test_episodes"]
+    s0 = summary["test_seed"]
+    base = summary["baselines"]
+    lines = [
+        f"`{summary['env_id']}`: each training seed's policy, selected on "
+        f"{summary['validation_episodes']} validation episodes (seeds "
+        f"{summary['validation_seed']}..), against every analytic baseline on the same {n} "
+        f"held-out test episodes (seeds {s0}..{s0 + n - 1}). Falls are counts out of {n}; "
+        "intervals are paired 95 % Student-t intervals of policy minus the best baseline "
+        "(fewest test falls).",
+        "",
+        "| seed | selected | val falls | policy falls | "
+        + " | ".join(f"{b.upper()} falls" for b in base)
+        + " | best | Δ falls vs best | McNemar p | Δ CoM RMS vs best [mm] | target |",
+        "|---|---|---|---|" + "---|" * len(base) + "---|---|---|---|---|",
+    ]
+    for s in summary["seeds"]:
+        cells = [
+            str(s["seed"]),
+            f"`{s['selected']['path']}`",
+            str(s["selected"]["falls"]),
+            str(s["policy"]["falls"]),
+            *(str(s["baselines"][b]["falls"]) for b in base),
+            s["best_baseline"].upper(),
+            _iv(s["paired_falls_vs_best"], digits=3),
+            f"{s['mcnemar_vs_best']['p_value']:.3f}",
+            _iv(s["paired_com_error_vs_best_m"], 1000.0),
+            "met" if s["target_met"] else "not met",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Mean ± 95 % half-width over the test episodes:",
+        "",
+        "| metric | "
+        + " | ".join(f"seed {s['seed']}" for s in summary["seeds"])
+        + " | "
+        + " | ".join(b.upper() for b in base)
+        + " |",
+        "|---|" + "---|" * (len(summary["seeds"]) + len(base)),
+    ]
+    first = summary["seeds"][0]
+    for key, title, mult, unit in METRICS:
+        cells = [_pm(s["policy"][key], mult) for s in summary["seeds"]]
+        cells += [_pm(first["baselines"][b][key], mult) for b in base]
+        lines.append(f"| {title} [{unit}] | " + " | ".join(cells) + " |")
+    t = summary.get("timings_s", {})
+    if t:
+        lines += ["", "Wall time: " + ", ".join(f"{k[:-2]} {v / 60:.1f} min" for k, v in t.items())]
+    return "\n".join(lines) + "\n"
+
+
+def plot_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
+    """summary_falls.png (test falls with 95 % intervals) and validation_curve.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    n = summary["test_episodes"]
+    base = summary["baselines"]
+    first = summary["seeds"][0]
+    names = [f"seed {s['seed']}" for s in summary["seeds"]] + [b.upper() for b in base]
+    stats = [s["policy"]["fell"] for s in summary["seeds"]] + [
+        first["baselines"][b]["fell"] for b in base
+    ]
+    fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 3.5))
+    colors = ["tab:blue"] * len(summary["seeds"]) + ["tab:gray"] * len(base)
+    ax.bar(
+        range(len(names)),
+        [st["mean"] for st in stats],
+        yerr=[np.nan_to_num(st["ci95"]) for st in stats],
+        capsize=4,
+        color=colors,
+    )
+    ax.set_xticks(range(len(names)), names)
+    ax.set_ylabel(f"fall rate over {n} test episodes")
+    ax.set_title(f"{summary['env_id']}: selected policies vs baselines (95 % CI)", fontsize=10)
+    fig.tight_layout()
+    paths.append(summary_dir / "summary_falls.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    for s in summary["seeds"]:
+        rows = [r for r in s["validation"] if r["steps"] is not None]
+        if not rows:
+            continue
+        steps = [r["steps"] for r in rows]
+        axes[0].plot(steps, [r["falls"] for r in rows], "o-", label=f"seed {s['seed']}")
+        axes[1].plot(steps, [r["return"] for r in rows], "o-", label=f"seed {s['seed']}")
+    axes[0].set_ylabel(f"falls / {summary['validation_episodes']} validation episodes")
+    axes[1].set_ylabel("mean validation return")
+    for ax in axes:
+        ax.set_xlabel("training steps (checkpoint)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(summary_dir / "validation_curve.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def write_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
+    """summary.json, summary.md and (with matplotlib) the plots in summary_dir."""
+    summary_dir.mkdir(parents=True, exist_ok=True)
+    paths = [summary_dir / SUMMARY_FILE, summary_dir / "summary.md"]
+    paths[0].write_text(json.dumps(summary, indent=2) + "\n")
+    paths[1].write_text(markdown_summary(summary))
+    try:
+        paths += plot_summary(summary, summary_dir)
+    except ImportError as exc:  # matplotlib is the "plots" extra
+        print(f"plots skipped: {exc}", file=sys.stderr)
+    return paths
