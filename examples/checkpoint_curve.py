@@ -18,9 +18,8 @@ import json
 import re
 from pathlib import Path
 
-from etsc_gym.envs.evaluate import evaluate_baseline
-from etsc_gym.rl.evaluate import mean_ci
-from etsc_gym.rl.train import load_policy, policy_action, run_config
+from etsc_gym.rl.evaluate import Agent, evaluate_agents, mean_ci
+from etsc_gym.rl.train import run_config
 
 
 def _steps(checkpoint: Path) -> int:
@@ -35,6 +34,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--reference", type=Path, default=None, help="an evaluation.json")
     parser.add_argument("--replot", action="store_true", help="redraw checkpoint_curve.json")
+    parser.add_argument(
+        "--backend",
+        choices=["auto", "ray", "serial"],
+        default="auto",
+        help="episode chunks as parallel Ray tasks (auto: when Ray is installed)",
+    )
     args = parser.parse_args()
     out = args.run / "checkpoint_curve.json"
     if args.replot:
@@ -45,18 +50,23 @@ def main() -> None:
     checkpoints = sorted((args.run / "checkpoints").glob("model_*_steps.zip"), key=_steps)
     if not checkpoints:
         raise SystemExit(f"no checkpoints in {args.run / 'checkpoints'}")
-    rows = []
-    for path in checkpoints:
-        steps = _steps(path)
-        model, norm = load_policy(path)
-        episodes = evaluate_baseline(
-            controller=config.get("controller", "idc"),
-            episodes=args.episodes,
-            seed=args.seed,
-            policy=lambda obs, m=model, n=norm: policy_action(m, n, obs),
-            env_id=config["env_id"],
-            env_kwargs={**config.get("env_kwargs", {}), "action_mode": config["action_mode"]},
+    agents = {
+        str(_steps(path)): Agent(
+            config.get("controller", "idc"), str(path), config.get("action_mode", "residual")
         )
+        for path in checkpoints
+    }
+    results = evaluate_agents(
+        agents,
+        args.episodes,
+        args.seed,
+        config["env_id"],
+        config.get("env_kwargs", {}),
+        backend=args.backend,
+    )
+    rows = []
+    for key, episodes in results.items():
+        steps = int(key)
         ret = mean_ci([e["return"] for e in episodes])
         falls = mean_ci([float(e["fell"]) for e in episodes])
         rows.append({"steps": steps, "return": ret, "falls": falls})

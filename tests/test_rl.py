@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -20,10 +21,11 @@ from etsc_gym.rl.train import (
     build_model,
     load_policy,
     policy_action,
+    policy_files,
     train,
 )
 
-SHORT = {"episode_duration": 1.5}
+SHORT: dict[str, Any] = {"episode_duration": 1.5}
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -45,8 +47,9 @@ def test_initial_policy_is_the_baseline(algo: str) -> None:
         obs, r, *_ = policy_env.step(action)
         base_obs, base_r, *_ = base_env.step(np.zeros(28, np.float32))
         assert np.array_equal(obs, base_obs) and r == base_r
-    qpos = policy_env.unwrapped.sim.data.qpos
-    assert np.array_equal(qpos, base_env.unwrapped.sim.data.qpos)
+    policy_sim: Any = policy_env.unwrapped
+    base_sim: Any = base_env.unwrapped
+    assert np.array_equal(policy_sim.sim.data.qpos, base_sim.sim.data.qpos)
 
 
 @pytest.mark.slow
@@ -91,6 +94,27 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
     resumed = train(config, tmp_path / "resumed", resume=ckpt, progress_bar=False)
     assert (resumed / "model.zip").is_file()
+    # Every policy file train writes is a valid --policy (the run dir, model.zip, best, ckpts).
+    files = policy_files(out)
+    assert out / "model.zip" in files and out / "best" / "best_model.zip" in files
+    assert len(files) == 4  # 2 checkpoints, best, final
+    for path in [out, *files]:
+        model_i, norm_i = load_policy(path)
+        assert policy_action(model_i, norm_i, obs).shape == (28,)
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                str(out / "model.zip"),
+                "--episodes",
+                "1",
+                "--out",
+                str(tmp_path / "eval_model"),
+            ]
+        )
+        == 0
+    )
     assert (
         main(["evaluate", "--policy", str(out), "--episodes", "2", "--out", str(tmp_path / "eval")])
         == 0
@@ -130,13 +154,13 @@ def test_baseline_evaluation_is_reproducible(tmp_path: Path) -> None:
 
 
 def test_import_does_not_pull_torch() -> None:
-    """`import etsc_gym` (and the env) neither imports torch nor stable-baselines3."""
+    """`import etsc_gym` (and the env) imports neither torch, stable-baselines3 nor Ray."""
     import subprocess
     import sys
 
     code = (
         "import sys, etsc_gym, gymnasium as gym; gym.make('ETSCMarch-v0');"
-        "bad = [m for m in ('torch', 'stable_baselines3') if m in sys.modules];"
+        "bad = [m for m in ('torch', 'stable_baselines3', 'ray') if m in sys.modules];"
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -195,3 +219,161 @@ def test_shipped_policy_reproduces_its_documented_episode() -> None:
     [idc] = evaluate_baseline(controller="idc", seed=1002, env_id="ETSCMarchPush-v0")
     assert idc["fell"] and not policy["fell"]
     assert policy["return"] == pytest.approx(441.04, rel=0.01)  # docs/rl.md, episode 1002
+
+
+TINY_TRAIN: dict[str, Any] = {
+    "env_id": "ETSCMarchPush-v0",
+    "timesteps": 256,
+    "n_envs": 1,
+    "n_steps": 128,
+    "batch_size": 64,
+    "n_epochs": 1,
+    "checkpoint_every": 128,
+    "eval_every": 256,
+    "eval_episodes": 1,
+    "env_kwargs": {"episode_duration": 1.4},
+}
+
+
+@pytest.mark.slow
+def test_experiment_end_to_end(tmp_path: Path) -> None:
+    """rl-experiment trains 2 seeds, selects on validation, tests on held-out seeds, writes all."""
+    from etsc_gym.rl.evaluate import Agent, evaluate_agents
+
+    config = {
+        "train": TINY_TRAIN,
+        "seeds": [0, 1],
+        "validation_seed": 10_000,
+        "validation_episodes": 2,
+        "test_seed": 20_000,
+        "test_episodes": 3,
+        "baselines": ["idc", "osc"],
+        "chunk": 2,
+    }
+    path = tmp_path / "experiment.json"
+    path.write_text(json.dumps(config))
+    out, docs = tmp_path / "runs", tmp_path / "docs"
+    argv = ["rl-experiment", "--config", str(path), "--out", str(out)]
+    assert main([*argv, "--summary-dir", str(docs), "--backend", "serial"]) == 0
+    summary = json.loads((docs / "summary.json").read_text())
+    assert summary["test_episodes"] == 3 and summary["test_seed"] == 20_000
+    assert [s["seed"] for s in summary["seeds"]] == [0, 1]
+    test = json.loads((out / "test_episodes.json").read_text())
+    for row in summary["seeds"]:
+        assert set(row["baselines"]) == {"idc", "osc"}
+        assert row["best_baseline"] in {"idc", "osc"}
+        lo, hi = row["paired_falls_vs_best"]
+        assert lo <= hi
+        assert row["policy"]["falls"] == sum(e["fell"] for e in test[f"seed{row['seed']}"])
+        # Selected on validation among every policy file of its run (2 ckpts, best, final).
+        assert len(row["validation"]) == 4
+        assert row["selected"]["path"] in {v["path"] for v in row["validation"]}
+        assert (out / f"seed{row['seed']}" / row["selected"]["path"]).is_file()
+    assert (docs / "summary.md").read_text().count("|") > 30
+    assert (docs / "summary_falls.png").is_file() and (docs / "validation_curve.png").is_file()
+    # Chunks of 2 episodes give the per-episode numbers of one run over all 3.
+    selected = summary["seeds"][0]["selected"]["path"]
+    agents = {
+        "seed0": Agent("idc", str(out / "seed0" / selected)),
+        "osc": Agent("osc"),
+    }
+    serial = evaluate_agents(
+        agents, 3, 20_000, "ETSCMarchPush-v0", TINY_TRAIN["env_kwargs"], chunk=3
+    )
+    assert serial == {key: test[key] for key in agents}
+    # Run again: the trained seeds and the validation are reused, the numbers are the same.
+    stamp = (out / "seed0" / "model.zip").stat().st_mtime_ns
+    assert main([*argv, "--summary-dir", str(docs), "--backend", "serial"]) == 0
+    again = json.loads((docs / "summary.json").read_text())
+    assert [s["policy"] for s in again["seeds"]] == [s["policy"] for s in summary["seeds"]]
+    assert (out / "seed0" / "model.zip").stat().st_mtime_ns == stamp
+
+
+@pytest.mark.slow
+def test_ray_tasks_match_serial() -> None:
+    """Episode chunks as Ray tasks give bitwise the per-episode metrics of one serial run."""
+    pytest.importorskip("ray")
+    import ray
+
+    from etsc_gym.rl.evaluate import Agent, evaluate_agents
+
+    agents = {"idc": Agent("idc"), "osc": Agent("osc")}
+    kwargs = TINY_TRAIN["env_kwargs"]
+    try:
+        parallel = evaluate_agents(
+            agents, 2, 20_000, "ETSCMarchPush-v0", kwargs, chunk=1, backend="ray"
+        )
+    finally:
+        ray.shutdown()
+    serial = evaluate_agents(agents, 2, 20_000, "ETSCMarchPush-v0", kwargs, chunk=2)
+    assert parallel == serial
+
+
+def test_experiment_statistics() -> None:
+    """Best baseline, paired fall interval, exact McNemar and the target verdict, by hand."""
+    from etsc_gym.rl.experiment import compare_to_baselines, mcnemar_exact, select_policy
+
+    def episodes(falls: list[int], com: float) -> list[dict[str, Any]]:
+        return [
+            {
+                "fell": bool(f),
+                "return": 1.0 - f,
+                "com_error_rms_m": com + 0.001 * i,
+                "null_error_rms": 0.0,
+                "foot_slip_max_m": 0.0,
+                "torque_rms_Nm": 0.0,
+            }
+            for i, f in enumerate(falls)
+        ]
+
+    n = 40
+    policy = episodes([0] * n, 0.005)
+    base = {"a": episodes([1] * 10 + [0] * 30, 0.005), "b": episodes([1] * 20 + [0] * 20, 0.004)}
+    row = compare_to_baselines(policy, base)
+    assert row["best_baseline"] == "a"  # fewest falls, though "b" tracks the CoM better
+    lo, hi = row["paired_falls_vs_best"]
+    assert lo < -0.25 < hi < 0  # mean -10/40
+    assert row["mcnemar_vs_best"] == {
+        "policy_only_fell": 0,
+        "baseline_only_fell": 10,
+        "p_value": pytest.approx(2 / 2**10),
+    }
+    assert row["target_met"] and row["com_not_resolvably_worse"]
+    worse_com = compare_to_baselines(episodes([0] * n, 0.006), base)
+    assert worse_com["fewer_falls_resolved"] and not worse_com["target_met"]
+    assert mcnemar_exact(0, 0) == 1.0 and mcnemar_exact(3, 3) == 1.0
+    rows = [
+        {"falls": 1, "return": 9.0, "order": 0},
+        {"falls": 0, "return": 5.0, "order": 1},
+        {"falls": 0, "return": 5.0, "order": 2},
+        {"falls": 0, "return": 4.0, "order": 3},
+    ]
+    assert select_policy(rows)["order"] == 1  # fewest falls, higher return, earlier
+
+
+def test_bad_experiment_config() -> None:
+    """Overlapping validation/test seeds, unknown baselines and keys are clear errors."""
+    from etsc_gym.rl.experiment import ExperimentConfig
+
+    with pytest.raises(ValueError, match="overlap"):
+        ExperimentConfig(train=TINY_TRAIN, validation_seed=100, test_seed=110)
+    with pytest.raises(ValueError, match="baselines"):
+        ExperimentConfig(train=TINY_TRAIN, baselines=("lqr",))
+    with pytest.raises(TypeError, match="unknown TrainConfig keys"):
+        ExperimentConfig(train={**TINY_TRAIN, "lr": 1e-3})
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(env_id="ETSCMarch-v0", lr_schedule="cosine")
+    with pytest.raises(ValueError, match="backend"):
+        from etsc_gym.rl.parallel import resolve_backend
+
+        resolve_backend("dask")
+
+
+def test_linear_schedule_reaches_zero() -> None:
+    """lr_schedule="linear" gives SB3 a schedule from learning_rate at the start to 0 at the end."""
+    config = TrainConfig(env_id="ETSCMarch-v0", env_kwargs=SHORT, lr_schedule="linear")
+    vec = VecNormalize(DummyVecEnv([lambda: gym.make("ETSCMarch-v0", **SHORT)]))
+    model = build_model(config, vec, log_dir=None)
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4)
+    assert model.lr_schedule(0.5) == pytest.approx(1.5e-4)
+    assert model.lr_schedule(0.0) == 0.0
