@@ -12,8 +12,8 @@ from the same steps (see docs/rl.md, "The reward"): ``healthy_reward`` while sta
 CoM term, and each penalty saturated as w x / (1 + x) of its step-mean normalized quantity x,
 so that the penalties' sum never exceeds the healthy reward.
 
-The proposal is evaluated on the step means of today's per-tick quantities (the env's
-implementation saturates per tick; by Jensen's inequality that penalizes a little less).
+The proposal is defined on the step means of today's per-tick quantities (what the env's
+pure reward function receives), so this evaluation is exact, not an approximation.
 """
 
 from __future__ import annotations
