@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import etsc_gym  # noqa: F401
 from etsc_gym.cli import main
+from etsc_gym.control.config import PAPER_CONTROLLERS
 from etsc_gym.rl.train import (
     TrainConfig,
     build_model,
@@ -120,8 +121,8 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
         == 0
     )
     report = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
-    assert set(report["summary"]) == {"policy", "kdc", "idc", "osc"}
-    assert set(report["paired_vs_policy"]) == {"kdc", "idc", "osc"}
+    assert set(report["summary"]) == {"policy", *PAPER_CONTROLLERS}
+    assert set(report["paired_vs_policy"]) == set(PAPER_CONTROLLERS)
     assert report["seeds"] == [0, 1]
     assert (tmp_path / "eval" / "evaluation.md").read_text().count("|") > 20
 

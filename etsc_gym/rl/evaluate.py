@@ -258,7 +258,13 @@ def plot(report: dict[str, Any], path: Path) -> Path:
     summary = report["summary"]
     agents = list(summary)
     fig, axes = plt.subplots(2, 3, figsize=(11, 6))
-    colors = {"policy": "tab:blue", "kdc": "tab:orange", "idc": "tab:green", "osc": "tab:purple"}
+    colors = {
+        "policy": "tab:blue",
+        "kdc": "tab:orange",
+        "idc": "tab:green",
+        "osc": "tab:purple",
+        "osc_full": "tab:red",
+    }
     for ax, (key, title, mult, unit) in zip(axes.flat, METRICS, strict=True):
         means = [summary[a][key]["mean"] * mult for a in agents]
         errs = [np.nan_to_num(summary[a][key]["ci95"] * mult) for a in agents]
