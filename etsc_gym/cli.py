@@ -107,8 +107,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
             lr_schedule=args.lr_schedule,
             target_kl=args.target_kl,
         )
-        if args.seeds is None and (args.address is not None or args.backend != "auto"):
-            raise ValueError("--address and --backend need --seeds")
+        if args.seeds is None and (
+            args.address is not None or args.backend != "auto" or args.cpus_per_seed is not None
+        ):
+            raise ValueError("--address, --backend and --cpus-per-seed need --seeds")
+        if args.cpus_per_seed is not None and not args.cpus_per_seed > 0:
+            raise ValueError(f"--cpus-per-seed must be > 0, got {args.cpus_per_seed}")
         if args.seeds is not None and args.resume:
             raise ValueError("--resume continues one run: it cannot be combined with --seeds")
         if args.seeds is not None:
@@ -120,7 +124,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     if args.seeds is not None:
-        runs = train_seeds(config, args.seeds, out, backend=args.backend, address=args.address)
+        runs = train_seeds(
+            config,
+            args.seeds,
+            out,
+            backend=args.backend,
+            address=args.address,
+            cpus_per_seed=args.cpus_per_seed,
+        )
         for run in runs:
             print(f"wrote {run / MODEL_FILE} and {run / NORMALIZE_FILE}")
         print(f"evaluate one: etsc-gym evaluate --policy {runs[0]} --episodes 10")
@@ -347,6 +358,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--address", default=None, help="with --seeds: join this Ray cluster (e.g. auto)"
+    )
+    tr.add_argument(
+        "--cpus-per-seed",
+        type=float,
+        default=None,
+        help="with --seeds: CPUs each Ray task requests (default --n-envs)",
     )
     tr.add_argument("--action-mode", choices=["residual", "gains", "select"], default="residual")
     tr.add_argument(

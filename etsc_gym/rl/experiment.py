@@ -62,6 +62,7 @@ class ExperimentConfig:
         test_seed, test_episodes: the held-out test episodes' seeds (disjoint from validation).
         baselines: the analytic controllers compared (default: every name of `CONTROLLERS`).
         chunk: episodes per evaluation job.
+        cpus_per_seed: CPUs each training task requests from Ray (None: the run's n_envs).
         description: free text, copied into the summary.
     """
 
@@ -73,6 +74,7 @@ class ExperimentConfig:
     test_episodes: int = 100
     baselines: tuple[str, ...] = ()
     chunk: int = 10
+    cpus_per_seed: float | None = None
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -100,6 +102,14 @@ class ExperimentConfig:
         bad = [b for b in self.baselines if b not in CONTROLLERS]
         if bad:
             raise ValueError(f"unknown baselines {bad}; valid: {CONTROLLERS}")
+        if self.cpus_per_seed is not None and not (
+            isinstance(self.cpus_per_seed, (int, float))
+            and math.isfinite(self.cpus_per_seed)
+            and self.cpus_per_seed > 0
+        ):
+            raise ValueError(
+                f"ExperimentConfig.cpus_per_seed must be None or > 0, got {self.cpus_per_seed!r}"
+            )
         config_from_dict(self.train)  # validates the training run
 
     @classmethod
@@ -309,7 +319,13 @@ def run_experiment(
 
     t0 = time.perf_counter()
     runs = train_seeds(
-        train_config, list(config.seeds), out, backend=backend, address=address, skip_done=True
+        train_config,
+        list(config.seeds),
+        out,
+        backend=backend,
+        address=address,
+        skip_done=True,
+        cpus_per_seed=config.cpus_per_seed,
     )
     timings["train_s"] = time.perf_counter() - t0
     if train_only:

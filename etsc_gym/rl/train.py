@@ -363,12 +363,14 @@ def train_seeds(
     backend: str = "auto",
     address: str | None = None,
     skip_done: bool = False,
+    cpus_per_seed: float | None = None,
 ) -> list[Path]:
     """Train one run per seed, in parallel as Ray tasks (or serially), into out/seed<k>/.
 
     Each seed is `config` with its `seed` replaced, an independent SB3 run with its own
     directory (model.zip, vecnormalize.pkl, checkpoints/, best/, train_config.json). Each Ray
-    task requests `config.n_envs` CPUs. With `skip_done` a seed whose directory already holds
+    task requests `cpus_per_seed` CPUs (default `config.n_envs`; e.g. 2/3 runs 3 seeds at once
+    on 2 cores instead of 2 and then 1). With `skip_done` a seed whose directory already holds
     model.zip and vecnormalize.pkl is not trained again (resume a long experiment).
     """
     from etsc_gym.rl.parallel import print_progress, run_jobs
@@ -386,7 +388,7 @@ def train_seeds(
         jobs,
         backend=backend,
         address=address,
-        cpus_per_job=float(config.n_envs),
+        cpus_per_job=float(config.n_envs) if cpus_per_seed is None else cpus_per_seed,
         progress=print_progress("training seeds done"),
     )
     return dirs
