@@ -405,6 +405,11 @@ def _iv(values: list[float], mult: float = 1.0, digits: int = 2) -> str:
     return f"[{lo:+.{digits}f}, {hi:+.{digits}f}]"
 
 
+def _label(row: dict[str, Any]) -> str:
+    """A seed row's name in tables and plots: its "label" if it has one, else "seed <k>"."""
+    return str(row.get("label", f"seed {row['seed']}"))
+
+
 def markdown_summary(summary: dict[str, Any]) -> str:
     """The summary's tables in Markdown."""
     n = summary["test_episodes"]
@@ -425,7 +430,7 @@ def markdown_summary(summary: dict[str, Any]) -> str:
     ]
     for s in summary["seeds"]:
         cells = [
-            str(s["seed"]),
+            _label(s),
             f"`{s['selected']['path']}`",
             str(s["selected"]["falls"]),
             str(s["policy"]["falls"]),
@@ -442,7 +447,7 @@ def markdown_summary(summary: dict[str, Any]) -> str:
         "Mean ± 95 % half-width over the test episodes:",
         "",
         "| metric | "
-        + " | ".join(f"seed {s['seed']}" for s in summary["seeds"])
+        + " | ".join(_label(s) for s in summary["seeds"])
         + " | "
         + " | ".join(b.upper() for b in base)
         + " |",
@@ -470,7 +475,7 @@ def plot_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
     n = summary["test_episodes"]
     base = summary["baselines"]
     first = summary["seeds"][0]
-    names = [f"seed {s['seed']}" for s in summary["seeds"]] + [b.upper() for b in base]
+    names = [_label(s) for s in summary["seeds"]] + [b.upper() for b in base]
     stats = [s["policy"]["fell"] for s in summary["seeds"]] + [
         first["baselines"][b]["fell"] for b in base
     ]
@@ -497,8 +502,8 @@ def plot_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
         if not rows:
             continue
         steps = [r["steps"] for r in rows]
-        axes[0].plot(steps, [r["falls"] for r in rows], "o-", label=f"seed {s['seed']}")
-        axes[1].plot(steps, [r["return"] for r in rows], "o-", label=f"seed {s['seed']}")
+        axes[0].plot(steps, [r["falls"] for r in rows], "o-", label=_label(s))
+        axes[1].plot(steps, [r["return"] for r in rows], "o-", label=_label(s))
     axes[0].set_ylabel(f"falls / {summary['validation_episodes']} validation episodes")
     axes[1].set_ylabel("mean validation return")
     for ax in axes:
