@@ -267,20 +267,52 @@ def test_reward_is_sum_of_terms(mode: str) -> None:
 
 
 def test_baseline_reward_terms() -> None:
-    """Baseline: reward near 2 per step, healthy 1, tiny penalties; the diagnostics are set."""
+    """Baseline: reward near 6 per step (2 with the legacy kwargs), healthy 5; diagnostics set."""
+    from etsc_gym.envs.march.rewards import LEGACY_REWARD_KWARGS
+
+    legacy = ETSCMarchEnv(**LEGACY_REWARD_KWARGS)  # type: ignore[arg-type]
+    legacy.reset(seed=0)
     env = ETSCMarchEnv()
     env.reset(seed=0)
     env.step(np.zeros(28, np.float32))  # the contact-settling step after the reset
+    legacy.step(np.zeros(28, np.float32))
     for _ in range(30):
         _, reward, terminated, truncated, info = env.step(np.zeros(28, np.float32))
         assert not (terminated or truncated)
-        assert 1.9 < reward <= 2.0
-    assert info["reward_healthy"] == 1.0 and info["ticks"] == 10
+        assert 5.9 < reward <= 6.0
+        _, old_reward, *_ = legacy.step(np.zeros(28, np.float32))
+        assert 1.9 < old_reward <= 2.0
+    assert info["reward_healthy"] == 5.0 and info["ticks"] == 10
     assert info["qp_status"] == "solved" and info["qp_failures"] == 0
     assert info["controller"] == "idc" and info["gains"]["kp_foot"] == 400.0
     assert info["time"] == pytest.approx(31 * 0.02)
     for key in ("delta_G_norm", "delta_C_norm", "foot_slip", "com_error_rms", "torque_rms"):
         assert math.isfinite(info[key]) and info[key] >= 0.0
+
+
+def test_reward_ranks_staying_up_first() -> None:
+    """Default reward: a standing step earns in [2, 6] for any action, a falling step <= 1."""
+    from etsc_gym.envs.march.rewards import StepSummary, get_reward
+
+    env = ETSCMarchEnv()
+    env.reset(seed=4)
+    rng = np.random.default_rng(4)
+    terminated = False
+    while not terminated:  # uniform random residuals: falls within a few seconds
+        _, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 28).astype(np.float32))
+        assert (reward <= 1.0) if terminated else (2.0 <= reward <= 6.0)
+        assert not truncated
+    # The pure function at the caps: each saturated penalty stays below its weight.
+    worst = StepSummary(
+        ticks=10, com=0.0, slip=2000.0, null=1000.0, torque=10.0, com_sq=0.0, null_sq=0.0,
+        tau_sq=0.0, foot_slip=0.0, foot_slip_speed=0.0, push_active=False,
+        push_force=np.zeros(3), last_output=None, last_measured=None,
+    )  # fmt: skip
+    reward, terms = get_reward(worst, False, env.weights)
+    assert reward == pytest.approx(5.0 - 200 / 201 - 100 / 101 - 1 / 2)  # torque q <= 1
+    assert terms["reward_null"] == pytest.approx(-100 / 101)
+    linear, _ = get_reward(worst, False, env.weights, "linear")
+    assert linear == pytest.approx(5.0 - 200 - 100 - 1)
 
 
 # ------------------------------------------------------------------------------ actions
@@ -348,6 +380,7 @@ def test_out_of_box_action_is_clipped() -> None:
         ({"null_weight": "0.1"}, "null_weight"),
         ({"torque_weight": -0.1}, "torque_weight"),
         ({"healthy_reward": -1.0}, "healthy_reward"),
+        ({"penalty_form": "cubic"}, "penalty_form"),
         ({"residual_scale": -1.0}, "residual_scale"),
         ({"gain_range": 0.5}, "gain_range"),
     ],

@@ -23,6 +23,7 @@ from etsc_gym.rl.train import (
     load_policy,
     policy_action,
     policy_files,
+    run_config,
     train,
 )
 
@@ -209,15 +210,21 @@ SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "examples" / "policies" /
 def test_shipped_policy_reproduces_its_documented_episode() -> None:
     """The shipped policy stays up on Push seed 1002, where IDC falls, with docs/rl.md's return."""
     from etsc_gym.envs.evaluate import evaluate_baseline
+    from etsc_gym.envs.march.rewards import LEGACY_REWARD_KWARGS
 
     model, norm = load_policy(SHIPPED_POLICY)
+    legacy = dict(LEGACY_REWARD_KWARGS)  # the reward it was trained and documented with
+    assert run_config(SHIPPED_POLICY)["env_kwargs"] == legacy
     [policy] = evaluate_baseline(
         controller="idc",
         seed=1002,
         policy=lambda obs: policy_action(model, norm, obs),
         env_id="ETSCMarchPush-v0",
+        env_kwargs=legacy,
     )
-    [idc] = evaluate_baseline(controller="idc", seed=1002, env_id="ETSCMarchPush-v0")
+    [idc] = evaluate_baseline(
+        controller="idc", seed=1002, env_id="ETSCMarchPush-v0", env_kwargs=legacy
+    )
     assert idc["fell"] and not policy["fell"]
     assert policy["return"] == pytest.approx(441.04, rel=0.01)  # docs/rl.md, episode 1002
 

@@ -22,7 +22,7 @@ from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
-from etsc_gym.envs.march.rewards import get_reward, summarize_ticks
+from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
 from etsc_gym.envs.march.spaces import (
     ACTION_MODES,
     GAIN_NAMES,
@@ -189,24 +189,33 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    Each term is averaged over the control ticks of the step, reported in
-    `info["reward_<term>"]`, and the reward is their sum in this order (exactly, `==`):
+    Each term is computed from the step mean of its per-tick quantity over the control ticks
+    of the step, reported in `info["reward_<term>"]`, and the reward is their sum in this
+    order (exactly, `==`):
 
-    | term             | per tick                                             | weight (default) |
-    |------------------|------------------------------------------------------|------------------|
-    | `reward_com`     | `com_weight` * exp(-(‖e_G‖ / 0.01 m)²)               | 1.0              |
-    | `reward_slip`    | -`slip_weight` * Σ_k min((‖v_xy,k‖ / 0.05 m/s)², 100) | 0.1              |
-    | `reward_null`    | -`null_weight` * min(‖ė_N / 0.1 1/s‖², 100)          | 0.1              |
-    | `reward_torque`  | -`torque_weight` * mean_i((τ_i / τ_max,i)²)          | 0.1              |
-    | `reward_healthy` | `healthy_reward` if not fallen at the end of the step | 1.0              |
+    | term             | per tick quantity q (x: its step mean)                | weight (default) |
+    |------------------|-------------------------------------------------------|------------------|
+    | `reward_com`     | exp(-(‖e_G‖ / 0.01 m)²); term `com_weight` * x        | 1.0              |
+    | `reward_slip`    | Σ_k min((‖v_xy,k‖ / 0.05 m/s)², 100); -`slip_weight` * f(x) | 1.0        |
+    | `reward_null`    | min(‖ė_N / 0.1 1/s‖², 100); -`null_weight` * f(x)      | 1.0              |
+    | `reward_torque`  | mean_i((τ_i / τ_max,i)²); -`torque_weight` * f(x)      | 1.0              |
+    | `reward_healthy` | `healthy_reward` if not fallen at the end of the step  | 5.0              |
 
-    e_G is the CoM error; v_xy,k the horizontal velocity of the sole of foot k, summed over the
-    feet measured in contact after the tick; τ the applied (clipped) torques, τ_max the motor
-    limits. The caps (100 per foot and per tick) bound the penalties of a falling robot, like
-    Humanoid-v5's `contact_cost_range`, so a step's reward is at least
-    -(200 `slip_weight` + 100 `null_weight` + `torque_weight`). With the defaults the baseline
-    earns about 2 per step; its first step also pays about -0.5 of slip for MuJoCo's contact
-    settling just after the reset (the soles slide at ~0.1 m/s for a few ms).
+    f(x) = x / (1 + x) with `penalty_form="saturated"` (the default), f(x) = x with
+    `"linear"`. e_G is the CoM error; v_xy,k the horizontal velocity of the sole of foot k,
+    summed over the feet measured in contact after the tick; τ the applied (clipped) torques,
+    τ_max the motor limits. The caps (100 per foot and per tick) bound the quantities of a
+    falling robot, like Humanoid-v5's `contact_cost_range`.
+
+    The defaults follow Humanoid-v5's `healthy_reward` convention and rank staying up first:
+    each saturated penalty is below its weight (half of it at one unit: 5 cm/s of slip, 0.1 1/s
+    of ė_N, all joints at their limits), so a standing step earns at least `healthy_reward` -
+    (`slip_weight` + `null_weight` + `torque_weight`) = 2 > 0 and at most 6, and the step of a
+    fall at most `com_weight` = 1: every step survived is worth more than falling, for any
+    action (docs/rl.md, "The reward", has the analysis). The baseline earns about 6 per step.
+    The reward before these defaults is `healthy_reward=1, slip_weight=null_weight=
+    torque_weight=0.1, penalty_form="linear"` (the baseline then earns about 2 per step; its
+    first step pays about -0.5 of slip for MuJoCo's contact settling after the reset).
 
     Diagnostics in `info` (of the last tick of the step unless said): `delta_G_norm` ‖δ_G‖ (the
     base wrench the QP could not realize), `delta_C_norm` [N] ‖planned - measured foot contact
@@ -269,10 +278,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `render_mode`              | None         | None, `"human"`, `"rgb_array"`   |             |
     | `width`, `height`          | 640, 480     | int in [1, 4096] px              | image size  |
     | `com_weight`               | 1.0          | [0, 1e6]                         | reward_com  |
-    | `slip_weight`              | 0.1          | [0, 1e6]                         | reward_slip |
-    | `null_weight`              | 0.1          | [0, 1e6]                         | reward_null |
-    | `torque_weight`            | 0.1          | [0, 1e6]                         | torque      |
-    | `healthy_reward`           | 1.0          | [0, 1e6]                         | alive bonus |
+    | `slip_weight`              | 1.0          | [0, 1e6]                         | reward_slip |
+    | `null_weight`              | 1.0          | [0, 1e6]                         | reward_null |
+    | `torque_weight`            | 1.0          | [0, 1e6]                         | torque      |
+    | `healthy_reward`           | 5.0          | [0, 1e6]                         | alive bonus |
     | `residual_scale`           | 1.0          | [0, 100]                         | residual x  |
     | `gain_range`               | 4.0          | [1, 100]                         | gains range |
     | `push_force`               | 0.0          | [0, 1e4] N                       | push size   |
@@ -282,6 +291,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `mass_randomization`       | 0.0          | [0, 0.5)                         | mass scale  |
     | `friction_range`           | None         | None or lo <= hi in [0.01, 10]   | friction    |
     | `observation_noise`        | 0.0          | [0, 10] (scaled units)           | obs noise   |
+    | `penalty_form`             | "saturated"  | "saturated", "linear"            | penalties   |
 
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The last seven arguments make the
@@ -357,10 +367,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         width: int = 640,
         height: int = 480,
         com_weight: float = 1.0,
-        slip_weight: float = 0.1,
-        null_weight: float = 0.1,
-        torque_weight: float = 0.1,
-        healthy_reward: float = 1.0,
+        slip_weight: float = 1.0,
+        null_weight: float = 1.0,
+        torque_weight: float = 1.0,
+        healthy_reward: float = 5.0,
         residual_scale: float = 1.0,
         gain_range: float = 4.0,
         push_force: float = 0.0,
@@ -370,6 +380,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         mass_randomization: float = 0.0,
         friction_range: tuple[float, float] | None = None,
         observation_noise: float = 0.0,
+        penalty_form: str = "saturated",
         *,
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
@@ -428,6 +439,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             None if friction_range is None else _range("friction_range", friction_range, 0.01, 10.0)
         )
         self.observation_noise = _real("observation_noise", observation_noise, 0.0, 10.0)
+        self.penalty_form: str = _choice("penalty_form", penalty_form, PENALTY_FORMS)
 
         self.robot = load_robot()
         self.nominal_gains = Gains()
@@ -605,7 +617,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._terminated = terminated
         truncated = (not terminated) and self._steps >= self.n_steps
 
-        reward, terms = get_reward(summary, terminated, self.weights)
+        reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
         info: dict[str, Any] = dict(terms)
         info.update(self._diagnostics(summary.last_output, self._measured))
         n = max(summary.ticks, 1)

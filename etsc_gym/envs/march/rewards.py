@@ -19,15 +19,28 @@ from etsc_gym.sim.simulation import Measured, TickRecord
 
 __all__ = [
     "COM_ERROR_SCALE",
+    "LEGACY_REWARD_KWARGS",
     "NULL_ERROR_SCALE",
     "PENALTY_CAP",
+    "PENALTY_FORMS",
     "REWARD_TERMS",
     "SLIP_SPEED_SCALE",
     "StepSummary",
     "get_reward",
+    "saturate",
     "summarize_ticks",
 ]
 
+#: How the penalties grow with their quantity: "saturated" x / (1 + x) or "linear" x.
+PENALTY_FORMS: tuple[str, ...] = ("saturated", "linear")
+#: The env kwargs of the reward before the healthy-first defaults (the same com_weight).
+LEGACY_REWARD_KWARGS: dict[str, float | str] = {
+    "healthy_reward": 1.0,
+    "slip_weight": 0.1,
+    "null_weight": 0.1,
+    "torque_weight": 0.1,
+    "penalty_form": "linear",
+}
 #: Reward terms, in the order they are summed.
 REWARD_TERMS: tuple[str, ...] = ("com", "slip", "null", "torque", "healthy")
 
@@ -144,22 +157,34 @@ def summarize_ticks(records: Sequence[TickRecord], tau_max: np.ndarray) -> StepS
     )
 
 
+def saturate(x: float) -> float:
+    """x / (1 + x): a penalty quantity x >= 0 mapped into [0, 1) (half at x = 1)."""
+    return x / (1.0 + x)
+
+
 def get_reward(
-    summary: StepSummary, terminated: bool, weights: Mapping[str, float]
+    summary: StepSummary,
+    terminated: bool,
+    weights: Mapping[str, float],
+    penalty_form: str = "saturated",
 ) -> tuple[float, dict[str, float]]:
     """The step's reward and its terms ``{"reward_com": ..., ...}`` (summed in this order).
 
-    Each term is its per-tick quantity averaged over the step's ticks times its weight
-    (``weights`` has the keys of :data:`REWARD_TERMS`); ``reward_healthy`` is the weight
-    unless the step terminated. A non-finite term is 0.
+    The CoM term is its per-tick quantity averaged over the step's ticks times its weight;
+    each penalty (slip, null, torque) is its weight times the step mean x of its per-tick
+    quantity, saturated as x / (1 + x) (`penalty_form` "saturated", each penalty below its
+    weight) or linear, x ("linear", the reward before the healthy-first defaults).
+    ``weights`` has the keys of :data:`REWARD_TERMS`; ``reward_healthy`` is the weight unless
+    the step terminated. A non-finite term is 0.
     """
     n = max(summary.ticks, 1)
     w = weights
+    form = saturate if penalty_form == "saturated" else float
     terms = {
         "com": w["com"] * (summary.com / n),
-        "slip": -w["slip"] * (summary.slip / n),
-        "null": -w["null"] * (summary.null / n),
-        "torque": -w["torque"] * (summary.torque / n),
+        "slip": -w["slip"] * form(summary.slip / n),
+        "null": -w["null"] * form(summary.null / n),
+        "torque": -w["torque"] * form(summary.torque / n),
         "healthy": 0.0 if terminated else w["healthy"],
     }
     for k, x in terms.items():
