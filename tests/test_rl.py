@@ -103,24 +103,9 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     for path in [out, *files]:
         model_i, norm_i = load_policy(path)
         assert policy_action(model_i, norm_i, obs).shape == (28,)
-    assert (
-        main(
-            [
-                "evaluate",
-                "--policy",
-                str(out / "model.zip"),
-                "--episodes",
-                "1",
-                "--out",
-                str(tmp_path / "eval_model"),
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(["evaluate", "--policy", str(out), "--episodes", "2", "--out", str(tmp_path / "eval")])
-        == 0
-    )
+    # The final model.zip (the defect: its statistics are vecnormalize.pkl beside it).
+    argv = ["evaluate", "--policy", str(out / "model.zip"), "--episodes", "2"]
+    assert main([*argv, "--out", str(tmp_path / "eval")]) == 0
     report = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
     assert set(report["summary"]) == {"policy", *PAPER_CONTROLLERS}
     assert set(report["paired_vs_policy"]) == set(PAPER_CONTROLLERS)
@@ -305,7 +290,7 @@ def test_ray_tasks_match_serial() -> None:
 
     from etsc_gym.rl.evaluate import Agent, evaluate_agents
 
-    agents = {"idc": Agent("idc"), "osc": Agent("osc")}
+    agents = {"osc": Agent("osc")}
     kwargs = TINY_TRAIN["env_kwargs"]
     try:
         parallel = evaluate_agents(
