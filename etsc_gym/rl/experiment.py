@@ -227,63 +227,87 @@ def select_policy(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return min(rows, key=lambda r: (r["falls"], -r["return"], r["order"]))
 
 
-def validate_seed(
-    run: Path,
+def _load_cache(run: Path, settings: dict[str, int]) -> dict[str, Any]:
+    path = run / VALIDATION_FILE
+    if path.is_file():
+        data = json.loads(path.read_text())
+        if data.get("settings") == settings:
+            rows: dict[str, Any] = data["rows"]
+            return rows
+    return {}
+
+
+def validate_runs(
+    runs: list[Path],
     config: ExperimentConfig,
     backend: str,
     address: str | None,
-) -> list[dict[str, Any]]:
-    """Every policy file of a run on the validation episodes; cached in run/validation.json."""
+) -> list[list[dict[str, Any]]]:
+    """Every policy file of every run on the validation episodes, as one set of parallel jobs.
+
+    Returns one list of rows per run (path, steps, order, falls, mean return, mean CoM error);
+    each run's rows are cached in run/validation.json (reused while the validation settings
+    and the file's modification time are the same).
+    """
     from etsc_gym.rl.train import checkpoint_steps, policy_files, run_config
 
-    cache_path = run / VALIDATION_FILE
     settings = {"seed": config.validation_seed, "episodes": config.validation_episodes}
-    cache: dict[str, Any] = {}
-    if cache_path.is_file():
-        data = json.loads(cache_path.read_text())
-        if data.get("settings") == settings:
-            cache = data["rows"]
-    train_cfg = run_config(run)
-    files = policy_files(run)
-    if not files:
-        raise FileNotFoundError(f"no policy files in {run}")
-    todo = {
-        _candidate_key(run, p): Agent(
-            train_cfg.get("controller", "idc"), str(p), train_cfg.get("action_mode", "residual")
-        )
-        for p in files
-        if _candidate_key(run, p) not in cache
-        or cache[_candidate_key(run, p)]["mtime"] != p.stat().st_mtime
-    }
+    caches = [_load_cache(run, settings) for run in runs]
+    files = [policy_files(run) for run in runs]
+    todo: dict[str, Agent] = {}
+    where: dict[str, tuple[int, str]] = {}
+    for i, run in enumerate(runs):
+        if not files[i]:
+            raise FileNotFoundError(f"no policy files in {run}")
+        train_cfg = run_config(run)
+        for path in files[i]:
+            key = _candidate_key(run, path)
+            cached = caches[i].get(key)
+            if cached is not None and cached["mtime"] == path.stat().st_mtime:
+                continue
+            name = f"{i}:{key}"
+            todo[name] = Agent(
+                train_cfg.get("controller", "idc"),
+                str(path),
+                train_cfg.get("action_mode", "residual"),
+            )
+            where[name] = (i, key)
     if todo:
+        first = run_config(runs[0])
         results = evaluate_agents(
             todo,
             config.validation_episodes,
             config.validation_seed,
-            train_cfg["env_id"],
-            train_cfg.get("env_kwargs", {}),
+            first["env_id"],
+            first.get("env_kwargs", {}),
             chunk=config.chunk,
             backend=backend,
             address=address,
-            label=f"validation episode chunks of {run.name}",
+            label="validation episode chunks",
         )
-        for key, episodes in results.items():
+        for name, episodes in results.items():
+            i, key = where[name]
             summary = agent_summary(episodes)
-            cache[key] = {
+            caches[i][key] = {
                 "falls": summary["falls"],
                 "return": summary["return"]["mean"],
                 "com_error_rms_m": summary["com_error_rms_m"]["mean"],
-                "mtime": (run / key).stat().st_mtime,
+                "mtime": (runs[i] / key).stat().st_mtime,
             }
-        cache_path.write_text(json.dumps({"settings": settings, "rows": cache}, indent=2) + "\n")
-    rows = []
-    for order, p in enumerate(files):
-        key = _candidate_key(run, p)
-        rows.append(
-            {"path": key, "steps": checkpoint_steps(p), "order": order}
-            | {k: cache[key][k] for k in ("falls", "return", "com_error_rms_m")}
-        )
-    return rows
+        for i, run in enumerate(runs):
+            payload = {"settings": settings, "rows": caches[i]}
+            (run / VALIDATION_FILE).write_text(json.dumps(payload, indent=2) + "\n")
+    out = []
+    for i, run in enumerate(runs):
+        rows = []
+        for order, path in enumerate(files[i]):
+            key = _candidate_key(run, path)
+            rows.append(
+                {"path": key, "steps": checkpoint_steps(path), "order": order}
+                | {k: caches[i][key][k] for k in ("falls", "return", "com_error_rms_m")}
+            )
+        out.append(rows)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -332,10 +356,7 @@ def run_experiment(
         return {"runs": [str(r) for r in runs], "timings_s": timings}
 
     t0 = time.perf_counter()
-    validation = {
-        seed: validate_seed(run, config, backend, address)
-        for seed, run in zip(config.seeds, runs, strict=True)
-    }
+    validation = dict(zip(config.seeds, validate_runs(runs, config, backend, address), strict=True))
     selected = {seed: select_policy(rows) for seed, rows in validation.items()}
     timings["validation_s"] = time.perf_counter() - t0
 
