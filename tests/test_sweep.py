@@ -179,15 +179,15 @@ def test_report_limits_and_claims_on_a_known_map() -> None:
         seeds=2,
     )
     records = [_fake_record(grid, k) for k in grid.runs()]
-    data = {"grid": grid.to_json(), "records": records}
-    cells = group_cells(data["grid"], records)
+    grid_json = grid.to_json()
+    cells = group_cells(grid_json, records)
     from etsc_gym.study.sweep_report import cell_summary
 
     summaries = {c: cell_summary(rs) for c, rs in cells.items()}
-    lim = limits(data["grid"], summaries)
+    lim = limits(grid_json, summaries)
     assert lim["idc"]["touchdown"] == [1.0, 1.0, None]  # pushes 0, 100, 150
     assert lim["idc"]["push"] == [100.0, 100.0, None]  # |v| 0.5, 1.0, 1.5
-    claims = claims_across_map(data["grid"], records)
+    claims = claims_across_map(grid_json, records)
     assert claims[(-0.5, 0.0)][0] == (2, 2)  # Figs. 5-6: IDC's landing peak below KDC's
     assert claims[(-1.5, 0.0)][0] == (0, 0)  # both fell: nothing to test
     text = markdown(data)
