@@ -180,6 +180,7 @@ def test_report_limits_and_claims_on_a_known_map() -> None:
     )
     records = [_fake_record(grid, k) for k in grid.runs()]
     grid_json = grid.to_json()
+    data = {"grid": grid_json, "records": records}
     cells = group_cells(grid_json, records)
     from etsc_gym.study.sweep_report import cell_summary
 
