@@ -1,0 +1,31 @@
+// The per-tick dynamics state in the paper's ξ = (ṗ_G, ω_B, q̇): the C++ twin of
+// etsc_gym/dynamics/state.py compute_state (same pinocchio passes, same products).
+#pragma once
+
+#include <pinocchio/spatial.hpp>
+
+#include "model.hpp"
+
+namespace etsc {
+
+struct State {
+  Vec q, v, xi;
+  Eigen::Matrix3d R_B;
+  Eigen::Vector3d p_G;
+  Mat M, X, X_inv, M_xi, M_xi_dot;  // M_xi_dot only with inertia_rate
+  Vec C_xi, g_xi, task_drift;
+  Mat J_xi, J_xi_dot;               // (18, nv)
+  std::array<pinocchio::SE3, 2> foot_poses;
+  std::array<Eigen::Vector3d, 2> hand_positions;
+  std::array<Corners, 2> contact_world;  // sole corners in world axes [m]
+  bool has_M_xi_dot = false;
+  // scratch
+  Mat C, J_stack, X_dot_top, Y, H, J6;
+  void resize(int nv);
+};
+
+// compute_state of state.py for pinocchio (q, v); `data` is scratch.
+void compute_state(const RobotModel &robot, pinocchio::Data &data, const Vec &q, const Vec &v,
+                   bool inertia_rate, State &s);
+
+}  // namespace etsc
