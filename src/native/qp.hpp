@@ -1,0 +1,92 @@
+// The contact-force QP (15) in C++: the scaled formulation of etsc_gym/control/contact_qp.py
+// (point forces at the sole corners, W_G, W_C, ε, linearized friction pyramid), solved exactly
+// by an active-set method on the per-point constraints (primal-dual active set warm started
+// from the previous tick's working set, then the primal active-set method, Nocedal & Wright
+// Alg. 16.3), optionally seeded by proxsuite's dense ProxQP.
+#pragma once
+
+#include <map>
+#include <string>
+
+#include "model.hpp"
+
+namespace etsc {
+
+struct QPConfig {
+  double mu = 0.7;
+  Eigen::Matrix<double, 6, 1> W_G = Eigen::Matrix<double, 6, 1>::Ones();
+  Eigen::Matrix<double, 6, 1> W_C = Eigen::Matrix<double, 6, 1>::Constant(1e-4);
+  double regularization = 1e-8;
+  double f_max = 0.0;  // <= 0: no bound
+  double force_scale = 100.0;
+  double eps_abs = 1e-7;  // primal feasibility tolerance (scaled units), as daqp's
+  int max_iter = 4000;
+  bool proxqp = false;  // seed cold starts with ProxQP instead of the unconstrained minimizer
+  bool has_f_max() const { return f_max > 0.0; }
+};
+
+struct QPResult {
+  Vec lambda;   // (6k)
+  Vec delta_G;  // (6)
+  Mat forces;   // (4k, 3) [N]
+  std::string status;
+  bool solved = true;
+  int iterations = 0;
+};
+
+// Working set of the per-point constraints: `on` (else f = 0), active friction sides
+// sx, sy in {-1, 0, 1}, `top` (f_z = f_max).
+struct WorkingSet {
+  Eigen::ArrayXi on, sx, sy, top;
+  void resize(int n_pts) {
+    on.setZero(n_pts);
+    sx.setZero(n_pts);
+    sy.setZero(n_pts);
+    top.setZero(n_pts);
+  }
+};
+
+struct ModeWorkspace {
+  int k = 0, n_pts = 0, n = 0;
+  Mat G, P, Mq;
+  Vec q;
+  WorkingSet last;
+  bool has_last = false;
+  Mat last_forces;
+  bool has_last_forces = false;
+  void setup(int k_feet);
+};
+
+class ContactQP {
+ public:
+  explicit ContactQP(const QPConfig &cfg) : cfg_(cfg) {}
+  // (15) for the base wrench b, Q_c (6, 6k) and the stacked sole offsets p (4k, 3); mode 1
+  // left, 2 right, 3 both (k = 1, 1, 2). Never throws on numbers: failures use the fallback.
+  void solve(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p, int mode,
+             QPResult &out);
+  void reset();
+  const QPConfig &config() const { return cfg_; }
+  long solves = 0, failures = 0;
+  std::map<std::string, long> failure_reasons;
+
+ private:
+  void build(ModeWorkspace &ws, const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
+             const Mat &p) const;
+  bool minimize(const ModeWorkspace &ws, const WorkingSet &w, Vec &x) const;
+  bool pdas(ModeWorkspace &ws, WorkingSet w, double tol_p, double tol_d, Vec &x, int &rounds) const;
+  bool primal(ModeWorkspace &ws, Mat xpts, WorkingSet w, double tol_d, Vec &x, int &iters) const;
+  void working_set_of(const Mat &xpts, double tau, WorkingSet &w) const;
+  void project(Mat &f, double f_max) const;
+  bool cold_start(ModeWorkspace &ws, Vec &x0) const;
+  void result(const ModeWorkspace &ws, const Mat &forces, const Eigen::Matrix<double, 6, 1> &b,
+              const Mat &Q_c, const std::string &status, bool solved, int iters,
+              QPResult &out) const;
+  void fallback(ModeWorkspace &ws, const std::string &reason,
+                const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p, int iters,
+                QPResult &out);
+  QPConfig cfg_;
+  ModeWorkspace modes_[3];
+  bool ready_[3] = {false, false, false};
+};
+
+}  // namespace etsc
