@@ -1,0 +1,328 @@
+// etsc_gym._native: the thin, checked nanobind binding of the compiled control tick.
+// Every entry point checks shapes, dtypes, finiteness and values before touching the core;
+// misuse raises a Python exception (TypeError, ValueError, FloatingPointError), a failed
+// factorization numpy.linalg.LinAlgError, never a crash.
+#include <cmath>
+#include <string>
+
+#include <mujoco/mujoco.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/map.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+#include <pinocchio/algorithm/crba.hpp>
+
+#include "tick.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using etsc::Mat;
+using etsc::Vec;
+using Array1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Array2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+[[noreturn]] void raise_floating(const std::string &msg) {
+  PyErr_SetString(PyExc_FloatingPointError, msg.c_str());
+  throw nb::python_error();
+}
+
+void check_size(const char *name, size_t got, size_t want) {
+  if (got != want) {
+    throw std::invalid_argument(std::string(name) + " must have shape (" + std::to_string(want) +
+                                ",), got (" + std::to_string(got) + ",)");
+  }
+}
+
+Vec vector_of(const char *name, const Array1 &a, size_t size, bool finite = true) {
+  check_size(name, a.shape(0), size);
+  Vec out = Eigen::Map<const Vec>(a.data(), static_cast<Eigen::Index>(size));
+  if (finite && !out.allFinite()) {
+    throw std::invalid_argument(std::string(name) + " must be finite");
+  }
+  return out;
+}
+
+double finite_number(const char *name, double x, bool positive) {
+  if (!std::isfinite(x) || (positive && !(x > 0.0))) {
+    throw std::invalid_argument(std::string(name) + (positive ? " must be a finite number > 0"
+                                                              : " must be a finite number") +
+                                ", got " + std::to_string(x));
+  }
+  return x;
+}
+
+etsc::Kind kind_of(const std::string &kind) {
+  if (kind == "kdc") return etsc::Kind::kdc;
+  if (kind == "idc") return etsc::Kind::idc;
+  if (kind == "osc") return etsc::Kind::osc;
+  if (kind == "osc_full") return etsc::Kind::osc_full;
+  throw std::invalid_argument("kind must be one of ('kdc', 'idc', 'osc', 'osc_full'), got '" +
+                              kind + "'");
+}
+
+// Writes `M` row-major into buf[off:off + size] and advances off.
+template <typename Derived>
+void put(double *buf, size_t &off, const Eigen::MatrixBase<Derived> &M) {
+  Eigen::Map<RowMat>(buf + off, M.rows(), M.cols()) = M;
+  off += static_cast<size_t>(M.size());
+}
+
+struct Native {
+  etsc::Controller ctl;
+  size_t small_size = 0, big_size = 0;
+
+  explicit Native(etsc::Controller c) : ctl(std::move(c)) {
+    const size_t nq = ctl.robot().model.nq, nv = ctl.robot().nv(), n = ctl.robot().n(),
+                 r = ctl.robot().r(), m = etsc::M_TASK, T = etsc::N_TASK_ROWS;
+    small_size = 2 * n + nv + 2 * T + 4 * r + n + m + 6 + nq + nv + nv + 3 + m + nv + nv + 18 +
+                 6 + 6 + 24 + 9;
+    big_size = 4 * nv * nv + nv + 2 * m * nv + nv * nv + n * m + n * r + r * nv + 2 * nv * nv +
+               r * r;
+  }
+
+  nb::tuple compute(const Array1 &q, const Array1 &v, const Array1 &ref, int mode,
+                    std::optional<Array1> residual, Out1 small, Out1 big) {
+    const etsc::RobotModel &robot = ctl.robot();
+    const size_t nq = robot.model.nq, nv = robot.nv();
+    check_size("q", q.shape(0), nq);
+    check_size("v", v.shape(0), nv);
+    check_size("ref", ref.shape(0), etsc::REF_SIZE);
+    check_size("small", small.shape(0), small_size);
+    check_size("big", big.shape(0), big_size);
+    if (mode < 0 || mode > 3) {
+      throw std::invalid_argument("mode must be 0 (no contact), 1 (left), 2 (right) or 3 (both), "
+                                  "got " + std::to_string(mode));
+    }
+    const Vec qv = Eigen::Map<const Vec>(q.data(), nq);
+    const Vec vv = Eigen::Map<const Vec>(v.data(), nv);
+    if (!qv.allFinite() || !vv.allFinite()) raise_floating("non-finite state (q, v)");
+    if (!Eigen::Map<const Vec>(ref.data(), etsc::REF_SIZE).allFinite()) {
+      raise_floating("non-finite reference");
+    }
+    const double *res = nullptr;
+    if (residual) {
+      check_size("xdd_residual", residual->shape(0), nv);
+      if (!Eigen::Map<const Vec>(residual->data(), nv).allFinite()) {
+        raise_floating("non-finite xdd_residual");
+      }
+      res = residual->data();
+    }
+    {
+      nb::gil_scoped_release release;
+      ctl.compute(qv, vv, ref.data(), mode, res);
+    }
+    const etsc::Output &o = ctl.output();
+    const etsc::State &s = ctl.state();
+    const etsc::Space &sp = ctl.space();
+    double *a = small.data();
+    size_t off = 0;
+    put(a, off, o.tau);
+    put(a, off, o.tau_unclipped);
+    put(a, off, o.xdd_E_ref);
+    put(a, off, o.e);
+    put(a, off, o.e_dot);
+    put(a, off, o.xdot_N_d);
+    put(a, off, o.e_N_dot);
+    put(a, off, o.e_N_int);
+    put(a, off, o.nvej);
+    put(a, off, o.e_N_dot_idc);
+    put(a, off, o.lambda_tilde);
+    put(a, off, o.delta_G);
+    put(a, off, s.q);
+    put(a, off, s.v);
+    put(a, off, s.xi);
+    put(a, off, s.p_G);
+    put(a, off, s.task_drift);
+    put(a, off, sp.T_E_dot_xi);
+    put(a, off, sp.xdot_E);
+    for (int k = 0; k < 2; ++k) put(a, off, s.foot_poses[k].rotation());
+    for (int k = 0; k < 2; ++k) put(a, off, s.foot_poses[k].translation());
+    for (int k = 0; k < 2; ++k) put(a, off, s.hand_positions[k]);
+    for (int k = 0; k < 2; ++k) put(a, off, s.contact_world[k]);
+    put(a, off, s.R_B);
+    double *B = big.data();
+    off = 0;
+    put(B, off, s.M);
+    put(B, off, s.X);
+    put(B, off, s.X_inv);
+    put(B, off, s.M_xi);
+    put(B, off, s.C_xi);
+    put(B, off, s.J_xi);
+    put(B, off, s.J_xi_dot);
+    if (s.has_M_xi_dot) {
+      put(B, off, s.M_xi_dot);
+    } else {
+      off += nv * nv;
+    }
+    put(B, off, sp.J_sharp);
+    put(B, off, sp.V_hat);
+    put(B, off, sp.J_N);
+    put(B, off, sp.T_E);
+    put(B, off, sp.T_E_inv);
+    put(B, off, sp.Lambda_NN);
+    return nb::make_tuple(o.qp_status, o.qp_solved, s.has_M_xi_dot);
+  }
+};
+
+Native make_native(const std::string &mjcf, const std::array<std::string, 2> &foot_frames,
+                   const std::array<std::string, 2> &hand_frames, const Array2 &corners,
+                   const std::vector<int> &posture, const std::string &kind, const Array1 &eta,
+                   const Array1 &q_d, double kappa, double control_dt, double null_integral_limit,
+                   bool clip_torque, const Array1 &tau_limits, const Array1 &K_P,
+                   const Array1 &K_D, double kd_null, double ki_null, double qp_mu,
+                   const Array1 &qp_W_G, const Array1 &qp_W_C, double qp_regularization,
+                   std::optional<double> qp_f_max, double qp_force_scale, double qp_eps_abs,
+                   int qp_max_iter, const std::string &qp_solver) {
+  if (corners.shape(0) != 4 || corners.shape(1) != 3) {
+    throw std::invalid_argument("corners must have shape (4, 3)");
+  }
+  const etsc::Corners c = Eigen::Map<const etsc::Corners>(corners.data());
+  if (!c.allFinite()) throw std::invalid_argument("corners must be finite");
+  etsc::RobotModel robot = etsc::make_robot(mjcf, foot_frames, hand_frames, c, posture);
+  const size_t n = robot.n();
+  etsc::ControllerConfig cfg;
+  cfg.kind = kind_of(kind);
+  cfg.eta = vector_of("eta", eta, n);
+  if ((cfg.eta.array() < 0.0).any()) throw std::invalid_argument("eta must be >= 0");
+  cfg.q_d = vector_of("q_d", q_d, n);
+  cfg.kappa = finite_number("kappa", kappa, true);
+  cfg.control_dt = finite_number("control_dt", control_dt, true);
+  cfg.null_integral_limit = finite_number("null_integral_limit", null_integral_limit, true);
+  cfg.clip_torque = clip_torque;
+  cfg.tau_limits = vector_of("tau_limits", tau_limits, n);
+  if (!(cfg.tau_limits.array() > 0.0).all()) throw std::invalid_argument("tau_limits must be > 0");
+  cfg.K_P = vector_of("K_P", K_P, etsc::N_TASK_ROWS);
+  cfg.K_D = vector_of("K_D", K_D, etsc::N_TASK_ROWS);
+  cfg.kd_null = finite_number("kd_null", kd_null, true);
+  cfg.ki_null = finite_number("ki_null", ki_null, true);
+  cfg.qp.mu = finite_number("qp_mu", qp_mu, true);
+  cfg.qp.W_G = vector_of("qp_W_G", qp_W_G, 6);
+  cfg.qp.W_C = vector_of("qp_W_C", qp_W_C, 6);
+  if ((cfg.qp.W_G.array() < 0).any() || (cfg.qp.W_C.array() < 0).any()) {
+    throw std::invalid_argument("qp_W_G and qp_W_C must be >= 0");
+  }
+  cfg.qp.regularization = finite_number("qp_regularization", qp_regularization, true);
+  cfg.qp.f_max = qp_f_max ? finite_number("qp_f_max", *qp_f_max, true) : 0.0;
+  cfg.qp.force_scale = finite_number("qp_force_scale", qp_force_scale, true);
+  cfg.qp.eps_abs = finite_number("qp_eps_abs", qp_eps_abs, true);
+  if (qp_max_iter < 1) throw std::invalid_argument("qp_max_iter must be >= 1");
+  cfg.qp.max_iter = qp_max_iter;
+  if (qp_solver != "active_set" && qp_solver != "proxqp") {
+    throw std::invalid_argument("qp_solver must be 'active_set' or 'proxqp', got '" + qp_solver +
+                                "'");
+  }
+  cfg.qp.proxqp = qp_solver == "proxqp";
+  return Native(etsc::Controller(std::move(robot), std::move(cfg)));
+}
+
+nb::object optional_vector(bool has, const Vec &x) {
+  if (!has) return nb::none();
+  nb::list out;
+  for (Eigen::Index i = 0; i < x.size(); ++i) out.append(x[i]);
+  return out;
+}
+
+}  // namespace
+
+NB_MODULE(_native, mod) {
+  mod.doc() = "The compiled control tick of etsc-gym (KDC, IDC, OSC, osc_full).";
+  // Kept for the life of the process (never decref'd at interpreter shutdown).
+  static nb::handle lin_alg_error =
+      nb::object(nb::module_::import_("numpy.linalg").attr("LinAlgError")).release();
+  nb::register_exception_translator(
+      [](const std::exception_ptr &p, void *payload) {
+        try {
+          std::rethrow_exception(p);
+        } catch (const etsc::LinAlgError &e) {
+          PyErr_SetString(static_cast<nb::handle *>(payload)->ptr(), e.what());
+        }
+      },
+      &lin_alg_error);
+  mod.attr("REF_SIZE") = etsc::REF_SIZE;
+  mod.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  mod.attr("MUJOCO_VERSION") = mjVERSION_HEADER;
+  mod.def("mujoco_library_version", []() { return std::string(mj_versionString()); },
+          "The version string of the libmujoco the module is linked to.");
+
+  nb::class_<Native>(mod, "Controller")
+      .def(nb::new_(&make_native), "mjcf"_a, "foot_frames"_a, "hand_frames"_a, "corners"_a,
+           "posture"_a, "kind"_a, "eta"_a, "q_d"_a, "kappa"_a, "control_dt"_a,
+           "null_integral_limit"_a, "clip_torque"_a, "tau_limits"_a, "K_P"_a, "K_D"_a,
+           "kd_null"_a, "ki_null"_a, "qp_mu"_a, "qp_W_G"_a, "qp_W_C"_a, "qp_regularization"_a,
+           "qp_f_max"_a.none(), "qp_force_scale"_a, "qp_eps_abs"_a, "qp_max_iter"_a,
+           "qp_solver"_a)
+      .def("compute", &Native::compute, "q"_a, "v"_a, "ref"_a, "mode"_a,
+           "xdd_residual"_a.none(), "small"_a, "big"_a,
+           "One tick; fills the output buffers, returns (qp_status, qp_solved, has_M_xi_dot).")
+      .def_prop_ro("small_size", [](const Native &s) { return s.small_size; })
+      .def_prop_ro("big_size", [](const Native &s) { return s.big_size; })
+      .def_prop_ro("nq", [](const Native &s) { return s.ctl.robot().model.nq; })
+      .def_prop_ro("nv", [](const Native &s) { return s.ctl.robot().nv(); })
+      .def_prop_ro("total_mass", [](const Native &s) { return s.ctl.robot().total_mass; })
+      .def_prop_ro("foot_frames",
+                   [](const Native &s) {
+                     return std::array<size_t, 2>{s.ctl.robot().feet[0], s.ctl.robot().feet[1]};
+                   })
+      .def_prop_ro("hand_frames",
+                   [](const Native &s) {
+                     return std::array<size_t, 2>{s.ctl.robot().hands[0],
+                                                  s.ctl.robot().hands[1]};
+                   })
+      .def("reset", [](Native &s) { s.ctl.reset(); },
+           "Forget the integrator, the ẋ_N,d history and the QP warm starts.")
+      .def(
+          "set_gains",
+          [](Native &s, const Array1 &K_P, const Array1 &K_D, double kd_null, double ki_null) {
+            const Vec kp = vector_of("K_P", K_P, etsc::N_TASK_ROWS);
+            const Vec kd = vector_of("K_D", K_D, etsc::N_TASK_ROWS);
+            s.ctl.set_gains(kp, kd, finite_number("kd_null", kd_null, true),
+                            finite_number("ki_null", ki_null, true));
+          },
+          "K_P"_a, "K_D"_a, "kd_null"_a, "ki_null"_a)
+      .def(
+          "get_integrator",
+          [](const Native &s) {
+            return nb::make_tuple(optional_vector(true, s.ctl.e_N_int),
+                                  optional_vector(s.ctl.has_prev, s.ctl.prev_xdot_N_d));
+          },
+          "(∫ė_N dt, previous ẋ_N,d or None).")
+      .def(
+          "set_integrator",
+          [](Native &s, const Array1 &e_N_int, std::optional<Array1> prev) {
+            const size_t r = s.ctl.robot().r();
+            s.ctl.e_N_int = vector_of("e_N_int", e_N_int, r);
+            s.ctl.has_prev = prev.has_value();
+            if (prev) s.ctl.prev_xdot_N_d = vector_of("prev_xdot_N_d", *prev, r);
+          },
+          "e_N_int"_a, "prev_xdot_N_d"_a.none())
+      .def(
+          "mass_matrix",
+          [](Native &s, const Array1 &q) {
+            const etsc::RobotModel &robot = s.ctl.robot();
+            const Vec qv = vector_of("q", q, robot.model.nq);
+            pinocchio::Data data(robot.model);
+            pinocchio::crba(robot.model, data, qv);
+            Mat M = data.M.triangularView<Eigen::Upper>();
+            M.triangularView<Eigen::StrictlyLower>() = M.transpose();
+            nb::list rows;
+            for (Eigen::Index i = 0; i < M.rows(); ++i) {
+              nb::list row;
+              for (Eigen::Index j = 0; j < M.cols(); ++j) row.append(M(i, j));
+              rows.append(row);
+            }
+            return rows;
+          },
+          "q"_a, "M(q) of the C++ model (CRBA), as nested lists.")
+      .def_prop_ro("qp_solves", [](Native &s) { return s.ctl.qp().solves; })
+      .def_prop_ro("qp_failures", [](Native &s) { return s.ctl.qp().failures; })
+      .def_prop_ro("qp_failure_reasons", [](Native &s) { return s.ctl.qp().failure_reasons; })
+      .def_prop_ro("torque_saturations", [](Native &s) { return s.ctl.torque_saturations; });
+}
