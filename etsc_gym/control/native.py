@@ -1,0 +1,452 @@
+"""The compiled control tick: :class:`NativeController`, the C++ twin of WholeBodyController.
+
+``etsc_gym._native`` (built by ``pip install`` from ``src/native/``, see docs/native.md)
+computes a whole tick of KDC, IDC or OSC in one call: the state in ξ (pinocchio from C++), the
+extended maps, the task errors and references, the contact QP (15) (an exact active-set
+solver) and the torque. :class:`NativeController` has the interface of
+:class:`~etsc_gym.control.controller.WholeBodyController` (``compute``, ``reset``,
+``set_gains``, ``e_N_int``, ``qp.failures``, ``torque_saturations``) and returns the same
+:class:`~etsc_gym.control.controller.ControlOutput`; the Python controller stays the readable
+reference, and ``tests/test_native.py`` holds the two together at every tick of recorded
+marches.
+
+Selection: :func:`make_controller` with ``backend="python"`` or ``"native"``; None reads the
+environment variable ``ETSC_GYM_BACKEND`` and otherwise uses :data:`DEFAULT_BACKEND`. If the
+module is missing or does not match the installed pin and mujoco, :func:`native_module`
+raises an ImportError that says why and how to rebuild; the Python backend always works.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections import Counter
+from time import perf_counter_ns
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from etsc_gym.control.config import ControllerConfig, Gains
+from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
+from etsc_gym.control.planner import Reference
+from etsc_gym.dynamics.extended import ExtendedSpace
+from etsc_gym.dynamics.state import M_TASK, DynamicsState, fast_frozen
+from etsc_gym.model.robot import FOOT_FRAMES, HAND_FRAMES, Robot
+
+#: The valid ``backend`` values.
+BACKENDS: tuple[str, ...] = ("python", "native")
+#: The environment variable that selects the backend when none is given.
+BACKEND_ENV = "ETSC_GYM_BACKEND"
+#: The backend used when neither the argument nor the environment variable names one. Python
+#: until the native tick is proven equal at every tick (tests/test_native.py) and the
+#: simulation and environments select it too.
+DEFAULT_BACKEND = "python"
+#: How to rebuild the module (the error messages say it).
+REBUILD_HINT = (
+    "rebuild it from the repository root with `pip install -e . --no-build-isolation` "
+    "(needs the build requirements of pyproject.toml in the environment) or `pip install .`; "
+    "backend='python' works without it"
+)
+#: QP solvers of the native contact QP: the exact active-set method warm started from the
+#: previous tick's working set ("active_set", cold starts from the unconstrained minimiser),
+#: or the same with cold starts seeded by proxsuite's dense ProxQP ("proxqp").
+NATIVE_QP_SOLVERS: tuple[str, ...] = ("active_set", "proxqp")
+
+_MODES: dict[tuple[int, ...], int] = {(): 0, (0,): 1, (1,): 2, (0, 1): 3}
+_module: ModuleType | None = None
+
+
+def native_module() -> ModuleType:
+    """``etsc_gym._native``, checked against the installed pin and mujoco.
+
+    Raises:
+        ImportError: the module is not built, fails to load, or was built against other pin or
+            mujoco versions; the message says which and how to rebuild.
+    """
+    global _module
+    if _module is not None:
+        return _module
+    try:
+        mod = importlib.import_module("etsc_gym._native")
+    except ImportError as exc:
+        raise ImportError(
+            f"the compiled control tick etsc_gym._native is not available ({exc}); {REBUILD_HINT}"
+        ) from exc
+    import mujoco
+
+    built = (mod.PINOCCHIO_VERSION, mod.mujoco_library_version())
+    running = (pin.__version__, mujoco.__version__)
+    if built != running:
+        raise ImportError(
+            f"etsc_gym._native was built against pin {built[0]} and mujoco {built[1]}, but pin "
+            f"{running[0]} and mujoco {running[1]} are installed; {REBUILD_HINT}"
+        )
+    _module = mod
+    return mod
+
+
+def native_available() -> tuple[bool, str]:
+    """(True, "") if the native backend can be used, else (False, why)."""
+    try:
+        native_module()
+    except ImportError as exc:
+        return False, str(exc)
+    return True, ""
+
+
+def resolve_backend(backend: str | None = None) -> str:
+    """The backend to use: `backend`, else ``$ETSC_GYM_BACKEND``, else :data:`DEFAULT_BACKEND`."""
+    source = "backend"
+    if backend is None:
+        backend = os.environ.get(BACKEND_ENV) or DEFAULT_BACKEND
+        source = BACKEND_ENV
+    if backend not in BACKENDS:
+        raise ValueError(f"{source} must be one of {BACKENDS}, got {backend!r}")
+    return backend
+
+
+def make_controller(
+    robot: Robot, config: ControllerConfig | None = None, backend: str | None = None
+) -> WholeBodyController | NativeController:
+    """A controller of `config` on the chosen backend (see :func:`resolve_backend`)."""
+    if resolve_backend(backend) == "native":
+        return NativeController(robot, config)
+    return WholeBodyController(robot, config)
+
+
+def flat_reference(ref: Reference) -> np.ndarray:
+    """The planner's reference as the native tick's flat vector (78,), rotations row-major."""
+    return np.concatenate(
+        (
+            ref.com,
+            ref.com_vel,
+            ref.com_acc,
+            ref.base_rotation.ravel(),
+            ref.base_ang_vel,
+            ref.base_ang_acc,
+            *ref.foot_positions,
+            *ref.foot_velocities,
+            *ref.foot_accelerations,
+            ref.foot_rotations[0].ravel(),
+            ref.foot_rotations[1].ravel(),
+            *ref.hand_positions,
+            *ref.hand_velocities,
+            *ref.hand_accelerations,
+        )
+    )
+
+
+class NativeQPCounters:
+    """The native contact QP's lifetime counters, named as :class:`ContactQP`'s."""
+
+    def __init__(self, core: Any) -> None:
+        self._core = core
+
+    @property
+    def solves(self) -> int:
+        """Number of QP solves (ticks with at least one foot in contact)."""
+        return int(self._core.qp_solves)
+
+    @property
+    def failures(self) -> int:
+        """Number of solves that ended in the fallback."""
+        return int(self._core.qp_failures)
+
+    @property
+    def failure_reasons(self) -> Counter[str]:
+        """Fallbacks per reason."""
+        return Counter(dict(self._core.qp_failure_reasons))
+
+
+def _layout(
+    fields: tuple[tuple[str, tuple[int, ...]], ...],
+) -> tuple[int, list[tuple[str, slice, tuple[int, ...]]]]:
+    out, off = [], 0
+    for name, shape in fields:
+        size = int(np.prod(shape))
+        out.append((name, slice(off, off + size), shape))
+        off += size
+    return off, out
+
+
+class NativeController:
+    """KDC, IDC, OSC or osc_full computed by ``etsc_gym._native`` (Sec. 3).
+
+    The interface of :class:`~etsc_gym.control.controller.WholeBodyController`. The C++ core
+    rebuilds the pinocchio model from ``robot.mjcf`` (``pinocchio::mjcf::buildModel``, as
+    :func:`~etsc_gym.model.robot.load_robot` does), holds the integrator ∫ė_N dt, the previous
+    ẋ_N,d and the QP working sets. ``timer`` is accepted for compatibility, but only the whole
+    tick is timed (stage "total").
+
+    Raises:
+        ImportError: the module is not available (see :func:`native_module`).
+        ValueError: the C++ model disagrees with `robot` (sizes, task frames, mass).
+    """
+
+    backend = "native"
+
+    def __init__(
+        self,
+        robot: Robot,
+        config: ControllerConfig | None = None,
+        qp_solver: str = "active_set",
+    ) -> None:
+        mod = native_module()
+        if qp_solver not in NATIVE_QP_SOLVERS:
+            raise ValueError(f"qp_solver must be one of {NATIVE_QP_SOLVERS}, got {qp_solver!r}")
+        self.robot = robot
+        self.config = config if config is not None else ControllerConfig()
+        cfg, qp = self.config, self.config.qp
+        self.gains: Gains = cfg.gains
+        self.qp_solver = qp_solver
+        self._core = mod.Controller(
+            mjcf=str(robot.mjcf),
+            foot_frames=FOOT_FRAMES,
+            hand_frames=HAND_FRAMES,
+            corners=np.ascontiguousarray(robot.contact_points, dtype=float),
+            posture=list(robot.posture_joint_indices()),
+            kind=cfg.kind,
+            eta=np.asarray(cfg.eta, dtype=float),
+            q_d=np.asarray(cfg.q_d, dtype=float),
+            kappa=float(cfg.kappa_value),
+            control_dt=float(cfg.control_dt),
+            null_integral_limit=float(cfg.null_integral_limit),
+            clip_torque=bool(cfg.clip_torque),
+            tau_limits=np.ascontiguousarray(robot.torque_limits, dtype=float),
+            K_P=cfg.gains.K_P(),
+            K_D=cfg.gains.K_D(),
+            kd_null=float(cfg.gains.kd_null),
+            ki_null=float(cfg.gains.ki_null),
+            qp_mu=float(qp.mu),
+            qp_W_G=qp.W_G_diag,
+            qp_W_C=qp.W_C_diag,
+            qp_regularization=float(qp.regularization),
+            qp_f_max=qp.f_max,
+            qp_force_scale=float(qp.force_scale),
+            qp_eps_abs=float(qp.eps_abs),
+            qp_max_iter=int(qp.max_iter),
+            qp_solver=qp_solver,
+        )
+        core = self._core
+        same = (
+            core.nq == robot.nq
+            and core.nv == robot.nv
+            and tuple(core.foot_frames) == tuple(robot.foot_frames)
+            and tuple(core.hand_frames) == tuple(robot.hand_frames)
+            and core.total_mass == robot.total_mass
+        )
+        if not same:
+            raise ValueError(
+                f"the C++ model of {robot.mjcf} differs from the Python one (nq, nv, task "
+                f"frames or mass); {REBUILD_HINT}"
+            )
+        self.qp = NativeQPCounters(core)
+        #: Optional tick timer; the native tick records the stage "total" only.
+        self.timer: TickTimer | None = None
+        nv, nq, n = robot.nv, robot.nq, robot.n
+        r, T = n - M_TASK, 24
+        small_size, self._small = _layout(
+            (
+                ("tau", (n,)),
+                ("tau_unclipped", (n,)),
+                ("xdd_E_ref", (nv,)),
+                ("e", (T,)),
+                ("e_dot", (T,)),
+                ("xdot_N_d", (r,)),
+                ("e_N_dot", (r,)),
+                ("e_N_int", (r,)),
+                ("null_velocity_error_joint", (n,)),
+                ("e_N_dot_idc", (r,)),
+                ("lambda_tilde", (M_TASK,)),
+                ("delta_G", (6,)),
+                ("q", (nq,)),
+                ("v", (nv,)),
+                ("xi", (nv,)),
+                ("p_G", (3,)),
+                ("task_drift", (M_TASK,)),
+                ("T_E_dot_xi", (nv,)),
+                ("xdot_E", (nv,)),
+                ("foot_R", (2, 3, 3)),
+                ("foot_t", (2, 3)),
+                ("hands", (2, 3)),
+                ("contact_world", (2, 4, 3)),
+                ("R_B", (3, 3)),
+            )
+        )
+        big_size, self._big = _layout(
+            (
+                ("M", (nv, nv)),
+                ("X", (nv, nv)),
+                ("X_inv", (nv, nv)),
+                ("M_xi", (nv, nv)),
+                ("C_xi", (nv,)),
+                ("J_xi", (M_TASK, nv)),
+                ("J_xi_dot", (M_TASK, nv)),
+                ("M_xi_dot", (nv, nv)),
+                ("J_hat_T_sharp", (n, M_TASK)),
+                ("V_hat", (n, r)),
+                ("J_N", (r, nv)),
+                ("T_E", (nv, nv)),
+                ("T_E_inv", (nv, nv)),
+                ("Lambda_NN", (r, r)),
+            )
+        )
+        if (small_size, big_size) != (core.small_size, core.big_size):
+            raise ImportError(f"etsc_gym._native has another output layout; {REBUILD_HINT}")
+        g_xi = np.zeros(nv)
+        g_xi[:3] = -robot.total_mass * robot.model.gravity.linear
+        g_xi.flags.writeable = False
+        self._g_xi = g_xi
+        self._eye_n = np.eye(n)
+        self._eye_nv = np.eye(nv)
+        for arr in (self._eye_n, self._eye_nv):
+            arr.flags.writeable = False
+        self._weighting = cfg.weighting
+
+    @property
+    def kind(self) -> str:
+        """The controller: kdc, idc, osc or osc_full."""
+        return self.config.kind
+
+    @property
+    def torque_saturations(self) -> int:
+        """Ticks on which τ was clipped to the motor limits."""
+        return int(self._core.torque_saturations)
+
+    @property
+    def e_N_int(self) -> np.ndarray:
+        """The null-space integrator ∫ė_N dt (a copy)."""
+        return np.array(self._core.get_integrator()[0])
+
+    def integrator_state(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """(∫ė_N dt, the previous ẋ_N,d or None): what the tick carries to the next one."""
+        e_int, prev = self._core.get_integrator()
+        return np.array(e_int), None if prev is None else np.array(prev)
+
+    def set_integrator_state(self, e_N_int: np.ndarray, prev_xdot_N_d: np.ndarray | None) -> None:
+        """Set ∫ė_N dt and the previous ẋ_N,d (None: none yet), e.g. from a Python controller."""
+        prev = None if prev_xdot_N_d is None else np.ascontiguousarray(prev_xdot_N_d, float)
+        self._core.set_integrator(np.ascontiguousarray(e_N_int, dtype=float), prev)
+
+    def reset(self) -> None:
+        """Forget the integrator, ẍ_N,d history and QP warm starts (not the failure counters)."""
+        self._core.reset()
+
+    def set_gains(self, gains: Gains) -> None:
+        """Use other gains from the next tick on (the environments' gains action)."""
+        self.gains = gains
+        self._core.set_gains(gains.K_P(), gains.K_D(), float(gains.kd_null), float(gains.ki_null))
+
+    def compute(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        ref: Reference,
+        contact_feet: tuple[int, ...],
+        xdd_residual: np.ndarray | None = None,
+    ) -> ControlOutput:
+        """One control tick, as :meth:`WholeBodyController.compute`.
+
+        Raises:
+            ValueError: an invalid `contact_feet` or wrong shapes.
+            FloatingPointError: a non-finite q, v, reference or residual (the simulation's
+                "diverged" path, as the Python tick's non-finite torques).
+            np.linalg.LinAlgError: Ĵ_T loses rank or another factorization fails.
+        """
+        timer = self.timer
+        t0 = perf_counter_ns() if timer is not None else 0
+        mode = _MODES.get(contact_feet)
+        if mode is None:
+            raise ValueError(
+                f"contact_feet must be one of {tuple(_MODES)} (0 = left, 1 = right), "
+                f"got {contact_feet!r}"
+            )
+        res = None if xdd_residual is None else np.ascontiguousarray(xdd_residual, dtype=float)
+        core = self._core
+        small = np.empty(core.small_size)
+        big = np.empty(core.big_size)
+        status, solved, has_M_dot = core.compute(
+            np.ascontiguousarray(q, dtype=float),
+            np.ascontiguousarray(v, dtype=float),
+            flat_reference(ref),
+            mode,
+            res,
+            small,
+            big,
+        )
+        a = {name: small[sl].reshape(shape) for name, sl, shape in self._small}
+        b = {name: big[sl].reshape(shape) for name, sl, shape in self._big}
+        foot_R, foot_t = a["foot_R"], a["foot_t"]
+        hands, corners = a["hands"], a["contact_world"]
+        M_xi = b["M_xi"]
+        state = fast_frozen(
+            DynamicsState,
+            {
+                "q": a["q"],
+                "v": a["v"],
+                "xi": a["xi"],
+                "R_B": a["R_B"],
+                "p_G": a["p_G"],
+                "total_mass": self.robot.total_mass,
+                "M": b["M"],
+                "X": b["X"],
+                "X_inv": b["X_inv"],
+                "M_xi": M_xi,
+                "C_xi": b["C_xi"],
+                "g_xi": self._g_xi,
+                "J_xi": b["J_xi"],
+                "task_drift": a["task_drift"],
+                "foot_poses": (pin.SE3(foot_R[0], foot_t[0]), pin.SE3(foot_R[1], foot_t[1])),
+                "hand_positions": (hands[0], hands[1]),
+                "contact_points_world": (corners[0], corners[1]),
+                "J_xi_dot": b["J_xi_dot"],
+                "M_xi_dot": b["M_xi_dot"] if has_M_dot else None,
+            },
+        )
+        idc = self._weighting == "idc"
+        xdot_E = a["xdot_E"]
+        space = fast_frozen(
+            ExtendedSpace,
+            {
+                "kind": self._weighting,
+                "W_T": M_xi[6:, 6:] if idc else self._eye_n,
+                "W_N": M_xi if idc else self._eye_nv,
+                "J_hat_T_sharp": b["J_hat_T_sharp"],
+                "V_hat": b["V_hat"],
+                "J_N": b["J_N"],
+                "T_E": b["T_E"],
+                "T_E_inv": b["T_E_inv"],
+                "T_E_dot_xi": a["T_E_dot_xi"],
+                "xdot_E": xdot_E,
+                "Lambda_NN": b["Lambda_NN"],
+            },
+        )
+        out = fast_frozen(
+            ControlOutput,
+            {
+                "tau": a["tau"],
+                "tau_unclipped": a["tau_unclipped"],
+                "xdd_E_ref": a["xdd_E_ref"],
+                "e": a["e"],
+                "e_dot": a["e_dot"],
+                "xdot_N": xdot_E[24:],
+                "xdot_N_d": a["xdot_N_d"],
+                "e_N_dot": a["e_N_dot"],
+                "e_N_int": a["e_N_int"],
+                "null_velocity_error_joint": a["null_velocity_error_joint"],
+                "e_N_dot_idc": a["e_N_dot_idc"],
+                "lambda_tilde": a["lambda_tilde"],
+                "delta_G": a["delta_G"],
+                "contact_feet": contact_feet,
+                "qp_status": status,
+                "qp_solved": solved,
+                "state": state,
+                "space": space,
+            },
+        )
+        if timer is not None:
+            t1 = perf_counter_ns()
+            timer.samples["total"].append(t1 - t0)
+        return out
