@@ -260,7 +260,7 @@ NB_MODULE(_native, mod) {
            "qp_f_max"_a.none(), "qp_force_scale"_a, "qp_eps_abs"_a, "qp_max_iter"_a,
            "qp_solver"_a)
       .def("compute", &Native::compute, "q"_a, "v"_a, "ref"_a, "mode"_a,
-           "xdd_residual"_a.none(), "small"_a, "big"_a,
+           "xdd_residual"_a.none(), "small"_a.noconvert(), "big"_a.noconvert(),
            "One tick; fills the output buffers, returns (qp_status, qp_solved, has_M_xi_dot).")
       .def_prop_ro("small_size", [](const Native &s) { return s.small_size; })
       .def_prop_ro("big_size", [](const Native &s) { return s.big_size; })
@@ -321,6 +321,17 @@ NB_MODULE(_native, mod) {
             return rows;
           },
           "q"_a, "M(q) of the C++ model (CRBA), as nested lists.")
+      .def(
+          "qp_point_forces",
+          [](const Native &s) {
+            const Mat &f = s.ctl.qp_result().forces;
+            nb::list rows;
+            for (Eigen::Index i = 0; i < f.rows(); ++i) {
+              rows.append(nb::make_tuple(f(i, 0), f(i, 1), f(i, 2)));
+            }
+            return rows;
+          },
+          "The point forces [N] of the last QP solve (rows: sole corners of the contact feet).")
       .def_prop_ro("qp_solves", [](Native &s) { return s.ctl.qp().solves; })
       .def_prop_ro("qp_failures", [](Native &s) { return s.ctl.qp().failures; })
       .def_prop_ro("qp_failure_reasons", [](Native &s) { return s.ctl.qp().failure_reasons; })
