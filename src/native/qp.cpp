@@ -390,7 +390,9 @@ void ContactQP::solve(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, cons
     fallback(ws, finite ? "non-finite QP data" : "non-finite input", b, Q_c, p, 0, out);
     return;
   }
-  const double tol_p = cfg_.eps_abs;
+  // Primal feasibility of a subspace minimiser, tighter than daqp's eps_abs: the active
+  // set is the exact one up to round-off (a looser tolerance keeps slightly violated sets).
+  const double tol_p = 1e-10 * std::max(1.0, ws.has_last_forces ? ws.last_forces.col(2).maxCoeff() / cfg_.force_scale : 1.0);
   const double tol_d = 1e-12 * std::max(1.0, ws.q.cwiseAbs().maxCoeff());
   Vec x(ws.n);
   int iters = 0;
