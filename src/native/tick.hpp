@@ -48,6 +48,7 @@ class Controller {
   const Space &space() const { return sp_; }
   const Output &output() const { return out_; }
   ContactQP &qp() { return qp_; }
+  const QPResult &qp_result() const { return qr_; }
 
   Vec e_N_int;
   Vec prev_xdot_N_d;
