@@ -175,6 +175,7 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
     import numpy as np
 
     from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.controller import WholeBodyController
     from etsc_gym.control.planner import MarchConfig
     from etsc_gym.control.qp import ContactQP, ContactQPConfig, ContactQPResult
     from etsc_gym.sim.simulation import MarchSimulation
@@ -188,7 +189,9 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
             ControllerConfig(kind=kind, qp=ContactQPConfig(backend="daqp")),
             MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5),
             log=False,
+            backend="python",
         )
+        assert isinstance(sim.controller, WholeBodyController)
         daqp_qp = sim.controller.qp
         osqp_qp = ContactQP(ContactQPConfig(backend="osqp"))
         solve_daqp = daqp_qp.solve_stacked

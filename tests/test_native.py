@@ -33,7 +33,7 @@ _OK, _WHY = native_available()
 native = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")
 
 #: Controllers the native tick implements.
-KINDS = ("kdc", "idc", "osc")
+KINDS = ("kdc", "idc", "osc", "osc_full")
 #: Fields of the output compared at every tick.
 OUTPUT_FIELDS = (
     "tau", "tau_unclipped", "lambda_tilde", "delta_G", "e", "e_dot", "xdd_E_ref", "xdot_N",
@@ -63,8 +63,9 @@ def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
     the field's largest |python| over the march), the number of ticks and the number of QP
     status mismatches.
     """
-    sim = MarchSimulation(ControllerConfig(kind=kind), march=MARCH, log=False)
+    sim = MarchSimulation(ControllerConfig(kind=kind), march=MARCH, log=False, backend="python")
     py = sim.controller
+    assert isinstance(py, WholeBodyController)
     nat = NativeController(sim.robot, py.config)
     chest = sim.model.body("chest").id
     pairs: list[tuple[ControlOutput, ControlOutput]] = []
@@ -147,9 +148,8 @@ def test_closed_loop_trajectory() -> None:
     runs = []
     march = MarchConfig(duration=10.0)
     for native_backend in (False, True):
-        sim = MarchSimulation(ControllerConfig(kind="idc"), march=march, log=False)
-        if native_backend:
-            sim.controller = NativeController(sim.robot, sim.controller.config)  # type: ignore[assignment]
+        backend = "native" if native_backend else "python"
+        sim = MarchSimulation(ControllerConfig(kind="idc"), march=march, log=False, backend=backend)
         qpos = []
         for _ in range(round(march.duration / sim.dt)):
             assert sim.control_step() is not None
@@ -188,7 +188,10 @@ def test_bad_input_raises(robot: Robot) -> None:
         (TypeError, lambda: core.compute(q, v, r, 3, None, small.astype(np.float32), big)),
         (TypeError, lambda: core.compute(q, v, r, 3, None, small[::2].copy()[::2], big)),
         (FloatingPointError, lambda: core.compute(q * np.nan, v, r, 3, None, small, big)),
-        (FloatingPointError, lambda: core.compute(q, v * np.inf, r, 3, None, small, big)),
+        (
+            FloatingPointError,
+            lambda: core.compute(q, np.full_like(v, np.inf), r, 3, None, small, big),
+        ),
         (FloatingPointError, lambda: core.compute(q, v, r * np.nan, 3, None, small, big)),
         (
             FloatingPointError,
@@ -221,7 +224,7 @@ def test_bad_input_raises(robot: Robot) -> None:
         with pytest.raises((ValueError, RuntimeError)):
             mod.Controller(**{**kwargs, key: value})
     blank = mod.Controller.__new__(mod.Controller)
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError), pytest.warns(RuntimeWarning, match="uninitialized"):
         blank.compute(q, v, r, 3, None, small, big)
     # A singular task Jacobian is a LinAlgError (the simulation's "diverged" path).
     q_bad = q.copy()
@@ -269,8 +272,8 @@ def _constructor_kwargs(robot: Robot) -> dict[str, object]:
 @native
 def test_nonfinite_state_ends_the_run() -> None:
     """A non-finite state under the native controller ends the run as diverged, no crash."""
-    sim = MarchSimulation(ControllerConfig(kind="idc"), log=False)
-    sim.controller = NativeController(sim.robot, sim.controller.config)  # type: ignore[assignment]
+    sim = MarchSimulation(ControllerConfig(kind="idc"), log=False, backend="native")
+    assert isinstance(sim.controller, NativeController)
     assert sim.control_step() is not None
     sim.data.qvel[10] = np.nan
     assert sim.control_step() is None

@@ -32,7 +32,8 @@ from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
 from etsc_gym.control.planner import Reference
 from etsc_gym.dynamics.extended import ExtendedSpace
-from etsc_gym.dynamics.state import M_TASK, DynamicsState, fast_frozen
+from etsc_gym.dynamics.state import M_TASK, DynamicsState
+from etsc_gym.frozen import fast_frozen
 from etsc_gym.model.robot import FOOT_FRAMES, HAND_FRAMES, Robot
 
 #: The valid ``backend`` values.
@@ -109,7 +110,7 @@ def resolve_backend(backend: str | None = None) -> str:
 
 def make_controller(
     robot: Robot, config: ControllerConfig | None = None, backend: str | None = None
-) -> WholeBodyController | NativeController:
+) -> Controller:
     """A controller of `config` on the chosen backend (see :func:`resolve_backend`)."""
     if resolve_backend(backend) == "native":
         return NativeController(robot, config)
@@ -339,6 +340,11 @@ class NativeController:
         self.gains = gains
         self._core.set_gains(gains.K_P(), gains.K_D(), float(gains.kd_null), float(gains.ki_null))
 
+    @property
+    def weighting(self) -> str:
+        """The W_T, W_N weighting of this controller (``ControllerConfig.weighting``)."""
+        return self._weighting
+
     def compute(
         self,
         q: np.ndarray,
@@ -450,3 +456,7 @@ class NativeController:
             t1 = perf_counter_ns()
             timer.samples["total"].append(t1 - t0)
         return out
+
+
+#: A controller of either backend (the same interface).
+Controller = WholeBodyController | NativeController

@@ -26,7 +26,8 @@ import mujoco
 import numpy as np
 
 from etsc_gym.control.config import ControllerConfig, Gains
-from etsc_gym.control.controller import ControlOutput, WholeBodyController
+from etsc_gym.control.controller import ControlOutput
+from etsc_gym.control.native import Controller, make_controller, resolve_backend
 from etsc_gym.control.planner import (
     InitialPoses,
     MarchConfig,
@@ -170,6 +171,8 @@ class MarchSimulation:
         robot: the pinocchio model (default: the shipped robot).
         log: record every tick in :attr:`log` (the study's per-tick arrays).
         log_coupling: also record ‖Λ̃_N‖ and ‖Γ̃_N‖ per tick (slower).
+        backend: the controllers' backend, "python" or "native" (the compiled tick); None reads
+            ``ETSC_GYM_BACKEND`` (:func:`etsc_gym.control.native.resolve_backend`).
 
     Raises:
         ValueError: when ``sim.control_decimation`` x the MJCF's timestep differs from
@@ -185,7 +188,9 @@ class MarchSimulation:
         robot: Robot | None = None,
         log: bool = True,
         log_coupling: bool = False,
+        backend: str | None = None,
     ) -> None:
+        self.backend = resolve_backend(backend)
         self.robot = robot if robot is not None else load_robot()
         self.sim_config = sim if sim is not None else SimConfig()
         self.march_config = march if march is not None else MarchConfig()
@@ -195,11 +200,11 @@ class MarchSimulation:
         config = controller if controller is not None else ControllerConfig()
         self._check_tick(config)
         self._controller_config = config
-        self._controllers: dict[str, WholeBodyController] = {
-            config.kind: WholeBodyController(self.robot, config)
+        self._controllers: dict[str, Controller] = {
+            config.kind: make_controller(self.robot, config, self.backend)
         }
         self._active = self._controllers[config.kind]
-        self._probes: dict[str, WholeBodyController] = {}
+        self._probes: dict[str, Controller] = {}
         self._qp_failures_at_reset: dict[str, int] = {}
         self._log_enabled = log
         self._log_coupling = log_coupling
@@ -282,11 +287,11 @@ class MarchSimulation:
         return float(self.data.time)
 
     @property
-    def controller(self) -> WholeBodyController:
+    def controller(self) -> Controller:
         """The active controller (read it; switch with :meth:`set_controller`)."""
         return self._active
 
-    def controller_by_kind(self, kind: str) -> WholeBodyController:
+    def controller_by_kind(self, kind: str) -> Controller:
         """The held controller of this kind (KeyError if none was made)."""
         return self._controllers[kind]
 
@@ -360,7 +365,7 @@ class MarchSimulation:
         controller = self._controllers.get(kind)
         if controller is None:
             config = replace(self._controller_config, kind=kind)  # ValueError for a bad kind
-            controller = WholeBodyController(self.robot, config)
+            controller = make_controller(self.robot, config, self.backend)
             self._controllers[kind] = controller
         self._active = controller
         controller.reset()
@@ -383,7 +388,7 @@ class MarchSimulation:
         active = self._active
         probe = self._probes.get(active.kind)
         if probe is None:
-            probe = WholeBodyController(self.robot, active.config)
+            probe = make_controller(self.robot, active.config, self.backend)
             self._probes[active.kind] = probe
         probe.reset()
         probe.set_gains(active.gains)

@@ -19,7 +19,8 @@ import numpy as np
 from gymnasium import spaces
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
-from etsc_gym.control.controller import ControlOutput, WholeBodyController
+from etsc_gym.control.controller import ControlOutput
+from etsc_gym.control.native import Controller
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
@@ -494,12 +495,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return self.control_ticks_per_step * self.sim.dt
 
     @property
-    def active_controller(self) -> WholeBodyController:
+    def active_controller(self) -> Controller:
         """The controller the simulation runs now."""
         return self.sim.controller
 
     @property
-    def controllers(self) -> dict[str, WholeBodyController]:
+    def controllers(self) -> dict[str, Controller]:
         """The simulation's controllers by kind (three in select mode, else one)."""
         return {kind: self.sim.controller_by_kind(kind) for kind in self.sim.controller_kinds}
 
