@@ -20,7 +20,8 @@ struct State {
   std::array<Corners, 2> contact_world;  // sole corners in world axes [m]
   bool has_M_xi_dot = false;
   // scratch
-  Mat C, J_stack, X_dot_top, Y, H, J6;
+  Mat H;  // the Coriolis matrix of (1) in ξ, X^-T (C X^-1 - M X^-1 Ẋ X^-1) (with Ṁ_xi)
+  Mat C, J_stack, X_dot_top, Y, J6;
   void resize(int nv);
 };
 

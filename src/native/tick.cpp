@@ -120,6 +120,19 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
     Vec f = s_.M_xi * Ta;
     f += s_.C_xi;
     y = T_sharp.transpose() * f;
+    if (cfg_.kind == Kind::osc) {
+      // (20): leave (Γ_GN; Γ_TN) ẋ_N uncompensated, as (24) does. With u = (0, V̂ ẋ_N) and
+      // R = T_E^-1[:, :6+m]: (Γ_GN; Γ_TN) ẋ_N = R^T (C_ξ u - M R (0, J̇_ξ u)), C_ξ the
+      // Coriolis matrix of (1) in ξ (the state's H, Ṁ_ξ = H + H^T).
+      Vec u = Vec::Zero(nv);
+      u.tail(n) = sp_.V_hat * xdot_N;
+      Vec task_rate = Vec::Zero(N_TASK_ROWS);
+      task_rate.tail(m) = s_.J_xi_dot * u;
+      const auto R_t = sp_.T_E_inv.leftCols(N_TASK_ROWS);
+      Vec w = s_.H * u;
+      w.noalias() -= s_.M_xi * (R_t * task_rate);
+      y.noalias() -= R_t.transpose() * w;
+    }
     b = y.head(6) + Q_T_t.transpose() * y.tail(m) + s_.g_xi.head(6);
   } else {
     // (29), then h = M ξ̇^ref + C ξ: base rows the QP demand, joint rows the torque (28).
