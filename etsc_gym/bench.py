@@ -51,6 +51,8 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("import_time_s", "<", 1.0, "s", "import etsc_gym (median, fresh process)"),
     ("import_pulls_torch", "==", 0.0, "", "import etsc_gym imports torch"),
     ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
+    ("native_idc_tick_median_us", "<=", 75.0, "µs", "IDC tick median, native backend"),
+    ("sim_rtf_native_idc", ">=", 15.0, "x", "simulation loop with native IDC, real-time factor"),
 )
 
 
@@ -162,6 +164,82 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
     result[f"{kind}_ticks"] = float(len(timer))
     result[f"{kind}_fell"] = float(sim.fell)
     result[f"sim_rtf_{kind}"] = sim.time / wall if wall > 0 else float("nan")
+    return result
+
+
+def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
+    """The native backend (etsc_gym._native) beside the Python one, in the same run.
+
+    Per controller: the native tick's median and p90 [µs] and the real-time factor of the
+    simulation loop with the native controller on the nominal march. For IDC also both ticks
+    interleaved on the same states (Python then native at every tick of one march), whose
+    ratio is the figure that survives a noisy machine. ``backend_native`` says whether the
+    module was available (if not, ``backend_native_error`` why, and no native figures).
+    """
+    import numpy as np
+
+    from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
+    from etsc_gym.control.native import NativeController, native_available
+    from etsc_gym.control.planner import MarchConfig, Reference
+    from etsc_gym.sim.simulation import MarchSimulation
+
+    ok, why = native_available()
+    result: dict[str, Any] = {"backends": "python,native" if ok else "python", "backend_native": ok}
+    if not ok:
+        result["backend_native_error"] = why
+        return result
+    march = MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5)
+    clock = time.perf_counter_ns
+    for kind in CONTROLLERS:
+        sim = MarchSimulation(ControllerConfig(kind=kind), march, log=False, backend="native")
+        timer = TickTimer()
+        sim.controller.timer = timer
+        loop_ns: list[float] = []
+        wall0 = clock()
+        for _ in range(round(duration / sim.dt)):
+            t0 = clock()
+            out = sim.control_step()
+            loop_ns.append(clock() - t0)
+            if out is None:
+                break
+        wall = (clock() - wall0) * 1e-9
+        ticks = [float(x) for x in timer.samples["total"]]
+        result[f"native_{kind}_tick_median_us"] = statistics.median(ticks) / 1e3
+        result[f"native_{kind}_tick_p90_us"] = float(np.percentile(ticks, 90.0)) / 1e3
+        result[f"native_{kind}_loop_median_us"] = statistics.median(loop_ns) / 1e3
+        result[f"native_{kind}_fell"] = float(sim.fell)
+        result[f"sim_rtf_native_{kind}"] = sim.time / wall if wall > 0 else float("nan")
+    # IDC, both backends on the same states: Python drives the march, native alongside.
+    sim = MarchSimulation(ControllerConfig(kind="idc"), march, log=False, backend="python")
+    py = sim.controller
+    assert isinstance(py, WholeBodyController)
+    nat = NativeController(sim.robot, py.config)
+    t_py: list[float] = []
+    t_nat: list[float] = []
+    py_compute = py.compute
+
+    def both(
+        q: np.ndarray,
+        v: np.ndarray,
+        ref: Reference,
+        feet: tuple[int, ...],
+        xdd_residual: np.ndarray | None = None,
+    ) -> ControlOutput:
+        t0 = clock()
+        out = py_compute(q, v, ref, feet, xdd_residual)
+        t1 = clock()
+        nat.compute(q, v, ref, feet, xdd_residual)
+        t2 = clock()
+        t_py.append(t1 - t0)
+        t_nat.append(t2 - t1)
+        return out
+
+    py.compute = both  # type: ignore[method-assign,assignment]
+    sim.run(duration)
+    result["idc_interleaved_python_tick_median_us"] = statistics.median(t_py) / 1e3
+    result["idc_interleaved_native_tick_median_us"] = statistics.median(t_nat) / 1e3
+    result["idc_native_speedup"] = statistics.median(t_py) / statistics.median(t_nat)
     return result
 
 
@@ -419,6 +497,8 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     for kind in CONTROLLERS:
         say(f"{kind} march")
         results.update(bench_controller(kind, duration))
+    say("native backend")
+    results.update(bench_native(duration))
     say("QP backends in lockstep")
     results.update(bench_qp_backends(0.2 if quick else 10.0))
     say("ETSCMarch-v0")
@@ -504,6 +584,7 @@ def format_report(results: dict[str, Any]) -> str:
             value = format(results[key.format(kind=kind)], fmt)
             row += f"  {value}{'x' if key.startswith('sim_rtf') else ''} {'':6s}"
         lines.append(row)
+    lines += _native_rows(results)
     lines += [
         "",
         "contact QP backends in lockstep (same QP data, warm started)",
@@ -536,6 +617,34 @@ def format_report(results: dict[str, Any]) -> str:
     for label, value, goal, verdict in target_verdicts(results):
         lines.append(f"  {label:<48s} {value:>12s} {goal:>10s}   {verdict}")
     return "\n".join(lines)
+
+
+def _native_rows(results: dict[str, Any]) -> list[str]:
+    """The report's rows of the native backend (from :func:`bench_native`)."""
+    if not results.get("backend_native"):
+        return ["", f"native backend: not available ({results.get('backend_native_error', '')})"]
+    lines = [
+        "",
+        "native backend (etsc_gym._native) [µs]   "
+        + "".join(f"{kind.upper():>17s}" for kind in CONTROLLERS),
+    ]
+    for label, key, unit in (
+        ("controller tick, median", "native_{kind}_tick_median_us", ""),
+        ("controller tick, p90", "native_{kind}_tick_p90_us", ""),
+        ("simulation loop per tick", "native_{kind}_loop_median_us", ""),
+        ("real-time factor", "sim_rtf_native_{kind}", "x"),
+    ):
+        row = f"  {label:<39s}"
+        for kind in CONTROLLERS:
+            row += f"  {results[key.format(kind=kind)]:7.2f}{unit or ' '} {'':6s}"
+        lines.append(row)
+    lines.append(
+        f"  IDC, both on the same states: python "
+        f"{results['idc_interleaved_python_tick_median_us']:.1f} µs, native "
+        f"{results['idc_interleaved_native_tick_median_us']:.1f} µs "
+        f"({results['idc_native_speedup']:.2f}x)"
+    )
+    return lines
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

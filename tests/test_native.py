@@ -296,3 +296,16 @@ def test_backend_selection(robot: Robot, monkeypatch: pytest.MonkeyPatch) -> Non
     else:
         with pytest.raises(ImportError, match="pip install"):
             make_controller(robot, backend="native")
+
+
+@native
+def test_bench_reports_both_backends() -> None:
+    """`bench`'s native rows name both backends and have every controller's figures."""
+    from etsc_gym.bench import CONTROLLERS, bench_native
+
+    results = bench_native(0.1)
+    assert results["backends"] == "python,native" and results["backend_native"] is True
+    keys = {"idc_interleaved_python_tick_median_us", "idc_interleaved_native_tick_median_us"}
+    for kind in CONTROLLERS:
+        keys |= {f"native_{kind}_tick_median_us", f"sim_rtf_native_{kind}"}
+    assert keys <= set(results), sorted(keys - set(results))
