@@ -332,6 +332,8 @@ NB_MODULE(_native, mod) {
             return rows;
           },
           "The point forces [N] of the last QP solve (rows: sole corners of the contact feet).")
+      .def_prop_ro("qp_last_solve_ns", [](Native &s) { return s.ctl.qp().last_solve_ns; },
+                   "Duration of the last QP solve [ns] (0 before the first).")
       .def_prop_ro("qp_solves", [](Native &s) { return s.ctl.qp().solves; })
       .def_prop_ro("qp_failures", [](Native &s) { return s.ctl.qp().failures; })
       .def_prop_ro("qp_failure_reasons", [](Native &s) { return s.ctl.qp().failure_reasons; })

@@ -1,5 +1,6 @@
 #include "qp.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -16,6 +17,12 @@ constexpr int POINTS_PER_FOOT = 4;
 int sign_of(double x) { return (x > 0.0) - (x < 0.0); }
 }  // namespace
 
+struct ProxState {
+  proxsuite::proxqp::dense::QP<double> qp;
+  bool initialized = false;
+  ProxState(int n, int nc) : qp(n, 0, nc) {}
+};
+
 void ModeWorkspace::setup(int k_feet) {
   k = k_feet;
   n_pts = POINTS_PER_FOOT * k;
@@ -30,6 +37,7 @@ void ModeWorkspace::setup(int k_feet) {
   last.resize(n_pts);
   has_last = false;
   has_last_forces = false;
+  prox.reset();
 }
 
 void ContactQP::reset() {
@@ -302,9 +310,27 @@ bool ContactQP::primal(ModeWorkspace &ws, Mat x, WorkingSet w, double tol_d, Vec
 }
 
 bool ContactQP::cold_start(ModeWorkspace &ws, Vec &x0) const {
-  if (cfg_.proxqp) {
-    // ProxQP on the scaled QP: min ½xᵀPx + qᵀx s.t. l <= C x <= u, C the per-point rows.
-    const int n = ws.n, nc = 5 * ws.n_pts;
+  Eigen::LLT<Mat> llt(ws.P);
+  if (llt.info() != Eigen::Success) return false;
+  x0 = llt.solve(-ws.q);
+  return x0.allFinite();
+}
+
+bool ContactQP::proxqp_solve(ModeWorkspace &ws, Vec &x0) const {
+  // ProxQP on the scaled QP: min ½xᵀPx + qᵀx s.t. l <= C x <= u, C the per-point rows of
+  // friction_constraints; warm started from its previous solution of this mode.
+  const int n = ws.n, nc = 5 * ws.n_pts;
+  if (!ws.prox) {
+    ws.prox = std::make_shared<ProxState>(n, nc);
+    auto &qp = ws.prox->qp;
+    qp.settings.eps_abs = 1e-9;
+    qp.settings.eps_rel = 0.0;
+    qp.settings.max_iter = cfg_.max_iter;
+    qp.settings.verbose = false;
+    qp.settings.initial_guess = proxsuite::proxqp::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
+  }
+  auto &qp = ws.prox->qp;
+  if (!ws.prox->initialized) {
     Mat C = Mat::Zero(nc, n);
     Vec l(nc), u(nc);
     const double inf = 1e20, mu = cfg_.mu;
@@ -318,19 +344,14 @@ bool ContactQP::cold_start(ModeWorkspace &ws, Vec &x0) const {
       C(r + 3, c + 1) = 1.0, C(r + 3, c + 2) = -mu, l[r + 3] = -inf, u[r + 3] = 0.0;
       C(r + 4, c + 1) = 1.0, C(r + 4, c + 2) = mu, l[r + 4] = 0.0, u[r + 4] = inf;
     }
-    proxsuite::proxqp::dense::QP<double> qp(n, 0, nc);
-    qp.settings.eps_abs = 1e-9;
-    qp.settings.eps_rel = 0.0;
-    qp.settings.max_iter = cfg_.max_iter;
-    qp.settings.verbose = false;
     qp.init(ws.P, ws.q, proxsuite::nullopt, proxsuite::nullopt, C, l, u);
-    qp.solve();
-    x0 = qp.results.x;
-    return x0.allFinite();
+    ws.prox->initialized = true;
+  } else {
+    qp.update(ws.P, ws.q, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt,
+              proxsuite::nullopt, proxsuite::nullopt);
   }
-  Eigen::LLT<Mat> llt(ws.P);
-  if (llt.info() != Eigen::Success) return false;
-  x0 = llt.solve(-ws.q);
+  qp.solve();
+  x0 = qp.results.x;
   return x0.allFinite();
 }
 
@@ -378,6 +399,15 @@ void ContactQP::fallback(ModeWorkspace &ws, const std::string &reason,
 
 void ContactQP::solve(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p,
                       int mode, QPResult &out) {
+  const auto t0 = std::chrono::steady_clock::now();
+  solve_impl(b, Q_c, p, mode, out);
+  last_solve_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                      std::chrono::steady_clock::now() - t0)
+                      .count();
+}
+
+void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p,
+                           int mode, QPResult &out) {
   ++solves;
   ModeWorkspace &ws = modes_[mode - 1];
   if (!ready_[mode - 1]) {
@@ -396,10 +426,10 @@ void ContactQP::solve(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, cons
   const double tol_d = 1e-12 * std::max(1.0, ws.q.cwiseAbs().maxCoeff());
   Vec x(ws.n);
   int iters = 0;
-  bool ok = ws.has_last && pdas(ws, ws.last, tol_p, tol_d, x, iters);
+  bool ok = !cfg_.proxqp && ws.has_last && pdas(ws, ws.last, tol_p, tol_d, x, iters);
   if (!ok) {
     Vec x0;
-    if (cold_start(ws, x0)) {
+    if (cfg_.proxqp ? proxqp_solve(ws, x0) : cold_start(ws, x0)) {
       Mat xp(ws.n_pts, 3);
       for (int i = 0; i < ws.n_pts; ++i)
         for (int c = 0; c < 3; ++c) xp(i, c) = x0[3 * i + c];

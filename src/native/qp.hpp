@@ -6,6 +6,7 @@
 #pragma once
 
 #include <map>
+#include <memory>
 #include <string>
 
 #include "model.hpp"
@@ -21,7 +22,10 @@ struct QPConfig {
   double force_scale = 100.0;
   double eps_abs = 1e-7;  // primal feasibility tolerance (scaled units), as daqp's
   int max_iter = 4000;
-  bool proxqp = false;  // seed cold starts with ProxQP instead of the unconstrained minimizer
+  // Solve every tick with proxsuite's dense ProxQP (warm started) and polish its solution on
+  // the identified working set (the active-set method); else the active set alone, warm
+  // started from the previous tick's working set.
+  bool proxqp = false;
   bool has_f_max() const { return f_max > 0.0; }
 };
 
@@ -46,8 +50,11 @@ struct WorkingSet {
   }
 };
 
+struct ProxState;  // proxsuite's solver of one mode (qp.cpp)
+
 struct ModeWorkspace {
   int k = 0, n_pts = 0, n = 0;
+  std::shared_ptr<ProxState> prox;
   Mat G, P, Mq;
   Vec q;
   WorkingSet last;
@@ -67,9 +74,12 @@ class ContactQP {
   void reset();
   const QPConfig &config() const { return cfg_; }
   long solves = 0, failures = 0;
+  long last_solve_ns = 0;  // duration of the last solve (building the data included)
   std::map<std::string, long> failure_reasons;
 
  private:
+  void solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p, int mode,
+                  QPResult &out);
   void build(ModeWorkspace &ws, const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
              const Mat &p) const;
   bool minimize(const ModeWorkspace &ws, const WorkingSet &w, Vec &x) const;
@@ -78,6 +88,7 @@ class ContactQP {
   void working_set_of(const Mat &xpts, double tau, WorkingSet &w) const;
   void project(Mat &f, double f_max) const;
   bool cold_start(ModeWorkspace &ws, Vec &x0) const;
+  bool proxqp_solve(ModeWorkspace &ws, Vec &x0) const;
   void result(const ModeWorkspace &ws, const Mat &forces, const Eigen::Matrix<double, 6, 1> &b,
               const Mat &Q_c, const std::string &status, bool solved, int iters,
               QPResult &out) const;
