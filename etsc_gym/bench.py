@@ -243,6 +243,63 @@ def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
     return result
 
 
+def bench_native_qp(duration: float = MARCH_DURATION) -> dict[str, Any]:
+    """The native QP's two solvers side by side on the QP data of the IDC march.
+
+    The march is driven by the Python IDC (daqp); two native IDC controllers run alongside on
+    the same states, one with the exact active set warm started from the previous working set
+    ("active_set", the default), one solving every tick with proxsuite's dense ProxQP (warm
+    started) polished on its working set ("proxqp"). Reported per solver: the median QP time
+    measured inside C++ [µs] (building P and q included) and the largest |Δλ̃| against daqp [N].
+    """
+    import numpy as np
+
+    from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.controller import ControlOutput, WholeBodyController
+    from etsc_gym.control.native import NativeController, native_available
+    from etsc_gym.control.planner import MarchConfig, Reference
+    from etsc_gym.sim.simulation import MarchSimulation
+
+    if not native_available()[0]:
+        return {}
+    march = MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5)
+    sim = MarchSimulation(ControllerConfig(kind="idc"), march, log=False, backend="python")
+    py = sim.controller
+    assert isinstance(py, WholeBodyController)
+    solvers = {
+        name: NativeController(sim.robot, py.config, qp_solver=name)
+        for name in ("active_set", "proxqp")
+    }
+    times: dict[str, list[float]] = {name: [] for name in solvers}
+    d_lam = dict.fromkeys(solvers, 0.0)
+    py_compute = py.compute
+
+    def lockstep(
+        q: np.ndarray,
+        v: np.ndarray,
+        ref: Reference,
+        feet: tuple[int, ...],
+        xdd_residual: np.ndarray | None = None,
+    ) -> ControlOutput:
+        out = py_compute(q, v, ref, feet, xdd_residual)
+        for name, nat in solvers.items():
+            o = nat.compute(q, v, ref, feet, xdd_residual)
+            if feet:
+                times[name].append(float(nat._core.qp_last_solve_ns))
+                d_lam[name] = max(
+                    d_lam[name], float(np.abs(o.lambda_tilde - out.lambda_tilde).max())
+                )
+        return out
+
+    py.compute = lockstep  # type: ignore[method-assign,assignment]
+    sim.run(duration)
+    result: dict[str, Any] = {}
+    for name in solvers:
+        result[f"native_qp_{name}_median_us"] = statistics.median(times[name]) / 1e3
+        result[f"native_qp_{name}_max_dlambda_N"] = d_lam[name]
+    return result
+
+
 def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
     """daqp and OSQP in lockstep on the QP data of the march of each controller.
 
@@ -499,6 +556,7 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         results.update(bench_controller(kind, duration))
     say("native backend")
     results.update(bench_native(duration))
+    results.update(bench_native_qp(0.2 if quick else 10.0))
     say("QP backends in lockstep")
     results.update(bench_qp_backends(0.2 if quick else 10.0))
     say("ETSCMarch-v0")
@@ -644,6 +702,14 @@ def _native_rows(results: dict[str, Any]) -> list[str]:
         f"{results['idc_interleaved_native_tick_median_us']:.1f} µs "
         f"({results['idc_native_speedup']:.2f}x)"
     )
+    if "native_qp_active_set_median_us" in results:
+        lines.append(
+            "  native QP on the IDC march: active set "
+            f"{results['native_qp_active_set_median_us']:.1f} µs (max |Δλ̃| vs daqp "
+            f"{results['native_qp_active_set_max_dlambda_N']:.1e} N), ProxQP + polish "
+            f"{results['native_qp_proxqp_median_us']:.1f} µs "
+            f"({results['native_qp_proxqp_max_dlambda_N']:.1e} N)"
+        )
     return lines
 
 

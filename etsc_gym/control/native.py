@@ -18,6 +18,7 @@ raises an ImportError that says why and how to rebuild; the Python backend alway
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import os
 from collections import Counter
@@ -305,6 +306,7 @@ class NativeController:
         for arr in (self._eye_n, self._eye_nv):
             arr.flags.writeable = False
         self._weighting = cfg.weighting
+        self._spec = _field_spec(self._small, self._big, cfg.weighting, self._eye_n, self._eye_nv)
 
     @property
     def kind(self) -> str:
@@ -382,69 +384,22 @@ class NativeController:
             small,
             big,
         )
-        a = {name: small[sl].reshape(shape) for name, sl, shape in self._small}
-        b = {name: big[sl].reshape(shape) for name, sl, shape in self._big}
-        foot_R, foot_t = a["foot_R"], a["foot_t"]
-        hands, corners = a["hands"], a["contact_world"]
-        M_xi = b["M_xi"]
+        src = _Source(small, big, self._spec, has_M_dot)
         state = fast_frozen(
-            DynamicsState,
+            _LazyState,
             {
-                "q": a["q"],
-                "v": a["v"],
-                "xi": a["xi"],
-                "R_B": a["R_B"],
-                "p_G": a["p_G"],
+                "_src": src,
                 "total_mass": self.robot.total_mass,
-                "M": b["M"],
-                "X": b["X"],
-                "X_inv": b["X_inv"],
-                "M_xi": M_xi,
-                "C_xi": b["C_xi"],
                 "g_xi": self._g_xi,
-                "J_xi": b["J_xi"],
-                "task_drift": a["task_drift"],
-                "foot_poses": (pin.SE3(foot_R[0], foot_t[0]), pin.SE3(foot_R[1], foot_t[1])),
-                "hand_positions": (hands[0], hands[1]),
-                "contact_points_world": (corners[0], corners[1]),
-                "J_xi_dot": b["J_xi_dot"],
-                "M_xi_dot": b["M_xi_dot"] if has_M_dot else None,
+                "J_xi_dot": src.field("J_xi_dot"),
+                "M_xi_dot": src.field("M_xi_dot") if has_M_dot else None,
             },
         )
-        idc = self._weighting == "idc"
-        xdot_E = a["xdot_E"]
-        space = fast_frozen(
-            ExtendedSpace,
-            {
-                "kind": self._weighting,
-                "W_T": M_xi[6:, 6:] if idc else self._eye_n,
-                "W_N": M_xi if idc else self._eye_nv,
-                "J_hat_T_sharp": b["J_hat_T_sharp"],
-                "V_hat": b["V_hat"],
-                "J_N": b["J_N"],
-                "T_E": b["T_E"],
-                "T_E_inv": b["T_E_inv"],
-                "T_E_dot_xi": a["T_E_dot_xi"],
-                "xdot_E": xdot_E,
-                "Lambda_NN": b["Lambda_NN"],
-            },
-        )
+        space = fast_frozen(_LazySpace, {"_src": src, "kind": self._weighting})
         out = fast_frozen(
-            ControlOutput,
+            _LazyOutput,
             {
-                "tau": a["tau"],
-                "tau_unclipped": a["tau_unclipped"],
-                "xdd_E_ref": a["xdd_E_ref"],
-                "e": a["e"],
-                "e_dot": a["e_dot"],
-                "xdot_N": xdot_E[24:],
-                "xdot_N_d": a["xdot_N_d"],
-                "e_N_dot": a["e_N_dot"],
-                "e_N_int": a["e_N_int"],
-                "null_velocity_error_joint": a["null_velocity_error_joint"],
-                "e_N_dot_idc": a["e_N_dot_idc"],
-                "lambda_tilde": a["lambda_tilde"],
-                "delta_G": a["delta_G"],
+                "_src": src,
                 "contact_feet": contact_feet,
                 "qp_status": status,
                 "qp_solved": solved,
@@ -457,6 +412,101 @@ class NativeController:
             timer.samples["total"].append(t1 - t0)
         return out
 
+
+# ---- the outputs: views of the tick's two buffers, each made on first access -------------------
+_Spec = dict[str, Any]
+
+
+def _field_spec(
+    small: list[tuple[str, slice, tuple[int, ...]]],
+    big: list[tuple[str, slice, tuple[int, ...]]],
+    weighting: str,
+    eye_n: np.ndarray,
+    eye_nv: np.ndarray,
+) -> _Spec:
+    """Field name -> (buffer, slice, shape) or a function of the :class:`_Source`."""
+    spec: _Spec = {name: (0, sl, shape) for name, sl, shape in small}
+    spec.update({name: (1, sl, shape) for name, sl, shape in big})
+    idc = weighting == "idc"
+
+    def foot_poses(src: _Source) -> tuple[pin.SE3, pin.SE3]:
+        R, t = src.field("foot_R"), src.field("foot_t")
+        return pin.SE3(R[0], t[0]), pin.SE3(R[1], t[1])
+
+    def pair(name: str) -> Any:
+        def get(src: _Source) -> tuple[np.ndarray, np.ndarray]:
+            x = src.field(name)
+            return x[0], x[1]
+
+        return get
+
+    spec["foot_poses"] = foot_poses
+    spec["hand_positions"] = pair("hands")
+    spec["contact_points_world"] = pair("contact_world")
+    spec["xdot_N"] = lambda src: src.field("xdot_E")[24:]
+    spec["W_T"] = (lambda src: src.field("M_xi")[6:, 6:]) if idc else (lambda _src: eye_n)
+    spec["W_N"] = (lambda src: src.field("M_xi")) if idc else (lambda _src: eye_nv)
+    return spec
+
+
+class _Source:
+    """One tick's output buffers and how to view them."""
+
+    __slots__ = ("big", "has_M_dot", "small", "spec")
+
+    def __init__(self, small: np.ndarray, big: np.ndarray, spec: _Spec, has_M_dot: bool) -> None:
+        self.small, self.big, self.spec, self.has_M_dot = small, big, spec, has_M_dot
+
+    def field(self, name: str) -> Any:
+        entry = self.spec.get(name)
+        if entry is None:
+            raise AttributeError(name)
+        if callable(entry):
+            return entry(self)
+        which, sl, shape = entry
+        return (self.big if which else self.small)[sl].reshape(shape)
+
+
+def _lazy_field(obj: object, name: str, names: frozenset[str]) -> Any:
+    """The field `name` of a lazy output (made from its source and cached), else AttributeError."""
+    d = obj.__dict__
+    src = d.get("_src")
+    if src is None or name not in names:
+        raise AttributeError(f"{type(obj).__name__!r} object has no attribute {name!r}")
+    value = src.field(name)
+    d[name] = value
+    return value
+
+
+class _LazyState(DynamicsState):
+    """A :class:`DynamicsState` whose arrays are views of the native output, made when read."""
+
+    _names: frozenset[str] = frozenset()
+
+    def __getattr__(self, name: str) -> Any:
+        return _lazy_field(self, name, self._names)
+
+
+class _LazySpace(ExtendedSpace):
+    """An :class:`ExtendedSpace` whose arrays are views of the native output, made when read."""
+
+    _names: frozenset[str] = frozenset()
+
+    def __getattr__(self, name: str) -> Any:
+        return _lazy_field(self, name, self._names)
+
+
+class _LazyOutput(ControlOutput):
+    """A :class:`ControlOutput` whose arrays are views of the native output, made when read."""
+
+    _names: frozenset[str] = frozenset()
+
+    def __getattr__(self, name: str) -> Any:
+        return _lazy_field(self, name, self._names)
+
+
+for _cls in (_LazyState, _LazySpace, _LazyOutput):
+    _cls._names = frozenset(f.name for f in dataclasses.fields(_cls))
 
 #: A controller of either backend (the same interface).
 Controller = WholeBodyController | NativeController
