@@ -55,7 +55,9 @@ nanobind_add_module(
   src/native/extended.cpp
   src/native/qp.cpp
   src/native/tick.cpp
-  src/native/bindings.cpp)
+  src/native/sim.cpp
+  src/native/bindings.cpp
+  src/native/sim_bindings.cpp)
 
 # pinocchio's CMake config from the wheel does not configure (it asks for a urdfdom_headers
 # config the wheels do not ship): its include directories, definitions and libraries by hand.

@@ -232,6 +232,8 @@ nb::object optional_vector(bool has, const Vec &x) {
 
 }  // namespace
 
+void bind_sim(nb::module_ &mod);  // sim_bindings.cpp
+
 NB_MODULE(_native, mod) {
   mod.doc() = "The compiled control tick of etsc-gym (KDC, IDC, OSC, osc_full).";
   // Kept for the life of the process (never decref'd at interpreter shutdown).
@@ -251,6 +253,8 @@ NB_MODULE(_native, mod) {
   mod.attr("MUJOCO_VERSION") = mjVERSION_HEADER;
   mod.def("mujoco_library_version", []() { return std::string(mj_versionString()); },
           "The version string of the libmujoco the module is linked to.");
+
+  bind_sim(mod);
 
   nb::class_<Native>(mod, "Controller")
       .def(nb::new_(&make_native), "mjcf"_a, "foot_frames"_a, "hand_frames"_a, "corners"_a,
