@@ -309,3 +309,76 @@ def test_bench_reports_both_backends() -> None:
     for kind in CONTROLLERS:
         keys |= {f"native_{kind}_tick_median_us", f"sim_rtf_native_{kind}"}
     assert keys <= set(results), sorted(keys - set(results))
+
+
+@native
+def test_native_step_matches_python() -> None:
+    """At every tick of a march the C++ sensing, contacts and MuJoCo step equal the Python ones."""
+    import copy
+
+    from etsc_gym.control.native import native_module
+
+    sim = MarchSimulation(ControllerConfig(kind="idc"), march=MARCH, log=False, backend="python")
+    cfg = sim.sim_config
+
+    def stepper(data: object) -> object:
+        return native_module().Stepper(
+            sim.model,
+            data,
+            sim._geom_foot,
+            sim._sole_site_ids,
+            sim._pelvis,
+            cfg.control_decimation,
+            cfg.fall_com_height,
+            cfg.fall_tilt,
+        )
+
+    on_sim = stepper(sim.data)
+    chest = sim.model.body("chest").id
+    touchdowns = 0
+    for _ in range(round(MARCH.duration / sim.dt)):
+        t = sim.time
+        sim.data.xfrc_applied[chest, 0:3] = PUSH[2] if PUSH[0] <= t < PUSH[1] else 0.0
+        q, v = sim.pin_state()
+        q_n, v_n = on_sim.pin_state()
+        np.testing.assert_array_equal(q_n, q)
+        np.testing.assert_allclose(v_n, v, rtol=0.0, atol=1e-15 * max(1.0, np.abs(v).max()))
+        measured = sim.measure_contacts()
+        left, right, wrenches = on_sim.measure()
+        assert (left, right) == measured.in_contact
+        np.testing.assert_array_equal(wrenches, measured.wrenches)
+        touchdowns += int(left != right)
+        twin = copy.copy(sim.data)
+        record = sim.control_step()
+        assert record is not None
+        fell, diverged = stepper(twin).step(record.output.tau)
+        assert (fell, diverged) == (sim.fell, sim.diverged)
+        np.testing.assert_array_equal(twin.qpos, sim.data.qpos)
+        np.testing.assert_array_equal(twin.qvel, sim.data.qvel)
+    assert touchdowns > 0  # single stance was covered
+
+
+@native
+def test_stepper_rejects_bad_input() -> None:
+    """The native Stepper rejects wrong objects, sizes and non-finite torques."""
+    import mujoco
+
+    from etsc_gym.control.native import native_module
+
+    sim = MarchSimulation(ControllerConfig(kind="idc"), log=False, backend="native")
+    Stepper = native_module().Stepper
+    args = (sim._geom_foot, sim._sole_site_ids, sim._pelvis, 2, 0.55, 0.7)
+    other = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    for bad in (
+        lambda: Stepper(sim.data, sim.model, *args),
+        lambda: Stepper("model", sim.data, *args),
+        lambda: Stepper(sim.model, mujoco.MjData(other), *args),
+        lambda: Stepper(sim.model, sim.data, sim._geom_foot[:-1], *args[1:]),
+        lambda: Stepper(sim.model, sim.data, sim._geom_foot, (0, 10**6), *args[2:]),
+        lambda: Stepper(sim.model, sim.data, *args[:2], -1, *args[3:]),
+        lambda: Stepper(sim.model, sim.data, *args[:3], 0, *args[4:]),
+        lambda: sim._stepper.step(np.zeros(3)),
+        lambda: sim._stepper.step(np.full(sim.robot.n, np.nan)),
+    ):
+        with pytest.raises((TypeError, ValueError)):
+            bad()

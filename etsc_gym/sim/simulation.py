@@ -27,7 +27,7 @@ import numpy as np
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.control.native import Controller, make_controller, resolve_backend
+from etsc_gym.control.native import Controller, make_controller, native_module, resolve_backend
 from etsc_gym.control.planner import (
     InitialPoses,
     MarchConfig,
@@ -171,7 +171,9 @@ class MarchSimulation:
         robot: the pinocchio model (default: the shipped robot).
         log: record every tick in :attr:`log` (the study's per-tick arrays).
         log_coupling: also record ‖Λ̃_N‖ and ‖Γ̃_N‖ per tick (slower).
-        backend: the controllers' backend, "python" or "native" (the compiled tick); None reads
+        backend: "python" or "native": with "native" the controllers are the compiled tick
+            and the sensing, contact measurement, MuJoCo stepping and failure check of each tick
+            run in C++ on this object's MjData (``etsc_gym._native.Stepper``); None reads
             ``ETSC_GYM_BACKEND`` (:func:`etsc_gym.control.native.resolve_backend`).
 
     Raises:
@@ -217,6 +219,18 @@ class MarchSimulation:
         self._measured: Measured | None = None  # measure_contacts() of the current state ...
         self._measured_key: tuple[int, float] | None = None  # ... and its (tick, time)
         self._pin_data = self.robot.model.createData()
+        self._stepper: Any = None
+        if self.backend == "native":
+            self._stepper = native_module().Stepper(
+                self.model,
+                self.data,
+                self._geom_foot,
+                self._sole_site_ids,
+                self._pelvis,
+                self.sim_config.control_decimation,
+                self.sim_config.fall_com_height,
+                self.sim_config.fall_tilt,
+            )
         self._renderer: mujoco.Renderer | None = None
         self._renderer_size: tuple[int, int] = (0, 0)
         self._renderer_finalizer: weakref.finalize[Any, Any] | None = None
@@ -540,6 +554,8 @@ class MarchSimulation:
     # ------------------------------------------------------------------ sensing
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The estimator: pinocchio (q, v) of the simulated robot."""
+        if self._stepper is not None:
+            return self._stepper.pin_state()
         return mj_to_pin(self.data.qpos, self.data.qvel)
 
     def measure_contacts(self) -> Measured:
@@ -555,6 +571,12 @@ class MarchSimulation:
         key = (self._tick, float(d.time))
         if self._measured is not None and self._measured_key == key:
             return self._measured
+        if self._stepper is not None:  # the same loop in C++
+            left, right, native_wrenches = self._stepper.measure()
+            native_wrenches.flags.writeable = False
+            measured = Measured(in_contact=(left, right), wrenches=native_wrenches)
+            self._measured, self._measured_key = measured, key
+            return measured
         sums = [[0.0] * 6, [0.0] * 6]
         touching = [False, False]
         if d.ncon:
@@ -672,10 +694,15 @@ class MarchSimulation:
             self.diverged = True
             self.fell = True
             return None
-        self.data.ctrl[:] = out.tau
-        for _ in range(self.sim_config.control_decimation):
-            mujoco.mj_step(self.model, self.data)
-        self._check_failure()
+        if self._stepper is not None:  # ctrl, the MuJoCo steps and the failure check in C++
+            fell, diverged = self._stepper.step(out.tau)
+            self.fell = self.fell or fell or diverged
+            self.diverged = self.diverged or diverged
+        else:
+            self.data.ctrl[:] = out.tau
+            for _ in range(self.sim_config.control_decimation):
+                mujoco.mj_step(self.model, self.data)
+            self._check_failure()
         self.last_output = out
         self._tick += 1
         self._set_push(self.time)
