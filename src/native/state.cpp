@@ -82,29 +82,45 @@ void compute_state(const RobotModel &robot, pinocchio::Data &data, const Vec &q,
   s.X_inv.block<3, 3>(0, 0) = Rt;
   s.X_inv.block<3, 3>(3, 3) = Rt;
   s.xi.noalias() = s.X * s.v;
+  // X^-1 = [[A], [0, E_n]] with A its top 6 rows, so B X^-1 = B[:, :6] A + [0, B[:, 6:]] and
+  // X^-T B = A^T B[:6] + [0; B[6:]]: the products below cost 6 columns instead of nv.
+  const int n = nv - 6;
+  const auto A = s.X_inv.topRows(6);
+  auto times_X_inv = [&](const auto &B, Mat &out) {
+    out.noalias() = B.leftCols(6) * A;
+    out.rightCols(n) += B.rightCols(n);
+  };
+  auto X_inv_t_times = [&](const auto &B, Mat &out) {
+    out.noalias() = A.transpose() * B.topRows(6);
+    out.bottomRows(n) += B.bottomRows(n);
+  };
   const double w0 = v[3], w1 = v[4], w2 = v[5];
   Eigen::Matrix3d W;
   W << 0.0, -w2, w1, w2, 0.0, -w0, -w1, w0, 0.0;
   s.X_dot_top.setZero();
   s.X_dot_top.topRows(3) = data.dAg.topRows(3) * (1.0 / m);  // J̇_G
   s.X_dot_top.block<3, 3>(3, 3) = s.R_B * W;
-  const Mat XdXi = s.X_dot_top * s.X_inv;
+  Mat XdXi;
+  times_X_inv(s.X_dot_top, XdXi);
   s.Y.noalias() = s.X_inv.topLeftCorner(6, 6) * XdXi;
   const Eigen::Vector3d a_G_drift = s.X_dot_top.topRows(3) * s.v;
 
-  const Mat MXi = s.M * s.X_inv;
-  s.M_xi.noalias() = s.X_inv.transpose() * MXi;
+  Mat MXi;
+  times_X_inv(s.M, MXi);
+  X_inv_t_times(MXi, s.M_xi);
   const Vec Cv = s.C * s.v;
-  s.C_xi.noalias() = s.X_inv.transpose() * Cv;
+  s.C_xi.noalias() = A.transpose() * Cv.head(6);
+  s.C_xi.tail(n) += Cv.tail(n);
   s.C_xi.head<3>() -= m * a_G_drift;
-  s.J_xi.noalias() = s.J_stack.topRows(M_TASK) * s.X_inv;
-  s.J_xi_dot.noalias() = s.J_stack.bottomRows(M_TASK) * s.X_inv;
+  times_X_inv(s.J_stack.topRows(M_TASK), s.J_xi);
+  times_X_inv(s.J_stack.bottomRows(M_TASK), s.J_xi_dot);
   s.J_xi_dot.noalias() -= s.J_stack.topLeftCorner(M_TASK, 6) * s.Y;
   s.has_M_xi_dot = inertia_rate;
   if (inertia_rate) {
-    Mat H0 = s.C * s.X_inv;
+    Mat H0;
+    times_X_inv(s.C, H0);
     H0.noalias() -= s.M.leftCols(6) * s.Y;
-    s.H.noalias() = s.X_inv.transpose() * H0;
+    X_inv_t_times(H0, s.H);
     s.M_xi_dot = s.H + s.H.transpose();
   }
   s.g_xi.setZero();
