@@ -137,7 +137,11 @@ def test_wheel_ships_the_data(tmp_path: Path) -> None:
     assert "etsc_gym/env_specs/ETSCMarch-v0.json" in names
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
+    # An editable install of the package (scikit-build-core's redirecting import finder) would
+    # shadow the extracted wheel on PYTHONPATH: drop it in the child.
     code = (
+        "import sys; sys.meta_path[:] = [f for f in sys.meta_path "
+        "if type(f).__name__ != 'ScikitBuildRedirectingFinder']; "
         "import etsc_gym, etsc_gym.model as m, gymnasium as gym; r = m.load_robot(); "
         f"assert str(r.mjcf).startswith({str(site)!r}), r.mjcf; "
         "gym.make('ETSCMarch-v0').reset(seed=0); print(r.nv)"
