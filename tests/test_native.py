@@ -10,6 +10,7 @@ built.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -71,7 +72,7 @@ def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
     pairs: list[tuple[ControlOutput, ControlOutput]] = []
     py_compute = py.compute
 
-    def compute(q, v, ref, feet, xdd_residual=None):  # type: ignore[no-untyped-def]
+    def compute(q, v, ref, feet, xdd_residual=None):
         a = py_compute(q, v, ref, feet, xdd_residual)
         b = nat.compute(q, v, ref, feet, xdd_residual)
         pairs.append((a, b))
@@ -321,7 +322,7 @@ def test_native_step_matches_python() -> None:
     sim = MarchSimulation(ControllerConfig(kind="idc"), march=MARCH, log=False, backend="python")
     cfg = sim.sim_config
 
-    def stepper(data: object) -> object:
+    def stepper(data: object) -> Any:
         return native_module().Stepper(
             sim.model,
             data,
