@@ -378,7 +378,7 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``etsc-gym``."""
-    from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS
+    from etsc_gym.control.config import CONTROLLERS
 
     parser = argparse.ArgumentParser(
         prog="etsc-gym",
@@ -391,7 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp_ = sub.add_parser("compare", help="run the paper's comparison study (KDC, IDC, OSC)")
     cmp_.add_argument(
-        "--controllers", nargs="+", default=list(PAPER_CONTROLLERS), choices=CONTROLLERS
+        "--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS
     )
     cmp_.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     cmp_.add_argument(

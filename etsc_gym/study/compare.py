@@ -1,6 +1,6 @@
 """The paper's comparison study (Sec. 4, Figs. 4-9): KDC, IDC and OSC on one marching scenario.
 
-``osc_full`` (OSC with the coupling Γ_TN ẋ_N compensated) can run beside them; the paper's
+``osc_full`` (OSC with the coupling Γ_TN ẋ_N compensated) runs beside them by default; the paper's
 claims are checked on the paper's three (:data:`PAPER_CONTROLLERS`).
 
 :func:`run_study` simulates each controller on the same scenario (in parallel processes), writes
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from etsc_gym.control.config import CONTROLLERS, PAPER_CONTROLLERS, ControllerConfig
+from etsc_gym.control.config import CONTROLLERS, ControllerConfig
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.sim.metrics import run_metrics
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
@@ -59,15 +59,15 @@ class StudyConfig:
     """The study's scenario: one march, the controllers to compare, and how to run them.
 
     Attributes:
-        controllers: a subset of :data:`CONTROLLERS` (default the paper's three; ``osc_full``
-            runs beside them on request).
+        controllers: a subset of :data:`CONTROLLERS` (default all four: the paper's three and
+            ``osc_full``, today's OSC variant that also compensates Γ_TN ẋ_N).
         duration: simulated time per controller [s].
         touchdown_velocity: swing-foot speed at impact [m/s] (paper: -0.5).
         log_coupling: also log ‖Λ̃_N‖ and ‖Γ̃_N‖ each tick (about 3x slower).
         jobs: parallel processes.
     """
 
-    controllers: tuple[str, ...] = PAPER_CONTROLLERS
+    controllers: tuple[str, ...] = CONTROLLERS
     duration: float = 10.0
     touchdown_velocity: float = -0.5
     log_coupling: bool = True
