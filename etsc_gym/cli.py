@@ -390,9 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_cmd_info)
 
     cmp_ = sub.add_parser("compare", help="run the paper's comparison study (KDC, IDC, OSC)")
-    cmp_.add_argument(
-        "--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS
-    )
+    cmp_.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
     cmp_.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     cmp_.add_argument(
         "--touchdown-velocity", type=float, default=-0.5, help="swing-foot impact speed [m/s]"
