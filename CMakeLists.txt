@@ -15,10 +15,13 @@ endif()
 
 find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
 
-# Where the wheels put their files, asked from the build environment's Python.
+# Where the wheels put their files, asked from the build environment's package metadata (not
+# from importing pinocchio: cmeel's .pth of an environment where pin is already installed can
+# put that environment's pinocchio first on the path of pip's isolated build, whose own
+# cmeel-eigen and proxsuite headers are then not beside it).
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -c
-    "import pathlib, nanobind, mujoco, pinocchio; p = pathlib.Path(pinocchio.__file__).resolve(); print(nanobind.cmake_dir()); print(p.parents[4]); print(pathlib.Path(mujoco.__file__).resolve().parent)"
+    "import importlib.metadata as md, nanobind; print(nanobind.cmake_dir()); print(md.distribution('pin').locate_file('cmeel.prefix')); print(md.distribution('mujoco').locate_file('mujoco'))"
   OUTPUT_VARIABLE _wheel_dirs
   RESULT_VARIABLE _wheel_rc
   OUTPUT_STRIP_TRAILING_WHITESPACE)
