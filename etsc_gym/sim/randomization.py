@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from etsc_gym.model.robot import Robot
+from etsc_gym.validation import finite_pair, finite_real
 
 __all__ = [
     "MIN_SOLE_CLEARANCE",
@@ -53,33 +54,13 @@ _EPS_T = 1e-9  # [s] MuJoCo's time is a sum of 1 ms steps: window edges up to th
 
 
 def _real(owner: str, name: str, value: Any, lo: float, hi: float, hi_open: bool = False) -> float:
-    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(float(value))
-    if ok:
-        x = float(value)
-        ok = x >= lo and (x < hi if hi_open else x <= hi)
-    if not ok:
-        raise ValueError(f"{owner}.{name} must be a finite number in {interval}, got {value!r}")
-    return float(value)
+    return finite_real(f"{owner}.{name}", value, lo, hi, hi_open)
 
 
 def _pair(
     owner: str, name: str, value: Any, lo: float, hi: float, hi_open: bool = False
 ) -> tuple[float, float]:
-    """A pair (a, b) of finite numbers with lo <= a <= b <= hi (< hi if hi_open)."""
-    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    ok = isinstance(value, (tuple, list)) and len(value) == 2
-    if ok:
-        for x in value:
-            ok = ok and isinstance(x, Real) and not isinstance(x, bool) and math.isfinite(x)
-            ok = ok and lo <= float(x) and (float(x) < hi if hi_open else float(x) <= hi)
-        ok = ok and float(value[0]) <= float(value[1])
-    if not ok:
-        raise ValueError(
-            f"{owner}.{name} must be a pair (lo, hi) of finite numbers with lo <= hi, both in "
-            f"{interval}, got {value!r}"
-        )
-    return float(value[0]), float(value[1])
+    return finite_pair(f"{owner}.{name}", value, lo, hi, hi_open)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ import math
 import os
 import sys
 import time
-from numbers import Integral, Real
+from numbers import Integral
 from typing import Any, ClassVar
 
 import gymnasium
@@ -42,6 +42,7 @@ from etsc_gym.envs.march.spaces import (
 from etsc_gym.model.robot import load_robot
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
 from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig, TickRecord
+from etsc_gym.validation import finite_pair, finite_real
 
 __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
 
@@ -58,36 +59,6 @@ def _choice(name: str, value: Any, choices: tuple[Any, ...]) -> Any:
     if not any(value is c or (isinstance(value, str) and value == c) for c in choices):
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
     return value
-
-
-def _real(name: str, value: Any, lo: float, hi: float, hi_open: bool = False) -> float:
-    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(float(value))
-    if ok:
-        x = float(value)
-        ok = x >= lo and (x < hi if hi_open else x <= hi)
-    if not ok:
-        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
-    return float(value)
-
-
-def _range(
-    name: str, value: Any, lo: float, hi: float, hi_open: bool = False
-) -> tuple[float, float]:
-    """A pair (a, b) of finite numbers with lo <= a <= b <= hi (< hi if hi_open)."""
-    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    ok = isinstance(value, (tuple, list)) and len(value) == 2
-    if ok:
-        for x in value:
-            ok = ok and isinstance(x, Real) and not isinstance(x, bool) and math.isfinite(x)
-            ok = ok and lo <= float(x) and (float(x) < hi if hi_open else float(x) <= hi)
-        ok = ok and float(value[0]) <= float(value[1])
-    if not ok:
-        raise ValueError(
-            f"{name} must be a pair (lo, hi) of finite numbers with lo <= hi, both in "
-            f"{interval}, got {value!r}"
-        )
-    return float(value[0]), float(value[1])
 
 
 def _int(name: str, value: Any, lo: int, hi: int) -> int:
@@ -405,41 +376,45 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.control_ticks_per_step = _int("control_ticks_per_step", control_ticks_per_step, 1, 500)
         defaults = MarchConfig()
         min_duration = defaults.t_settle + defaults.T_D + defaults.t_final
-        self.episode_duration = _real("episode_duration", episode_duration, min_duration, 600.0)
-        self.touchdown_velocity = _real(
+        self.episode_duration = finite_real(
+            "episode_duration", episode_duration, min_duration, 600.0
+        )
+        self.touchdown_velocity = finite_real(
             "touchdown_velocity", touchdown_velocity, -5.0, 0.0, hi_open=True
         )
-        self.reset_noise_scale = _real("reset_noise_scale", reset_noise_scale, 0.0, 0.5)
+        self.reset_noise_scale = finite_real("reset_noise_scale", reset_noise_scale, 0.0, 0.5)
         self.render_mode = _choice("render_mode", render_mode, RENDER_MODES)
         self.width = _int("width", width, 1, _MAX_IMAGE)
         self.height = _int("height", height, 1, _MAX_IMAGE)
         self.weights = {
-            "com": _real("com_weight", com_weight, 0.0, 1e6),
-            "slip": _real("slip_weight", slip_weight, 0.0, 1e6),
-            "null": _real("null_weight", null_weight, 0.0, 1e6),
-            "torque": _real("torque_weight", torque_weight, 0.0, 1e6),
-            "healthy": _real("healthy_reward", healthy_reward, 0.0, 1e6),
+            "com": finite_real("com_weight", com_weight, 0.0, 1e6),
+            "slip": finite_real("slip_weight", slip_weight, 0.0, 1e6),
+            "null": finite_real("null_weight", null_weight, 0.0, 1e6),
+            "torque": finite_real("torque_weight", torque_weight, 0.0, 1e6),
+            "healthy": finite_real("healthy_reward", healthy_reward, 0.0, 1e6),
         }
-        self.residual_scale = _real("residual_scale", residual_scale, 0.0, 100.0)
-        self.gain_range = _real("gain_range", gain_range, 1.0, 100.0)
+        self.residual_scale = finite_real("residual_scale", residual_scale, 0.0, 100.0)
+        self.gain_range = finite_real("gain_range", gain_range, 1.0, 100.0)
         # The harder variants (ETSCMarchPush-v0); each zero setting is the nominal task.
-        self.push_force = _real("push_force", push_force, 0.0, 1e4)
-        self.push_duration = _real("push_duration", push_duration, 0.002, 10.0)
-        self.push_interval = _range("push_interval", push_interval, self.push_duration, 600.0)
+        self.push_force = finite_real("push_force", push_force, 0.0, 1e4)
+        self.push_duration = finite_real("push_duration", push_duration, 0.002, 10.0)
+        self.push_interval = finite_pair("push_interval", push_interval, self.push_duration, 600.0)
         self.touchdown_velocity_range = (
             None
             if touchdown_velocity_range is None
-            else _range(
+            else finite_pair(
                 "touchdown_velocity_range", touchdown_velocity_range, -5.0, 0.0, hi_open=True
             )
         )
-        self.mass_randomization = _real(
+        self.mass_randomization = finite_real(
             "mass_randomization", mass_randomization, 0.0, 0.5, hi_open=True
         )
         self.friction_range = (
-            None if friction_range is None else _range("friction_range", friction_range, 0.01, 10.0)
+            None
+            if friction_range is None
+            else finite_pair("friction_range", friction_range, 0.01, 10.0)
         )
-        self.observation_noise = _real("observation_noise", observation_noise, 0.0, 10.0)
+        self.observation_noise = finite_real("observation_noise", observation_noise, 0.0, 10.0)
         self.penalty_form: str = _choice("penalty_form", penalty_form, PENALTY_FORMS)
 
         self.robot = load_robot()
