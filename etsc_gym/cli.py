@@ -13,6 +13,15 @@ from collections.abc import Sequence
 from typing import Any
 
 
+def _missing_rl_extra(command: str, exc: ImportError) -> int:
+    """Say that `command` needs the rl extra (torch, stable-baselines3); the exit code 2."""
+    print(
+        f"etsc-gym {command} needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
+        file=sys.stderr,
+    )
+    return 2
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     from etsc_gym.model import load_robot
 
@@ -157,11 +166,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     try:
         from etsc_gym.rl.train import MODEL_FILE, NORMALIZE_FILE, TrainConfig, train, train_seeds
     except ImportError as exc:  # the rl extra is missing
-        print(
-            f"etsc-gym train needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
-            file=sys.stderr,
-        )
-        return 2
+        return _missing_rl_extra("train", exc)
     try:
         config = TrainConfig(
             env_id=args.env,
@@ -235,12 +240,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         try:
             from etsc_gym.rl.evaluate import cmd_evaluate_policy
         except ImportError as exc:  # the rl extra is missing
-            print(
-                f"etsc-gym evaluate --policy needs the rl extra (pip install 'etsc-gym[rl]'): "
-                f"{exc}",
-                file=sys.stderr,
-            )
-            return 2
+            return _missing_rl_extra("evaluate --policy", exc)
         return cmd_evaluate_policy(args, env_kwargs)
     from pathlib import Path
 
@@ -348,11 +348,7 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
         from etsc_gym.rl.experiment import ExperimentConfig, markdown_summary, run_experiment
         from etsc_gym.rl.parallel import resolve_backend
     except ImportError as exc:  # the rl extra is missing
-        print(
-            f"etsc-gym rl-experiment needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
-            file=sys.stderr,
-        )
-        return 2
+        return _missing_rl_extra("rl-experiment", exc)
     try:
         config = ExperimentConfig.from_json(Path(args.config))
         resolve_backend(args.backend, args.address)
