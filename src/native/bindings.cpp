@@ -12,6 +12,7 @@
 #include <nanobind/stl/map.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 #include <pinocchio/algorithm/crba.hpp>
 
@@ -230,6 +231,113 @@ nb::object optional_vector(bool has, const Vec &x) {
   return out;
 }
 
+// ---- the core's state for pickling: export_state() / import_state(...) ----------------------
+// One contact mode's QP warm start: (has_last, on, sx, sy, top, has_last_forces, last_forces
+// row-major (4k x 3) or empty); None for a mode not set up since the last reset.
+using ModeState = std::tuple<bool, std::vector<int>, std::vector<int>, std::vector<int>,
+                             std::vector<int>, bool, std::vector<double>>;
+
+std::vector<int> int_list(const Eigen::ArrayXi &a) { return {a.data(), a.data() + a.size()}; }
+
+Eigen::ArrayXi int_array(const std::vector<int> &v) {
+  return Eigen::Map<const Eigen::ArrayXi>(v.data(), static_cast<Eigen::Index>(v.size()));
+}
+
+nb::dict export_state(Native &s) {
+  const etsc::Controller &c = s.ctl;
+  const etsc::ContactQP &qp = s.ctl.qp();
+  nb::list modes;
+  for (const auto &w : qp.export_warm_start()) {
+    if (!w.ready) {
+      modes.append(nb::none());
+      continue;
+    }
+    std::vector<double> forces;
+    if (w.has_last_forces) {
+      for (Eigen::Index i = 0; i < w.last_forces.rows(); ++i)
+        for (Eigen::Index j = 0; j < 3; ++j) forces.push_back(w.last_forces(i, j));
+    }
+    modes.append(nb::cast(ModeState(w.has_last, int_list(w.last.on), int_list(w.last.sx),
+                                    int_list(w.last.sy), int_list(w.last.top),
+                                    w.has_last_forces, forces)));
+  }
+  nb::dict out;
+  out["e_N_int"] = optional_vector(true, c.e_N_int);
+  out["prev_xdot_N_d"] = optional_vector(c.has_prev, c.prev_xdot_N_d);
+  out["torque_saturations"] = c.torque_saturations;
+  out["qp_solves"] = qp.solves;
+  out["qp_failures"] = qp.failures;
+  out["qp_failure_reasons"] = qp.failure_reasons;
+  out["qp_modes"] = modes;
+  return out;
+}
+
+long count_of(const char *name, long x) {
+  if (x < 0) throw std::invalid_argument(std::string(name) + " must be >= 0");
+  return x;
+}
+
+Vec list_vector(const char *name, const std::vector<double> &x, size_t size) {
+  check_size(name, x.size(), size);
+  Vec out = Eigen::Map<const Vec>(x.data(), static_cast<Eigen::Index>(size));
+  if (!out.allFinite()) throw std::invalid_argument(std::string(name) + " must be finite");
+  return out;
+}
+
+void import_state(Native &s, const std::vector<double> &e_N_int,
+                  const std::optional<std::vector<double>> &prev_xdot_N_d,
+                  long torque_saturations, long qp_solves, long qp_failures,
+                  const std::map<std::string, long> &qp_failure_reasons,
+                  const std::vector<std::optional<ModeState>> &qp_modes) {
+  // Everything is checked before anything changes.
+  const size_t r = s.ctl.robot().r();
+  const Vec e_int = list_vector("e_N_int", e_N_int, r);
+  Vec prev;
+  if (prev_xdot_N_d) prev = list_vector("prev_xdot_N_d", *prev_xdot_N_d, r);
+  count_of("torque_saturations", torque_saturations);
+  count_of("qp_solves", qp_solves);
+  count_of("qp_failures", qp_failures);
+  if (qp_failures > qp_solves) throw std::invalid_argument("qp_failures must be <= qp_solves");
+  for (const auto &[reason, count] : qp_failure_reasons) {
+    count_of(("qp_failure_reasons['" + reason + "']").c_str(), count);
+  }
+  if (qp_modes.size() != 3) {
+    throw std::invalid_argument("qp_modes must hold 3 entries (left, right, both), got " +
+                                std::to_string(qp_modes.size()));
+  }
+  std::array<etsc::ContactQP::ModeWarmStart, 3> warm;
+  for (int i = 0; i < 3; ++i) {
+    if (!qp_modes[i]) continue;
+    const auto &[has_last, on, sx, sy, top, has_forces, forces] = *qp_modes[i];
+    etsc::ContactQP::ModeWarmStart &w = warm[i];
+    w.ready = true;
+    w.has_last = has_last;
+    w.last.on = int_array(on);
+    w.last.sx = int_array(sx);
+    w.last.sy = int_array(sy);
+    w.last.top = int_array(top);
+    w.has_last_forces = has_forces;
+    if (has_forces) {
+      if (forces.size() % 3 != 0) {
+        throw std::invalid_argument("qp_modes[" + std::to_string(i) +
+                                    "]: last_forces must hold 3 numbers per point");
+      }
+      const Eigen::Index rows = static_cast<Eigen::Index>(forces.size() / 3);
+      w.last_forces = Eigen::Map<const RowMat>(forces.data(), rows, 3);
+    }
+  }
+  s.ctl.qp().import_warm_start(warm);  // checks the working sets and forces first
+  s.ctl.e_N_int = e_int;
+  s.ctl.has_prev = prev_xdot_N_d.has_value();
+  if (s.ctl.has_prev) s.ctl.prev_xdot_N_d = prev;
+  s.ctl.torque_saturations = torque_saturations;
+  etsc::ContactQP &qp = s.ctl.qp();
+  qp.solves = qp_solves;
+  qp.failures = qp_failures;
+  qp.failure_reasons = qp_failure_reasons;
+}
+// ---- end of the core's state for pickling ------------------------------------------------------
+
 }  // namespace
 
 void bind_sim(nb::module_ &mod);  // sim_bindings.cpp
@@ -341,5 +449,16 @@ NB_MODULE(_native, mod) {
       .def_prop_ro("qp_solves", [](Native &s) { return s.ctl.qp().solves; })
       .def_prop_ro("qp_failures", [](Native &s) { return s.ctl.qp().failures; })
       .def_prop_ro("qp_failure_reasons", [](Native &s) { return s.ctl.qp().failure_reasons; })
-      .def_prop_ro("torque_saturations", [](Native &s) { return s.ctl.torque_saturations; });
+      .def_prop_ro("torque_saturations", [](Native &s) { return s.ctl.torque_saturations; })
+      .def("export_state", &export_state,
+           "What the tick carries to the next one, as plain Python values (for pickling): "
+           "e_N_int, prev_xdot_N_d (or None), torque_saturations, qp_solves, qp_failures, "
+           "qp_failure_reasons and qp_modes (per contact mode None or (has_last, on, sx, sy, "
+           "top, has_last_forces, last_forces row-major)). Not the gains (set_gains) and not "
+           "ProxQP's iterate.")
+      .def("import_state", &import_state, "e_N_int"_a, "prev_xdot_N_d"_a.none(),
+           "torque_saturations"_a, "qp_solves"_a, "qp_failures"_a, "qp_failure_reasons"_a,
+           "qp_modes"_a,
+           "Restore export_state()'s values (all checked first; nothing changes on an error). "
+           "A ProxQP solve of each contact mode starts cold afterwards.");
 }

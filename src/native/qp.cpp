@@ -455,4 +455,56 @@ void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
   result(ws, forces, b, Q_c, "solved", true, iters, out);
 }
 
+// ---- warm-start export/import (pickling; bindings.cpp) -----------------------------------
+std::array<ContactQP::ModeWarmStart, 3> ContactQP::export_warm_start() const {
+  std::array<ModeWarmStart, 3> out;
+  for (int i = 0; i < 3; ++i) {
+    ModeWarmStart &o = out[i];
+    o.ready = ready_[i];
+    if (!o.ready) continue;
+    const ModeWorkspace &ws = modes_[i];
+    o.has_last = ws.has_last;
+    o.last = ws.last;
+    o.has_last_forces = ws.has_last_forces;
+    if (ws.has_last_forces) o.last_forces = ws.last_forces;
+  }
+  return out;
+}
+
+void ContactQP::import_warm_start(const std::array<ModeWarmStart, 3> &warm) {
+  for (int i = 0; i < 3; ++i) {  // check everything before changing anything
+    const ModeWarmStart &w = warm[i];
+    if (!w.ready) continue;
+    const int n_pts = POINTS_PER_FOOT * (i == 2 ? 2 : 1);
+    const std::string mode = "warm start of mode " + std::to_string(i + 1) + ": ";
+    const WorkingSet &l = w.last;
+    if (l.on.size() != n_pts || l.sx.size() != n_pts || l.sy.size() != n_pts ||
+        l.top.size() != n_pts) {
+      throw std::invalid_argument(mode + "the working set needs " + std::to_string(n_pts) +
+                                  " entries in on, sx, sy and top");
+    }
+    if ((l.on < 0).any() || (l.on > 1).any() || (l.top < 0).any() || (l.top > 1).any() ||
+        (l.sx < -1).any() || (l.sx > 1).any() || (l.sy < -1).any() || (l.sy > 1).any()) {
+      throw std::invalid_argument(mode + "on and top must be 0 or 1, sx and sy -1, 0 or 1");
+    }
+    if (w.has_last_forces && (w.last_forces.rows() != n_pts || w.last_forces.cols() != 3 ||
+                              !w.last_forces.allFinite())) {
+      throw std::invalid_argument(mode + "last_forces must be finite of shape (" +
+                                  std::to_string(n_pts) + ", 3)");
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    const ModeWarmStart &w = warm[i];
+    ready_[i] = w.ready;
+    if (!w.ready) continue;
+    ModeWorkspace &ws = modes_[i];
+    ws.setup(i == 2 ? 2 : 1);  // also drops ProxQP's state: a cold start on the next solve
+    ws.last = w.last;
+    ws.has_last = w.has_last;
+    ws.has_last_forces = w.has_last_forces;
+    if (w.has_last_forces) ws.last_forces = w.last_forces;
+  }
+}
+// ---- end of warm-start export/import -------------------------------------------------------
+
 }  // namespace etsc

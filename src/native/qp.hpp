@@ -5,6 +5,7 @@
 // Alg. 16.3), optionally seeded by proxsuite's dense ProxQP.
 #pragma once
 
+#include <array>
 #include <map>
 #include <memory>
 #include <string>
@@ -76,6 +77,22 @@ class ContactQP {
   long solves = 0, failures = 0;
   long last_solve_ns = 0;  // duration of the last solve (building the data included)
   std::map<std::string, long> failure_reasons;
+
+  // ---- warm-start export/import (pickling; bindings.cpp) ---------------------------------
+  // Per contact mode (left, right, both): whether the mode has been set up since the last
+  // reset, the previous working set and the previous forces. ProxQP's iterate is not part of
+  // it: import_warm_start resets it, so a ProxQP solve of a mode starts cold after an import.
+  struct ModeWarmStart {
+    bool ready = false;
+    bool has_last = false;
+    WorkingSet last;
+    bool has_last_forces = false;
+    Mat last_forces;  // (4k, 3) [N] when has_last_forces
+  };
+  std::array<ModeWarmStart, 3> export_warm_start() const;
+  // Throws std::invalid_argument (nothing changed) on sizes or values that do not fit a mode.
+  void import_warm_start(const std::array<ModeWarmStart, 3> &warm);
+  // ---- end of warm-start export/import ---------------------------------------------------
 
  private:
   void solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p, int mode,
