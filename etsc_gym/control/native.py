@@ -301,12 +301,36 @@ class NativeController:
         g_xi[:3] = -robot.total_mass * robot.model.gravity.linear
         g_xi.flags.writeable = False
         self._g_xi = g_xi
-        self._eye_n = np.eye(n)
-        self._eye_nv = np.eye(nv)
-        for arr in (self._eye_n, self._eye_nv):
-            arr.flags.writeable = False
         self._weighting = cfg.weighting
-        self._spec = _field_spec(self._small, self._big, cfg.weighting, self._eye_n, self._eye_nv)
+        self._spec = _FieldSpec(self._small, self._big, cfg.weighting, n, nv)
+
+    # ------------------------------------------------------------------ pickle, deepcopy
+    def __getstate__(self) -> dict[str, Any]:
+        """The configuration, the gains in use and the C++ core's exported state.
+
+        The core (``etsc_gym._native.Controller``) cannot be pickled itself: :meth:`__setstate__`
+        builds a new one from ``robot``, ``config`` and ``qp_solver``, sets the gains and
+        imports the state (∫ė_N dt, the previous ẋ_N,d, the saturation and QP counters and the
+        QP's warm starts per contact mode), so the copy's ticks are bitwise the original's.
+        With ``qp_solver="proxqp"`` ProxQP's own iterate is not saved: the copy's first ProxQP
+        solve of each contact mode starts cold (its polished solution is the same optimum up
+        to round-off, not bitwise).
+        """
+        return {
+            "robot": self.robot,
+            "config": self.config,
+            "qp_solver": self.qp_solver,
+            "gains": self.gains,
+            "timer": self.timer,
+            "core": self._core.export_state(),
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild the core (ImportError if the module is not available) and import its state."""
+        NativeController.__init__(self, state["robot"], state["config"], state["qp_solver"])
+        self.set_gains(state["gains"])
+        self.timer = state["timer"]
+        self._core.import_state(**state["core"])
 
     @property
     def kind(self) -> str:
@@ -414,39 +438,50 @@ class NativeController:
 
 
 # ---- the outputs: views of the tick's two buffers, each made on first access -------------------
-_Spec = dict[str, Any]
+class _FieldSpec(dict[str, Any]):
+    """Field name -> (buffer, slice, shape) or a function of the :class:`_Source`.
 
+    Pickles as the arguments it is made from (its functions are closures), so the outputs of a
+    tick pickle and deep-copy with the controller that made them.
+    """
 
-def _field_spec(
-    small: list[tuple[str, slice, tuple[int, ...]]],
-    big: list[tuple[str, slice, tuple[int, ...]]],
-    weighting: str,
-    eye_n: np.ndarray,
-    eye_nv: np.ndarray,
-) -> _Spec:
-    """Field name -> (buffer, slice, shape) or a function of the :class:`_Source`."""
-    spec: _Spec = {name: (0, sl, shape) for name, sl, shape in small}
-    spec.update({name: (1, sl, shape) for name, sl, shape in big})
-    idc = weighting == "idc"
+    def __init__(
+        self,
+        small: list[tuple[str, slice, tuple[int, ...]]],
+        big: list[tuple[str, slice, tuple[int, ...]]],
+        weighting: str,
+        n: int,
+        nv: int,
+    ) -> None:
+        super().__init__()
+        self._args = (small, big, weighting, n, nv)
+        self.update({name: (0, sl, shape) for name, sl, shape in small})
+        self.update({name: (1, sl, shape) for name, sl, shape in big})
+        idc = weighting == "idc"
+        eye_n, eye_nv = np.eye(n), np.eye(nv)
+        for arr in (eye_n, eye_nv):
+            arr.flags.writeable = False
 
-    def foot_poses(src: _Source) -> tuple[pin.SE3, pin.SE3]:
-        R, t = src.field("foot_R"), src.field("foot_t")
-        return pin.SE3(R[0], t[0]), pin.SE3(R[1], t[1])
+        def foot_poses(src: _Source) -> tuple[pin.SE3, pin.SE3]:
+            R, t = src.field("foot_R"), src.field("foot_t")
+            return pin.SE3(R[0], t[0]), pin.SE3(R[1], t[1])
 
-    def pair(name: str) -> Any:
-        def get(src: _Source) -> tuple[np.ndarray, np.ndarray]:
-            x = src.field(name)
-            return x[0], x[1]
+        def pair(name: str) -> Any:
+            def get(src: _Source) -> tuple[np.ndarray, np.ndarray]:
+                x = src.field(name)
+                return x[0], x[1]
 
-        return get
+            return get
 
-    spec["foot_poses"] = foot_poses
-    spec["hand_positions"] = pair("hands")
-    spec["contact_points_world"] = pair("contact_world")
-    spec["xdot_N"] = lambda src: src.field("xdot_E")[24:]
-    spec["W_T"] = (lambda src: src.field("M_xi")[6:, 6:]) if idc else (lambda _src: eye_n)
-    spec["W_N"] = (lambda src: src.field("M_xi")) if idc else (lambda _src: eye_nv)
-    return spec
+        self["foot_poses"] = foot_poses
+        self["hand_positions"] = pair("hands")
+        self["contact_points_world"] = pair("contact_world")
+        self["xdot_N"] = lambda src: src.field("xdot_E")[24:]
+        self["W_T"] = (lambda src: src.field("M_xi")[6:, 6:]) if idc else (lambda _src: eye_n)
+        self["W_N"] = (lambda src: src.field("M_xi")) if idc else (lambda _src: eye_nv)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_FieldSpec, self._args)
 
 
 class _Source:
@@ -454,7 +489,9 @@ class _Source:
 
     __slots__ = ("big", "has_M_dot", "small", "spec")
 
-    def __init__(self, small: np.ndarray, big: np.ndarray, spec: _Spec, has_M_dot: bool) -> None:
+    def __init__(
+        self, small: np.ndarray, big: np.ndarray, spec: _FieldSpec, has_M_dot: bool
+    ) -> None:
         self.small, self.big, self.spec, self.has_M_dot = small, big, spec, has_M_dot
 
     def field(self, name: str) -> Any:

@@ -219,34 +219,50 @@ class MarchSimulation:
         self._measured: Measured | None = None  # measure_contacts() of the current state ...
         self._measured_key: tuple[int, float] | None = None  # ... and its (tick, time)
         self._pin_data = self.robot.model.createData()
-        self._stepper: Any = None
-        if self.backend == "native":
-            self._stepper = native_module().Stepper(
-                self.model,
-                self.data,
-                self._geom_foot,
-                self._sole_site_ids,
-                self._pelvis,
-                self.sim_config.control_decimation,
-                self.sim_config.fall_com_height,
-                self.sim_config.fall_tilt,
-            )
+        self._stepper: Any = self._make_stepper()
         self._renderer: mujoco.Renderer | None = None
         self._renderer_size: tuple[int, int] = (0, 0)
         self._renderer_finalizer: weakref.finalize[Any, Any] | None = None
         self._init_randomization()
         self.reset()
 
+    def _make_stepper(self) -> Any:
+        """The C++ step (``etsc_gym._native.Stepper``) on this object's MjModel/MjData, or None.
+
+        None with ``backend="python"``. The Stepper holds the two by address, so a copy of the
+        simulation makes its own (:meth:`__setstate__`).
+        """
+        if self.backend != "native":
+            return None
+        return native_module().Stepper(
+            self.model,
+            self.data,
+            self._geom_foot,
+            self._sole_site_ids,
+            self._pelvis,
+            self.sim_config.control_decimation,
+            self.sim_config.fall_com_height,
+            self.sim_config.fall_tilt,
+        )
+
     def __getstate__(self) -> dict[str, Any]:
-        """All but the renderer (a GL context) and scratch data; a copy continues bitwise."""
+        """All but the renderer (a GL context), scratch data and the native Stepper.
+
+        A copy continues bitwise, on either backend: the native controllers pickle their C++
+        core's state (:meth:`NativeController.__getstate__`), and the Stepper, bound to the
+        MjModel/MjData by address, is rebuilt on the copy's own ones.
+        """
         state = self.__dict__.copy()
         state.update(_renderer=None, _renderer_size=(0, 0), _renderer_finalizer=None)
         state["_pin_data"] = None  # scratch, recomputed wherever it is used
+        state["_stepper"] = None  # rebuilt by __setstate__
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore `state`; a native simulation builds its Stepper (ImportError without it)."""
         self.__dict__.update(state)
         self._pin_data = self.robot.model.createData()
+        self._stepper = self._make_stepper()
 
     # ------------------------------------------------------------------ set-up
     def _check_tick(self, config: ControllerConfig) -> None:
