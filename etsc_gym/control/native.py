@@ -14,6 +14,10 @@ Selection: :func:`make_controller` with ``backend="python"`` or ``"native"``; No
 environment variable ``ETSC_GYM_BACKEND`` and otherwise uses :data:`DEFAULT_BACKEND`. If the
 module is missing or does not match the installed pin and mujoco, :func:`native_module`
 raises an ImportError that says why and how to rebuild; the Python backend always works.
+
+Pickling: a :class:`NativeController` pickles its configuration, its gains and the core's
+exported state, and unpickling builds a new core and imports that state, so a copy ticks on
+bitwise like the original (docs/native.md, "Pickling"; ProxQP's own warm start is not saved).
 """
 
 from __future__ import annotations
