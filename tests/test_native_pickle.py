@@ -221,7 +221,7 @@ def test_fresh_and_reset_controllers_copy(robot: Robot) -> None:
 
 
 def test_import_state_rejects_bad_state(robot: Robot) -> None:
-    """The core's import_state raises ValueError/TypeError on a bad state and keeps its own."""
+    """import_state raises ValueError/TypeError on a bad state (keeping its own), never crashes."""
     ctl = NativeController(robot)
     stream = _march_inputs("idc")
     for _ in range(50):
@@ -246,6 +246,18 @@ def test_import_state_rejects_bad_state(robot: Robot) -> None:
         with pytest.raises(error, match=match):
             core.import_state(**(good | change))
         assert core.export_state() == good
+    # An uninitialised core, and the raw nanobind objects, which never pickle themselves.
+    blank = type(core).__new__(type(core))
+    with pytest.raises(TypeError), pytest.warns(RuntimeWarning, match="uninitialized"):
+        blank.export_state()
+    with pytest.raises(TypeError), pytest.warns(RuntimeWarning, match="uninitialized"):
+        blank.import_state(**good)
+    stepper = MarchSimulation(log=False, backend="native")._stepper
+    for raw in (core, stepper):
+        with pytest.raises(TypeError, match="pickle"):
+            pickle.dumps(raw)
+        with pytest.raises(TypeError, match="pickle"):
+            copy.deepcopy(raw)
 
 
 # ---------------------------------------------------------------- the environments
