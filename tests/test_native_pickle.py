@@ -247,7 +247,8 @@ def test_import_state_rejects_bad_state(robot: Robot) -> None:
             core.import_state(**(good | change))
         assert core.export_state() == good
     # An uninitialised core, and the raw nanobind objects, which never pickle themselves.
-    blank = type(core).__new__(type(core))
+    mod = native_mod.native_module()
+    blank = mod.Controller.__new__(mod.Controller)
     with pytest.raises(TypeError), pytest.warns(RuntimeWarning, match="uninitialized"):
         blank.export_state()
     with pytest.raises(TypeError), pytest.warns(RuntimeWarning, match="uninitialized"):
