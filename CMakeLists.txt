@@ -60,7 +60,9 @@ nanobind_add_module(
   src/native/tick.cpp
   src/native/sim.cpp
   src/native/bindings.cpp
-  src/native/sim_bindings.cpp)
+  src/native/sim_bindings.cpp
+  src/native/runner.cpp
+  src/native/runner_bindings.cpp)
 
 # pinocchio's CMake config from the wheel does not configure (it asks for a urdfdom_headers
 # config the wheels do not ship): its include directories, definitions and libraries by hand.

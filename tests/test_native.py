@@ -20,12 +20,11 @@ from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.native import (
     BACKEND_ENV,
     NativeController,
-    flat_reference,
     make_controller,
     native_available,
     resolve_backend,
 )
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.planner import MarchConfig, flat_reference
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation
 from tests.conftest import random_state

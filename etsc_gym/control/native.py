@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
-from etsc_gym.control.planner import Reference
+from etsc_gym.control.planner import Reference, flat_reference
 from etsc_gym.dynamics.extended import ExtendedSpace
 from etsc_gym.dynamics.state import M_TASK, DynamicsState
 from etsc_gym.frozen import fast_frozen
@@ -57,6 +57,8 @@ REBUILD_HINT = (
 NATIVE_QP_SOLVERS: tuple[str, ...] = ("active_set", "proxqp")
 
 _MODES: dict[tuple[int, ...], int] = {(): 0, (0,): 1, (1,): 2, (0, 1): 3}
+#: The contact feet of each native contact mode (0 none, 1 left, 2 right, 3 both).
+MODE_FEET: tuple[tuple[int, ...], ...] = ((), (0,), (1,), (0, 1))
 _module: ModuleType | None = None
 
 
@@ -116,28 +118,6 @@ def make_controller(
     if resolve_backend(backend) == "native":
         return NativeController(robot, config)
     return WholeBodyController(robot, config)
-
-
-def flat_reference(ref: Reference) -> np.ndarray:
-    """The planner's reference as the native tick's flat vector (78,), rotations row-major."""
-    return np.concatenate(
-        (
-            ref.com,
-            ref.com_vel,
-            ref.com_acc,
-            ref.base_rotation.ravel(),
-            ref.base_ang_vel,
-            ref.base_ang_acc,
-            *ref.foot_positions,
-            *ref.foot_velocities,
-            *ref.foot_accelerations,
-            ref.foot_rotations[0].ravel(),
-            ref.foot_rotations[1].ravel(),
-            *ref.hand_positions,
-            *ref.hand_velocities,
-            *ref.hand_accelerations,
-        )
-    )
 
 
 class NativeQPCounters:
@@ -384,6 +364,33 @@ class NativeController:
             small,
             big,
         )
+        out = self._wrap(small, big, status, solved, has_M_dot, contact_feet)
+        if timer is not None:
+            t1 = perf_counter_ns()
+            timer.samples["total"].append(t1 - t0)
+        return out
+
+    def last_tick_output(self, contact_feet: tuple[int, ...]) -> ControlOutput:
+        """The output of the core's last tick (e.g. one run by ``_native.run_ticks``).
+
+        Raises:
+            ValueError: no tick was computed yet.
+        """
+        core = self._core
+        small = np.empty(core.small_size)
+        big = np.empty(core.big_size)
+        status, solved, has_M_dot = core.outputs(small, big)
+        return self._wrap(small, big, status, solved, has_M_dot, contact_feet)
+
+    def _wrap(
+        self,
+        small: np.ndarray,
+        big: np.ndarray,
+        status: str,
+        solved: bool,
+        has_M_dot: bool,
+        contact_feet: tuple[int, ...],
+    ) -> ControlOutput:
         src = _Source(small, big, self._spec, has_M_dot)
         state = fast_frozen(
             _LazyState,
@@ -407,9 +414,6 @@ class NativeController:
                 "space": space,
             },
         )
-        if timer is not None:
-            t1 = perf_counter_ns()
-            timer.samples["total"].append(t1 - t0)
         return out
 
 

@@ -89,13 +89,17 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "FLAT_REFERENCE_FIELDS",
+    "FLAT_REFERENCE_SIZE",
     "FOOT_NAMES",
     "PHASES",
     "InitialPoses",
     "MarchConfig",
     "MarchPlanner",
     "Reference",
+    "ReferenceTable",
     "contact_mode",
+    "flat_reference",
     "swing_polynomial",
 ]
 
@@ -436,6 +440,82 @@ def contact_mode(planned: tuple[bool, bool], measured: tuple[bool, bool]) -> tup
     return (pl, pr)
 
 
+#: The reference as one flat vector (the compiled tick's input): (Reference field, size) in
+#: order, (left, right) pairs one after the other, rotations row-major.
+FLAT_REFERENCE_FIELDS: tuple[tuple[str, int], ...] = (
+    ("com", 3),
+    ("com_vel", 3),
+    ("com_acc", 3),
+    ("base_rotation", 9),
+    ("base_ang_vel", 3),
+    ("base_ang_acc", 3),
+    ("foot_positions", 6),
+    ("foot_velocities", 6),
+    ("foot_accelerations", 6),
+    ("foot_rotations", 18),
+    ("hand_positions", 6),
+    ("hand_velocities", 6),
+    ("hand_accelerations", 6),
+)
+#: Length of :func:`flat_reference` (78).
+FLAT_REFERENCE_SIZE: int = sum(size for _, size in FLAT_REFERENCE_FIELDS)
+#: Where each field starts in the flat vector.
+_FLAT_AT: dict[str, int] = {
+    name: sum(size for _, size in FLAT_REFERENCE_FIELDS[:i])
+    for i, (name, _) in enumerate(FLAT_REFERENCE_FIELDS)
+}
+_FLAT_FEET = slice(_FLAT_AT["foot_positions"], _FLAT_AT["foot_positions"] + 6)
+
+
+def flat_reference(ref: Reference) -> np.ndarray:
+    """``ref`` as the flat vector of :data:`FLAT_REFERENCE_FIELDS` (78,)."""
+    return np.concatenate(
+        (
+            ref.com,
+            ref.com_vel,
+            ref.com_acc,
+            ref.base_rotation.ravel(),
+            ref.base_ang_vel,
+            ref.base_ang_acc,
+            *ref.foot_positions,
+            *ref.foot_velocities,
+            *ref.foot_accelerations,
+            ref.foot_rotations[0].ravel(),
+            ref.foot_rotations[1].ravel(),
+            *ref.hand_positions,
+            *ref.hand_velocities,
+            *ref.hand_accelerations,
+        )
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceTable:
+    """The plan at many times at once (:meth:`MarchPlanner.reference_table`), read-only arrays.
+
+    Row i is :meth:`MarchPlanner.reference` at ``times[i]``, bit for bit.
+
+    Attributes:
+        times: (k,) [s].
+        flat: (k, 78) :func:`flat_reference` of each row.
+        planned_contact: (k, 2) bool, (left, right).
+        gait_phase: (k,) in [0, 1).
+    """
+
+    times: np.ndarray
+    flat: np.ndarray
+    planned_contact: np.ndarray
+    gait_phase: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.times.shape[0])
+
+    @property
+    def foot_positions(self) -> np.ndarray:
+        """(k, 2, 3) planned sole origins [m]."""
+        return self.flat[:, _FLAT_FEET].reshape(-1, 2, 3)
+
+
 # --------------------------------------------------------------------------------------------
 # Planner
 # --------------------------------------------------------------------------------------------
@@ -706,3 +786,89 @@ class MarchPlanner:
             phase=phase,
             gait_phase=gait,
         )
+
+    def reference_table(self, times: np.ndarray) -> ReferenceTable:
+        """:meth:`reference` at each of ``times`` [s] (k,), as arrays; row i equals it bit for bit.
+
+        The same floating-point operations in the same order, vectorized (the exponentials by
+        ``math.exp``, as :meth:`reference`), so a simulation may read its references from the
+        table instead of calling :meth:`reference` at every tick.
+        """
+        t_in = np.asarray(times, dtype=float)
+        if t_in.ndim != 1 or not np.isfinite(t_in).all():
+            raise ValueError("times must be a 1-D array of finite times [s]")
+        t = np.maximum(t_in, 0.0)
+        k = np.maximum(np.searchsorted(np.asarray(self._t0), t, side="right") - 1, 0)
+        k[t >= self._T_end] = -1
+        inside = k >= 0
+        ks = k[inside]
+        ti = t[inside]
+        n = t.shape[0]
+        t0 = np.asarray(self._t0)[ks]
+        t1 = np.asarray(self._t1)[ks]
+        s = np.asarray(self._slope)[ks]
+        P, W = np.asarray(self._P)[ks], np.asarray(self._W)[ks]
+        w = self._omega
+        tau = ti - t0
+        e_div = np.array([math.exp(x) for x in (-w * (t1 - ti)).tolist()])
+        e_conv = np.array([math.exp(x) for x in (-w * tau).tolist()])
+        p = np.asarray(self._p0)[ks] + s * tau
+        y_in = p + (P * e_div + W * e_conv)
+        y = np.full(n, self._yc)
+        yd = np.zeros(n)
+        ydd = np.zeros(n)
+        y[inside] = y_in
+        yd[inside] = s + w * (P * e_div - W * e_conv)
+        ydd[inside] = self._w2 * (y_in - p)
+
+        swing = np.full(n, -1)
+        swing[inside] = np.asarray(self._swing)[ks]
+        gait = np.zeros(n)
+        walking = np.zeros(n, dtype=bool)
+        walking_phase = np.array(
+            [ph in ("double", "single_left_swing", "single_right_swing") for ph in self._phase]
+        )
+        walking[inside] = walking_phase[ks]
+        x = (t[walking] - self._gait_ref) / self._cycle
+        g = x - np.floor(x)
+        g[~((g >= 0.0) & (g < 1.0))] = 0.0
+        gait[walking] = g
+
+        at = _FLAT_AT
+        flat = np.zeros((n, FLAT_REFERENCE_SIZE))
+        flat[:, at["com"]] = self._x0
+        flat[:, at["com"] + 1] = y
+        flat[:, at["com"] + 2] = self._z0
+        flat[:, at["com_vel"] + 1] = yd
+        flat[:, at["com_acc"] + 1] = ydd
+        flat[:, at["base_rotation"] : at["base_rotation"] + 9] = self._base_rot.ravel()
+        for foot in (0, 1):
+            flat[:, at["foot_positions"] + 3 * foot : at["foot_positions"] + 3 * foot + 3] = (
+                self._feet[foot]
+            )
+            r0 = at["foot_rotations"] + 9 * foot
+            flat[:, r0 : r0 + 9] = self._foot_rot[foot].ravel()
+            h0 = at["hand_positions"] + 3 * foot
+            flat[:, h0 : h0 + 3] = self._hands[foot]
+        T_S = float(self.config.T_S)
+        c2, c3, c4 = self._swing_coeffs
+        for foot in (0, 1):
+            rows = swing == foot
+            if not rows.any():
+                continue
+            u = np.minimum(np.maximum(t[rows] - np.asarray(self._t0)[k[rows]], 0.0), T_S)
+            z = ((c4 * u + c3) * u + c2) * u * u
+            zd = ((4.0 * c4 * u + 3.0 * c3) * u + 2.0 * c2) * u
+            zdd = (12.0 * c4 * u + 6.0 * c3) * u + 2.0 * c2
+            flat[rows, at["foot_positions"] + 3 * foot + 2] = self._feet[foot][2] + z
+            flat[rows, at["foot_velocities"] + 3 * foot + 2] = zd
+            flat[rows, at["foot_accelerations"] + 3 * foot + 2] = zdd
+        planned = np.ones((n, 2), dtype=bool)
+        planned[swing == 0, 0] = False
+        planned[swing == 1, 1] = False
+        table = ReferenceTable(
+            times=t_in.copy(), flat=flat, planned_contact=planned, gait_phase=gait
+        )
+        for a in (table.times, flat, planned, gait):
+            a.flags.writeable = False
+        return table

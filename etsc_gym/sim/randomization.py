@@ -134,6 +134,26 @@ class Pushes:
             return None
         return None
 
+    def force_table(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`force_at` at each of ``times`` [s] (k,), as arrays.
+
+        Returns the forces (k, 3) [N] (zero where no push acts) and the (k,) bool mask of the
+        times a push acts.
+        """
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        forces = np.zeros((t.size, 3))
+        active = np.zeros(t.size, dtype=bool)
+        if len(self._starts):
+            ends = np.asarray(self._ends) - _EPS_T
+            starts = np.asarray(self._starts) - _EPS_T
+            i = np.searchsorted(ends, t, side="right")  # the first push not over at t
+            inside = i < len(self._starts)
+            on = np.zeros(t.size, dtype=bool)
+            on[inside] = t[inside] >= starts[i[inside]]
+            forces[on] = self.forces[i[on]]
+            active = on
+        return forces, active
+
 
 @dataclass(frozen=True)
 class EpisodeDraw:

@@ -27,7 +27,14 @@ import numpy as np
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.control.native import Controller, make_controller, native_module, resolve_backend
+from etsc_gym.control.native import (
+    MODE_FEET,
+    Controller,
+    NativeController,
+    make_controller,
+    native_module,
+    resolve_backend,
+)
 from etsc_gym.control.planner import (
     InitialPoses,
     MarchConfig,
@@ -130,6 +137,147 @@ class TickRecord:
     push_force: np.ndarray | None
     fell: bool
     diverged: bool
+
+
+#: The per-tick row of :class:`TicksRecord` (and of ``etsc_gym._native.run_ticks``, which is
+#: checked to agree): (name, width) in order.
+RUN_COLUMNS: tuple[tuple[str, int], ...] = (
+    ("t", 1),  # start time of the tick [s]
+    ("com_error", 3),  # e_G = x_G,d - x_G [m]
+    ("null_rate", 4),  # ė_N [1/s]
+    ("tau", 22),  # the applied torque [N m]
+    ("measured", 1),  # 1: the tick did not diverge (the columns after the tick are valid)
+    ("in_contact", 2),  # feet touching after the tick (left, right), 0/1
+    ("sole_positions", 6),  # (2, 3) sole origins after the tick [m], world
+    ("sole_velocities", 6),  # (2, 3) their linear velocities [m/s], world axes
+    ("push_active", 1),  # 1: a push acted during the tick
+    ("push_force", 3),  # its force [N], world (zeros if none)
+)
+RUN_WIDTH = sum(width for _, width in RUN_COLUMNS)
+_RUN_AT: dict[str, slice] = {}
+for _i, (_name, _width) in enumerate(RUN_COLUMNS):
+    _start = sum(w for _, w in RUN_COLUMNS[:_i])
+    _RUN_AT[_name] = slice(_start, _start + _width)
+
+
+@dataclass(frozen=True, eq=False)
+class TicksRecord:
+    """The control ticks of one :meth:`MarchSimulation.run_ticks` call.
+
+    ``rows`` holds one :data:`RUN_COLUMNS` row per tick run (k rows, read-only); the properties
+    are views of its columns. The plan's side of each tick is in ``planned_contact`` (k, 2)
+    and ``foot_references`` (k, 2, 3) [m].
+
+    Attributes:
+        rows: (k, RUN_WIDTH).
+        planned_contact: (k, 2) bool, the feet planned in contact during each tick.
+        foot_references: (k, 2, 3) the planned sole origins of each tick [m].
+        last_output: the controller output of the last tick that completed (None if none).
+        last_measured: the contacts measured after the last tick that did not diverge.
+        fell, diverged: the simulation's state after the last tick.
+    """
+
+    rows: np.ndarray
+    planned_contact: np.ndarray
+    foot_references: np.ndarray
+    last_output: ControlOutput | None
+    last_measured: Measured | None
+    fell: bool
+    diverged: bool
+
+    def _column(self, name: str) -> np.ndarray:
+        return self.rows[:, _RUN_AT[name]]
+
+    @property
+    def ticks(self) -> int:
+        """Ticks run."""
+        return int(self.rows.shape[0])
+
+    @property
+    def t(self) -> np.ndarray:
+        """(k,) start time of each tick [s]."""
+        return self.rows[:, 0]
+
+    @property
+    def com_error(self) -> np.ndarray:
+        """(k, 3) e_G [m]."""
+        return self._column("com_error")
+
+    @property
+    def null_rate(self) -> np.ndarray:
+        """(k, r) ė_N [1/s]."""
+        return self._column("null_rate")
+
+    @property
+    def tau(self) -> np.ndarray:
+        """(k, n) the applied torques [N m]."""
+        return self._column("tau")
+
+    @property
+    def measured(self) -> np.ndarray:
+        """(k,) bool: the tick did not diverge (contacts and soles after it are valid)."""
+        return self._column("measured")[:, 0] > 0.5
+
+    @property
+    def in_contact(self) -> np.ndarray:
+        """(k, 2) bool: the feet touching after each tick."""
+        return self._column("in_contact") > 0.5
+
+    @property
+    def sole_positions(self) -> np.ndarray:
+        """(k, 2, 3) sole origins after each tick [m]."""
+        return self._column("sole_positions").reshape(-1, 2, 3)
+
+    @property
+    def sole_velocities(self) -> np.ndarray:
+        """(k, 2, 3) linear velocities of the sole origins after each tick [m/s]."""
+        return self._column("sole_velocities").reshape(-1, 2, 3)
+
+    @property
+    def push_active(self) -> np.ndarray:
+        """(k,) bool: a push acted during the tick."""
+        return self._column("push_active")[:, 0] > 0.5
+
+    @property
+    def push_force(self) -> np.ndarray:
+        """(k, 3) the push force of each tick [N] (zeros if none)."""
+        return self._column("push_force")
+
+    @staticmethod
+    def row_of(record: TickRecord) -> np.ndarray:
+        """The :data:`RUN_COLUMNS` row of one :meth:`MarchSimulation.control_step` record."""
+        row = np.zeros(RUN_WIDTH)
+        out = record.output
+        row[0] = record.t
+        row[_RUN_AT["com_error"]] = out.e[0:3]
+        row[_RUN_AT["null_rate"]] = out.e_N_dot
+        row[_RUN_AT["tau"]] = out.tau
+        if record.measured is not None:
+            assert record.sole_positions is not None and record.sole_velocities is not None
+            row[_RUN_AT["measured"]] = 1.0
+            row[_RUN_AT["in_contact"]] = record.measured.in_contact
+            row[_RUN_AT["sole_positions"]] = record.sole_positions.ravel()
+            row[_RUN_AT["sole_velocities"]] = record.sole_velocities.ravel()
+        if record.push_force is not None:
+            row[_RUN_AT["push_active"]] = 1.0
+            row[_RUN_AT["push_force"]] = record.push_force
+        return row
+
+
+@dataclass(frozen=True, eq=False)
+class _TickPlan:
+    """The references and pushes of the ticks ahead, for ``_native.run_ticks``.
+
+    Row 0 is tick ``tick0``; the times are those MuJoCo reaches, bit for bit.
+    """
+
+    tick0: int
+    times: np.ndarray
+    flat: np.ndarray
+    planned: np.ndarray  # (rows, 2) uint8
+    foot_positions: np.ndarray  # (rows, 2, 3)
+    push: np.ndarray
+    push_on: np.ndarray  # (rows,) uint8
 
 
 @dataclass(frozen=True)
@@ -464,6 +612,7 @@ class MarchSimulation:
         self.last_output: ControlOutput | None = None
         self._tick = 0
         self._measured = None
+        self._plan: _TickPlan | None = None  # the native run_ticks' plan, made on first use
         self._set_push(self.time)
 
     def _apply_draw(self, draw: EpisodeDraw | None) -> None:
@@ -725,6 +874,165 @@ class MarchSimulation:
             fell=self.fell,
             diverged=self.diverged,
         )
+
+    def run_ticks(self, n: int, xdd_residual: np.ndarray | None = None) -> TicksRecord:
+        """Up to `n` control ticks with the same residual, as one record.
+
+        The same as :meth:`control_step` called n times, stopping after a tick that fell or
+        diverged.
+
+        With the native backend and the log off the ticks run in one call of
+        ``etsc_gym._native.run_ticks`` (the twin of this loop, reading the plan's references
+        and the pushes from a table made once per episode: :meth:`MarchPlanner.reference_table`,
+        :meth:`Pushes.force_table`); otherwise :meth:`control_step` is called n times. Both
+        give the same record (tests/test_native_run.py).
+
+        Args:
+            n: ticks to run (>= 0).
+            xdd_residual: optional residual δẍ_E (n + 6) added to ẍ_E^ref at every tick.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n must be an int >= 0 (ticks), got {n!r}")
+        n = int(n)
+        if self._stepper is not None and not self._log_enabled and not self.done:
+            return self._run_ticks_native(n, xdd_residual)
+        records: list[TickRecord] = []
+        for _ in range(n):
+            record = self.control_step(xdd_residual)
+            if record is None:
+                break
+            records.append(record)
+            if record.fell or record.diverged:
+                break
+        return self._ticks_record(records)
+
+    def _ticks_record(
+        self,
+        records: list[TickRecord],
+        rows: np.ndarray | None = None,
+        planned: np.ndarray | None = None,
+        feet: np.ndarray | None = None,
+        last_measured: Measured | None = None,
+        last_output: ControlOutput | None = None,
+    ) -> TicksRecord:
+        """A :class:`TicksRecord` of native rows (optional) followed by control_step records."""
+        parts = [] if rows is None else [rows]
+        plan_parts = [] if planned is None else [planned]
+        feet_parts = [] if feet is None else [feet]
+        for record in records:
+            parts.append(TicksRecord.row_of(record)[None])
+            plan_parts.append(np.array([record.reference.planned_contact], dtype=bool))
+            feet_parts.append(np.stack(record.reference.foot_positions)[None])
+            if record.measured is not None:
+                last_measured = record.measured
+        all_rows = np.concatenate(parts) if parts else np.zeros((0, RUN_WIDTH))
+        all_planned = np.concatenate(plan_parts) if plan_parts else np.zeros((0, 2), dtype=bool)
+        all_feet = np.concatenate(feet_parts) if feet_parts else np.zeros((0, 2, 3))
+        for a in (all_rows, all_planned, all_feet):
+            a.flags.writeable = False
+        if records:
+            last_output = records[-1].output
+        return TicksRecord(
+            rows=all_rows,
+            planned_contact=all_planned,
+            foot_references=all_feet,
+            last_output=last_output,
+            last_measured=last_measured,
+            fell=self.fell,
+            diverged=self.diverged,
+        )
+
+    def _tick_plan(self, n: int) -> _TickPlan:
+        """The plan of the ticks from now on (rows for the rest of the episode and n more)."""
+        plan = self._plan
+        if plan is not None and self._tick - plan.tick0 + n < len(plan.times):
+            return plan
+        dec = self.sim_config.control_decimation
+        remaining = max(math.ceil((self.planner.duration - self.time) / self.dt), 0)
+        rows = remaining + n + 2
+        # The times MuJoCo will reach: mj_step adds the timestep to data.time (a sequential
+        # sum, as cumsum's), so the table's times equal the simulation's bit for bit.
+        t0 = float(self.data.time)
+        steps = np.full(rows * dec + 1, float(self.model.opt.timestep))
+        steps[0] = t0
+        times = np.cumsum(steps)[::dec][:rows]
+        table = self.planner.reference_table(times)
+        push, push_on = self._pushes.force_table(times)
+        plan = _TickPlan(
+            tick0=self._tick,
+            times=np.ascontiguousarray(times),
+            flat=np.ascontiguousarray(table.flat),
+            planned=table.planned_contact.astype(np.uint8),
+            foot_positions=table.foot_positions,
+            push=np.ascontiguousarray(push),
+            push_on=push_on.astype(np.uint8),
+        )
+        self._plan = plan
+        return plan
+
+    def _run_ticks_native(self, n: int, xdd_residual: np.ndarray | None) -> TicksRecord:
+        """:meth:`run_ticks` in one call of ``etsc_gym._native.run_ticks``."""
+        mod = native_module()
+        if tuple(mod.RUN_COLUMNS) != RUN_COLUMNS:
+            raise ImportError(
+                "etsc_gym._native has another run_ticks row layout than etsc_gym.sim; rebuild it "
+                "(`pip install -e . --no-build-isolation`)"
+            )
+        controller = self._active
+        if not isinstance(controller, NativeController):  # pragma: no cover - made by backend
+            raise TypeError("the native run needs the native controller")
+        res = None
+        if xdd_residual is not None:
+            res = np.ascontiguousarray(xdd_residual, dtype=float)
+            if res.shape != (self.robot.nv,):
+                raise ValueError(
+                    f"xdd_residual must have shape ({self.robot.nv},), got {res.shape}"
+                )
+        plan = self._tick_plan(n)
+        row0 = self._tick - plan.tick0
+        out = np.empty((n, RUN_WIDTH))
+        ticks, fell, diverged, has_output, mode, stop, contact, wrenches = mod.run_ticks(
+            controller._core,
+            self._stepper,
+            plan.times,
+            plan.flat,
+            plan.planned,
+            plan.push,
+            plan.push_on,
+            self._push_body if len(self._pushes) else -1,
+            row0,
+            n,
+            res,
+            out,
+        )
+        self._tick += ticks
+        self.fell = self.fell or fell
+        self.diverged = self.diverged or diverged
+        rows = out[:ticks]
+        planned = plan.planned[row0 : row0 + ticks].astype(bool)
+        feet = plan.foot_positions[row0 : row0 + ticks]
+        last_output: ControlOutput | None = None
+        if has_output and ticks:
+            last_output = controller.last_tick_output(MODE_FEET[mode])
+            self.last_output = last_output
+        measured: Measured | None = None
+        if ticks and rows[:, _RUN_AT["measured"]].any():
+            w = np.array(wrenches).reshape(2, 6)
+            w.flags.writeable = False
+            measured = Measured(in_contact=(bool(contact[0]), bool(contact[1])), wrenches=w)
+            if not self.diverged:
+                self._measured, self._measured_key = measured, (self._tick, self.time)
+        records: list[TickRecord] = []
+        if stop == "time mismatch":  # not expected: finish with control_step, plan anew
+            self._plan = None
+            for _ in range(n - ticks):
+                record = self.control_step(xdd_residual)
+                if record is None:
+                    break
+                records.append(record)
+                if record.fell or record.diverged:
+                    break
+        return self._ticks_record(records, rows, planned, feet, measured, last_output)
 
     def _record(self, t: float, ref: Reference, measured: Measured, out: ControlOutput) -> None:
         s = out.state

@@ -119,6 +119,15 @@ struct Native {
       nb::gil_scoped_release release;
       ctl.compute(qv, vv, ref.data(), mode, res);
     }
+    return outputs(small, big);
+  }
+
+  // The last tick's outputs into the buffers: (qp_status, qp_solved, has_M_xi_dot).
+  nb::tuple outputs(Out1 small, Out1 big) const {
+    check_size("small", small.shape(0), small_size);
+    check_size("big", big.shape(0), big_size);
+    if (ctl.output().tau.size() == 0) throw std::invalid_argument("no tick was computed yet");
+    const size_t nv = ctl.robot().nv();
     const etsc::Output &o = ctl.output();
     const etsc::State &s = ctl.state();
     const etsc::Space &sp = ctl.space();
@@ -232,7 +241,16 @@ nb::object optional_vector(bool has, const Vec &x) {
 
 }  // namespace
 
-void bind_sim(nb::module_ &mod);  // sim_bindings.cpp
+void bind_sim(nb::module_ &mod);     // sim_bindings.cpp
+void bind_runner(nb::module_ &mod);  // runner_bindings.cpp
+
+// The C++ controller of a Python etsc_gym._native.Controller (for runner_bindings.cpp).
+etsc::Controller &controller_of(nb::handle core) {
+  if (!nb::isinstance<Native>(core)) {
+    throw nb::type_error("expected an etsc_gym._native.Controller");
+  }
+  return nb::cast<Native &>(core).ctl;
+}
 
 NB_MODULE(_native, mod) {
   mod.doc() = "The compiled control tick of etsc-gym (KDC, IDC, OSC, osc_full).";
@@ -255,6 +273,7 @@ NB_MODULE(_native, mod) {
           "The version string of the libmujoco the module is linked to.");
 
   bind_sim(mod);
+  bind_runner(mod);
 
   nb::class_<Native>(mod, "Controller")
       .def(nb::new_(&make_native), "mjcf"_a, "foot_frames"_a, "hand_frames"_a, "corners"_a,
@@ -266,6 +285,9 @@ NB_MODULE(_native, mod) {
       .def("compute", &Native::compute, "q"_a, "v"_a, "ref"_a, "mode"_a,
            "xdd_residual"_a.none(), "small"_a.noconvert(), "big"_a.noconvert(),
            "One tick; fills the output buffers, returns (qp_status, qp_solved, has_M_xi_dot).")
+      .def("outputs", &Native::outputs, "small"_a.noconvert(), "big"_a.noconvert(),
+           "The last tick's outputs into the buffers, as compute; (qp_status, qp_solved, "
+           "has_M_xi_dot).")
       .def_prop_ro("small_size", [](const Native &s) { return s.small_size; })
       .def_prop_ro("big_size", [](const Native &s) { return s.big_size; })
       .def_prop_ro("nq", [](const Native &s) { return s.ctl.robot().model.nq; })

@@ -130,6 +130,14 @@ PyStepper make_stepper(nb::object model, nb::object data, const IntArray1 &geom_
 
 }  // namespace
 
+// The C++ stepper of a Python etsc_gym._native.Stepper (for runner_bindings.cpp).
+const etsc::Stepper &stepper_of(nb::handle stepper) {
+  if (!nb::isinstance<PyStepper>(stepper)) {
+    throw nb::type_error("expected an etsc_gym._native.Stepper");
+  }
+  return nb::cast<PyStepper &>(stepper).s;
+}
+
 void bind_sim(nb::module_ &mod) {
   nb::class_<PyStepper>(mod, "Stepper")
       .def(nb::new_(&make_stepper), "model"_a, "data"_a, "geom_foot"_a, "sole_sites"_a,

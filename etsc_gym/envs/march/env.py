@@ -20,7 +20,7 @@ from gymnasium import spaces
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.control.native import Controller
+from etsc_gym.control.native import Controller, resolve_backend
 from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
@@ -41,7 +41,7 @@ from etsc_gym.envs.march.spaces import (
 )
 from etsc_gym.model.robot import load_robot
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
-from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig, TickRecord
+from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig
 from etsc_gym.validation import finite_pair, finite_real
 
 __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
@@ -264,10 +264,15 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `friction_range`           | None         | None or lo <= hi in [0.01, 10]   | friction    |
     | `observation_noise`        | 0.0          | [0, 10] (scaled units)           | obs noise   |
     | `penalty_form`             | "saturated"  | "saturated", "linear"            | penalties   |
+    | `backend`                  | None         | None, "python", "native"         | compute     |
 
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
-    gain multipliers (gain = nominal * gain_range ** a). The last seven arguments make the
-    task harder (see Randomization); their defaults are the nominal task, bitwise. Pairs may
+    gain multipliers (gain = nominal * gain_range ** a). The seven from `push_force` to
+    `observation_noise` make the task harder (see Randomization); their defaults are the
+    nominal task, bitwise.
+    `backend` selects the implementation of the controllers and the simulation step
+    (docs/native.md): "python" (the readable reference) or "native" (the compiled module, the
+    whole env step's ticks in one call); None reads `ETSC_GYM_BACKEND`, else the default. Pairs may
     be given as tuples or lists (JSON).
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
     unknown argument is a `TypeError` (the former names `impact_velocity` and
@@ -353,6 +358,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         friction_range: tuple[float, float] | None = None,
         observation_noise: float = 0.0,
         penalty_form: str = "saturated",
+        backend: str | None = None,
         *,
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
@@ -416,6 +422,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         )
         self.observation_noise = finite_real("observation_noise", observation_noise, 0.0, 10.0)
         self.penalty_form: str = _choice("penalty_form", penalty_form, PENALTY_FORMS)
+        self.backend: str = resolve_backend(backend)
 
         self.robot = load_robot()
         self.nominal_gains = Gains()
@@ -428,6 +435,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             SimConfig(),
             robot=self.robot,
             log=False,
+            backend=self.backend,
         )
         if self.action_mode == "select":  # one controller per kind, made now
             for kind in SELECT_CONTROLLERS:
@@ -575,15 +583,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             sim.set_controller(select_controller(float(a[0])))
             sim.set_gains(gains_from_action(a[1:], self.nominal_gains, self.gain_range))
 
-        records: list[TickRecord] = []
-        for _ in range(self.control_ticks_per_step):
-            record = sim.control_step(residual)
-            if record is None:
-                break
-            records.append(record)
-            if record.fell or record.diverged:
-                break
-        summary = summarize_ticks(records, self._tau_max)
+        run = sim.run_ticks(self.control_ticks_per_step, residual)
+        summary = summarize_ticks(run, self._tau_max)
         self._steps += 1
         if summary.last_output is not None:
             self._obs_out = summary.last_output

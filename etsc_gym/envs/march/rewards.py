@@ -1,6 +1,6 @@
 """The rewards of ``ETSCMarch-v0`` as pure functions of the step's tick records.
 
-:func:`summarize_ticks` reduces the :class:`~etsc_gym.sim.simulation.TickRecord` of one env
+:func:`summarize_ticks` reduces the :class:`~etsc_gym.sim.simulation.TicksRecord` of one env
 step to per-tick sums; :func:`get_reward` turns them into the reward and its ``reward_*``
 terms (like Gymnasium's Humanoid-v5 ``_get_rew``). The class docs' Rewards section is the
 specification.
@@ -9,13 +9,13 @@ specification.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.sim.simulation import Measured, TickRecord
+from etsc_gym.sim.simulation import Measured, TicksRecord
 
 __all__ = [
     "COM_ERROR_SCALE",
@@ -87,73 +87,37 @@ class StepSummary:
     last_measured: Measured | None
 
 
-def _slip(record: TickRecord) -> tuple[float, float, float]:
-    """(Σ (‖v_xy‖ / scale)², max ‖v_xy‖ [m/s], max drift [m]) over the feet in contact."""
-    sq = speed = drift = 0.0
-    measured, ref = record.measured, record.reference
-    velocities, positions = record.sole_velocities, record.sole_positions
-    assert measured is not None and velocities is not None and positions is not None
-    for k in (0, 1):
-        if not measured.in_contact[k]:
-            continue
-        vel = velocities[k]
-        v = math.hypot(vel[0], vel[1])
-        sq += min((v / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
-        speed = max(speed, v)
-        if ref.planned_contact[k]:
-            p = positions[k]
-            r = ref.foot_positions[k]
-            drift = max(drift, math.hypot(p[0] - r[0], p[1] - r[1]))
-    return sq, speed, drift
-
-
-def summarize_ticks(records: Sequence[TickRecord], tau_max: np.ndarray) -> StepSummary:
-    """The per-tick reward quantities of a step, summed (``tau_max`` the motor limits)."""
-    com = slip_sum = null = torque = 0.0
-    com_sq = null_sq = tau_sq = 0.0
-    slip = slip_speed = 0.0
-    push_active = False
-    push_vector = np.zeros(3)
-    last: ControlOutput | None = None
-    measured: Measured | None = None
-    add_reduce = np.add.reduce  # np.mean(x) is add_reduce(x) / x.size, with less overhead
+def summarize_ticks(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
+    """The per-tick reward quantities of a step's ticks, summed (``tau_max`` the motor limits)."""
+    e_G = np.einsum("ij,ij->i", run.com_error, run.com_error)
+    e_N = np.einsum("ij,ij->i", run.null_rate, run.null_rate)
+    tau = run.tau
+    tau_n = tau / tau_max
     n_tau = tau_max.size
-    for record in records:
-        if record.push_force is not None:
-            push_active = True
-            push_vector = record.push_force.copy()
-        out = record.output
-        last = out
-        e_G = float(np.dot(out.e[0:3], out.e[0:3]))
-        e_N = float(np.dot(out.e_N_dot, out.e_N_dot))
-        tau_n = out.tau / tau_max
-        com += math.exp(-e_G / COM_ERROR_SCALE**2)
-        null += min(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP)
-        torque += float(add_reduce(tau_n * tau_n)) / n_tau
-        com_sq += e_G
-        null_sq += e_N
-        tau_sq += float(add_reduce(out.tau * out.tau)) / n_tau
-        if record.measured is not None:
-            measured = record.measured
-            s2, spd, drift = _slip(record)
-            slip_sum += s2
-            slip_speed = max(slip_speed, spd)
-            slip = max(slip, drift)
+    # The soles in contact after each tick (ticks that diverged have none).
+    touching = run.in_contact & run.measured[:, None]
+    vel = run.sole_velocities
+    speed = np.hypot(vel[..., 0], vel[..., 1])
+    slip_sq = np.minimum((speed / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
+    planted = touching & run.planned_contact
+    gap = run.sole_positions[..., :2] - run.foot_references[..., :2]
+    drift = np.hypot(gap[..., 0], gap[..., 1])
+    push_rows = np.flatnonzero(run.push_active)
     return StepSummary(
-        ticks=len(records),
-        com=com,
-        slip=slip_sum,
-        null=null,
-        torque=torque,
-        com_sq=com_sq,
-        null_sq=null_sq,
-        tau_sq=tau_sq,
-        foot_slip=slip,
-        foot_slip_speed=slip_speed,
-        push_active=push_active,
-        push_force=push_vector,
-        last_output=last,
-        last_measured=measured,
+        ticks=run.ticks,
+        com=float(np.exp(-e_G / COM_ERROR_SCALE**2).sum()),
+        slip=float(slip_sq[touching].sum()),
+        null=float(np.minimum(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP).sum()),
+        torque=float(np.einsum("ij,ij->i", tau_n, tau_n).sum()) / n_tau,
+        com_sq=float(e_G.sum()),
+        null_sq=float(e_N.sum()),
+        tau_sq=float(np.einsum("ij,ij->i", tau, tau).sum()) / n_tau,
+        foot_slip=float(drift[planted].max()) if planted.any() else 0.0,
+        foot_slip_speed=float(speed[touching].max()) if touching.any() else 0.0,
+        push_active=bool(push_rows.size),
+        push_force=run.push_force[push_rows[-1]].copy() if push_rows.size else np.zeros(3),
+        last_output=run.last_output,
+        last_measured=run.last_measured,
     )
 
 

@@ -1,0 +1,104 @@
+// The checked binding of the env step's ticks in one call (runner.hpp).
+#include <cmath>
+#include <optional>
+#include <string>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+
+#include "runner.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+etsc::Controller &controller_of(nb::handle core);         // bindings.cpp
+const etsc::Stepper &stepper_of(nb::handle stepper);      // sim_bindings.cpp
+
+namespace {
+
+using Array1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Array2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Flags1 = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Flags2 = nb::ndarray<const uint8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+void need(bool ok, const std::string &msg) {
+  if (!ok) throw std::invalid_argument(msg);
+}
+
+std::string shape(size_t a, size_t b) {
+  return "(" + std::to_string(a) + ", " + std::to_string(b) + ")";
+}
+
+nb::tuple run_ticks(nb::handle core, nb::handle stepper, const Array1 &times, const Array2 &refs,
+                    const Flags2 &planned, const Array2 &push, const Flags1 &push_on,
+                    int push_body, long row0, int n, std::optional<Array1> residual, Out2 out) {
+  etsc::Controller &ctl = controller_of(core);
+  const etsc::Stepper &st = stepper_of(stepper);
+  const etsc::RobotModel &robot = ctl.robot();
+  need(robot.n() == 22 && robot.r() == 4 && st.m->nu == robot.n() && st.m->nv == robot.nv(),
+       "run_ticks needs the 22-joint robot (n = 22, r = 4) in the controller and the MjModel");
+  const size_t rows = times.shape(0);
+  need(refs.shape(0) == rows && refs.shape(1) == static_cast<size_t>(etsc::REF_SIZE),
+       "refs must have shape " + shape(rows, etsc::REF_SIZE) + ", got " +
+           shape(refs.shape(0), refs.shape(1)));
+  need(planned.shape(0) == rows && planned.shape(1) == 2,
+       "planned must have shape " + shape(rows, 2));
+  need(push.shape(0) == rows && push.shape(1) == 3, "push must have shape " + shape(rows, 3));
+  need(push_on.shape(0) == rows, "push_on must have shape (" + std::to_string(rows) + ",)");
+  need(n >= 0, "n must be >= 0, got " + std::to_string(n));
+  need(row0 >= 0 && row0 + n < static_cast<long>(rows),
+       "the plan has rows 0.." + std::to_string(rows - 1) + "; ticks from row " +
+           std::to_string(row0) + " need rows up to " + std::to_string(row0 + n));
+  need(push_body >= -1 && push_body < st.m->nbody,
+       "push_body must be -1 (no pushes) or a body id < " + std::to_string(st.m->nbody));
+  need(out.shape(0) >= static_cast<size_t>(n) && out.shape(1) == static_cast<size_t>(etsc::RUN_WIDTH),
+       "out must have shape (>= " + std::to_string(n) + ", " + std::to_string(etsc::RUN_WIDTH) +
+           "), got " + shape(out.shape(0), out.shape(1)));
+  // Finiteness of the plan rows used (the reference; the pushes).
+  for (long i = row0; i <= row0 + n; ++i) {
+    for (int c = 0; c < etsc::REF_SIZE; ++c) {
+      need(std::isfinite(refs.data()[etsc::REF_SIZE * i + c]), "refs must be finite");
+    }
+    for (int c = 0; c < 3; ++c) need(std::isfinite(push.data()[3 * i + c]), "push must be finite");
+  }
+  const double *res = nullptr;
+  if (residual) {
+    need(residual->shape(0) == static_cast<size_t>(robot.nv()),
+         "xdd_residual must have shape (" + std::to_string(robot.nv()) + ",)");
+    res = residual->data();  // a non-finite residual ends the run as diverged
+  }
+  etsc::TickPlan plan;
+  plan.times = times.data();
+  plan.refs = refs.data();
+  plan.planned = planned.data();
+  plan.push = push.data();
+  plan.push_on = push_on.data();
+  plan.rows = static_cast<long>(rows);
+  etsc::RunResult r;
+  {
+    nb::gil_scoped_release release;
+    r = etsc::run_ticks(ctl, st, plan, push_body, row0, n, res, out.data());
+  }
+  nb::list wrenches;
+  for (double x : r.wrenches) wrenches.append(x);
+  return nb::make_tuple(r.ticks, r.fell, r.diverged, r.has_output, r.last_mode, r.stop,
+                        nb::make_tuple(r.in_contact[0], r.in_contact[1]), wrenches);
+}
+
+}  // namespace
+
+void bind_runner(nb::module_ &mod) {
+  nb::list layout;
+  for (const etsc::RunColumn &c : etsc::RUN_COLUMNS) layout.append(nb::make_tuple(c.name, c.width));
+  mod.attr("RUN_COLUMNS") = layout;
+  mod.attr("RUN_WIDTH") = etsc::RUN_WIDTH;
+  mod.def("run_ticks", &run_ticks, "controller"_a, "stepper"_a, "times"_a, "refs"_a,
+          "planned"_a, "push"_a, "push_on"_a, "push_body"_a, "row0"_a, "n"_a,
+          "xdd_residual"_a.none(), "out"_a.noconvert(),
+          "Up to n control ticks from plan row row0 (the twin of n MarchSimulation.control_step "
+          "calls); writes a RUN_COLUMNS row per completed tick into out and returns (ticks, "
+          "fell, diverged, has_output, last_mode, stop, in_contact after, wrenches after).");
+}
