@@ -115,6 +115,28 @@ def test_simulation_copy_mid_march_is_bitwise(kind: str, how: str) -> None:
     assert ctl.qp.failure_reasons == ctl_twin.qp.failure_reasons
 
 
+@pytest.mark.parametrize("how", sorted(CLONES))
+def test_run_ticks_after_a_copy_is_bitwise(how: str) -> None:
+    """A native simulation copied between run_ticks calls (push acting) runs on bitwise alike."""
+    sim = _native_sim("idc")
+    while sim.time < COPY_AT - 1e-9:
+        assert sim.run_ticks(25).ticks == 25
+    assert sim.pushes.force_at(sim.time) is not None
+    twin = CLONES[how](sim)
+    residual = np.zeros(sim.robot.nv)
+    residual[0:3] = (0.2, -0.1, 0.05)
+    for n, res in ((10, None), (40, residual), (75, None)):
+        a, b = sim.run_ticks(n, res), twin.run_ticks(n, res)
+        assert a.ticks == b.ticks == n
+        assert np.array_equal(a.rows, b.rows)
+        assert a.last_output is not None and b.last_output is not None
+        assert np.array_equal(a.last_output.tau, b.last_output.tau)
+    assert np.array_equal(sim.data.qpos, twin.data.qpos)
+    ctl, ctl_twin = sim.controller, twin.controller
+    assert isinstance(ctl, NativeController) and isinstance(ctl_twin, NativeController)
+    assert ctl._core.export_state() == ctl_twin._core.export_state()
+
+
 def test_copy_keeps_its_own_mujoco_data() -> None:
     """Stepping a copy of a native simulation leaves the original's MjData untouched."""
     sim = _native_sim("idc")
@@ -280,8 +302,8 @@ def _actions(env: Any, rng: np.random.Generator, n: int) -> list[np.ndarray]:
 
 
 def _native_env(monkeypatch: pytest.MonkeyPatch, **kwargs: Any) -> Any:
-    monkeypatch.setenv(BACKEND_ENV, "native")
-    env = gym.make("ETSCMarchPush-v0", **ENV_KWARGS, **kwargs)
+    monkeypatch.delenv(BACKEND_ENV, raising=False)  # native by the kwarg alone
+    env = gym.make("ETSCMarchPush-v0", backend="native", **ENV_KWARGS, **kwargs)
     assert env.unwrapped.sim.backend == "native"  # type: ignore[attr-defined]
     return env
 
@@ -297,7 +319,6 @@ def test_env_copy_mid_episode_is_bitwise(
     env.reset(seed=3)
     assert len(_rollout(env, _actions(env, rng, 25))) == 25
     twin = CLONES[how](env)
-    monkeypatch.delenv(BACKEND_ENV)  # the copy is native by its own state, not the variable
     actions = _actions(env, rng, 30)
     a, b = _rollout(env, actions), _rollout(twin, actions)
     assert len(a) == len(b) >= 10
@@ -370,7 +391,10 @@ def test_copy_without_the_native_module_raises_import_error(
 # ---------------------------------------------------------------- the checkers
 @pytest.mark.parametrize("mode", ACTION_MODES)
 def test_checkers_pass_on_the_native_env(monkeypatch: pytest.MonkeyPatch, mode: str) -> None:
-    """Gymnasium's and SB3's check_env pass on the native env (one no-spec warning only)."""
+    """Gymnasium's and SB3's check_env pass on the native env (one no-spec warning only).
+
+    The backend comes from ETSC_GYM_BACKEND here (the other env tests pass backend="native").
+    """
     from gymnasium.utils.env_checker import check_env
 
     from etsc_gym.envs.march import ETSCMarchEnv
