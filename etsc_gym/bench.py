@@ -52,7 +52,11 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("import_pulls_torch", "==", 0.0, "", "import etsc_gym imports torch"),
     ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
     ("native_idc_tick_median_us", "<=", 75.0, "µs", "IDC tick median, native backend"),
-    ("sim_rtf_native_idc", ">=", 15.0, "x", "simulation loop with native IDC, real-time factor"),
+    ("sim_rtf_native_run_idc", ">=", 15.0, "x", "sim loop, native IDC, run_ticks, real-time"),
+    ("env_sps_1_native", ">=", 1000.0, "steps/s", "ETSCMarch-v0 native, 1 env"),
+    ("env_vs_humanoid_native", ">=", 0.2, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
+    ("env_sps_ratio_native", ">=", 1.7, "x", "native: 2 envs in SubprocVecEnv / 1 env"),
+    ("import_time_s", "<", 0.5, "s", "import etsc_gym (median), issue 9"),
 )
 
 
@@ -210,6 +214,15 @@ def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
         result[f"native_{kind}_loop_median_us"] = statistics.median(loop_ns) / 1e3
         result[f"native_{kind}_fell"] = float(sim.fell)
         result[f"sim_rtf_native_{kind}"] = sim.time / wall if wall > 0 else float("nan")
+        # The same march in runs of 10 ticks per call (the env step's path, run_ticks).
+        sim = MarchSimulation(ControllerConfig(kind=kind), march, log=False, backend="native")
+        n_ticks = round(duration / sim.dt)
+        wall0 = clock()
+        done = 0
+        while done < n_ticks and not sim.done:
+            done += sim.run_ticks(min(10, n_ticks - done)).ticks
+        wall = (clock() - wall0) * 1e-9
+        result[f"sim_rtf_native_run_{kind}"] = sim.time / wall if wall > 0 else float("nan")
     # IDC, both backends on the same states: Python drives the march, native alongside.
     sim = MarchSimulation(ControllerConfig(kind="idc"), march, log=False, backend="python")
     py = sim.controller
@@ -365,14 +378,17 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
 
 
 # ------------------------------------------------------------------------------ environments
-def make_march_env() -> Any:
-    """``gymnasium.make("ETSCMarch-v0")``, registering the envs first (picklable for workers)."""
+def make_march_env(backend: str | None = None) -> Any:
+    """``gymnasium.make("ETSCMarch-v0", backend=...)``, registering the envs first.
+
+    Picklable for worker processes (with ``functools.partial`` for the backend).
+    """
     import gymnasium
 
     from etsc_gym.envs.registration import register_envs
 
     register_envs()
-    return gymnasium.make("ETSCMarch-v0")
+    return gymnasium.make("ETSCMarch-v0", backend=backend)
 
 
 def _rss_mb() -> tuple[float, float]:
@@ -392,11 +408,11 @@ def _rss_mb() -> tuple[float, float]:
     return values["VmRSS"], values["VmHWM"]
 
 
-def env_probe(n_steps: int, n_timed: int) -> dict[str, float]:
+def env_probe(n_steps: int, n_timed: int, backend: str = "python") -> dict[str, float]:
     """In this process: one env's steps/s over `n_timed` steps, RSS after `n_steps` steps."""
     import numpy as np
 
-    env = make_march_env()
+    env = make_march_env(backend)
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
 
@@ -431,29 +447,32 @@ def _run_python(code: str, timeout: float = 600.0) -> dict[str, Any]:
     return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
-def bench_env(n_steps: int, n_timed: int, n_vec_steps: int) -> dict[str, Any]:
-    """Env steps/s (1 env; 2 envs in SubprocVecEnv), their ratio, and one env's RSS."""
+def bench_env(
+    n_steps: int, n_timed: int, n_vec_steps: int, backend: str = "python"
+) -> dict[str, Any]:
+    """Env steps/s (1 env; 2 envs in SubprocVecEnv), their ratio, and one env's RSS.
+
+    Keys end in ``_native`` for the native backend (none for Python).
+    """
+    import functools
+
+    tag = "" if backend == "python" else f"_{backend}"
+    keys = ("env_sps_1", "env_sps_subproc_2", "env_sps_ratio", "env_rss_mb", "env_rss_peak_mb")
     out: dict[str, Any] = {}
     try:
-        out.update(
-            _run_python(
-                "import json; from etsc_gym.bench import env_probe; "
-                f"print(json.dumps(env_probe({n_steps}, {n_timed})))"
-            )
+        probe = _run_python(
+            "import json; from etsc_gym.bench import env_probe; "
+            f"print(json.dumps(env_probe({n_steps}, {n_timed}, {backend!r})))"
         )
-    except Exception as exc:  # the env module may not be importable yet
-        reason = f"unavailable: {exc}"
-        return {
-            "env_sps_1": reason,
-            "env_sps_subproc_2": reason,
-            "env_sps_ratio": reason,
-            "env_rss_mb": reason,
-        }
+    except Exception as exc:  # the env module (or the native one) may not be importable
+        return {f"{key}{tag}": f"unavailable: {exc}" for key in keys}
+    out.update({f"{key}{tag}": value for key, value in probe.items()})
     try:
         import numpy as np
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
-        vec = SubprocVecEnv([make_march_env, make_march_env])
+        make = functools.partial(make_march_env, backend)
+        vec = SubprocVecEnv([make, make])
         try:
             vec.reset()
             shape = tuple(vec.action_space.shape or ())
@@ -465,10 +484,10 @@ def bench_env(n_steps: int, n_timed: int, n_vec_steps: int) -> dict[str, Any]:
             wall = (time.perf_counter_ns() - t0) * 1e-9
         finally:
             vec.close()
-        out["env_sps_subproc_2"] = 2 * n_vec_steps / wall
-        out["env_sps_ratio"] = out["env_sps_subproc_2"] / out["env_sps_1"]
+        out[f"env_sps_subproc_2{tag}"] = 2 * n_vec_steps / wall
+        out[f"env_sps_ratio{tag}"] = out[f"env_sps_subproc_2{tag}"] / out[f"env_sps_1{tag}"]
     except Exception as exc:
-        out["env_sps_subproc_2"] = out["env_sps_ratio"] = f"unavailable: {exc}"
+        out[f"env_sps_subproc_2{tag}"] = out[f"env_sps_ratio{tag}"] = f"unavailable: {exc}"
     return out
 
 
@@ -560,13 +579,18 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     say("QP backends in lockstep")
     results.update(bench_qp_backends(0.2 if quick else 10.0))
     say("ETSCMarch-v0")
-    if quick:
-        results.update(bench_env(n_steps=30, n_timed=20, n_vec_steps=10))
-    else:
-        results.update(bench_env(n_steps=1000, n_timed=600, n_vec_steps=600))
+    for backend in ("python", "native") if results["backend_native"] else ("python",):
+        if quick:
+            results.update(bench_env(n_steps=30, n_timed=20, n_vec_steps=10, backend=backend))
+        else:
+            results.update(bench_env(1000, 600, 600, backend=backend))
     say("references")
     results.update(bench_mujoco_raw(1000 if quick else 20000))
     results.update(bench_humanoid_v5(100 if quick else 3000))
+    native_sps = _number(results.get("env_sps_1_native"))
+    humanoid_sps = _number(results.get("humanoid_v5_sps"))
+    if native_sps is not None and humanoid_sps:
+        results["env_vs_humanoid_native"] = native_sps / humanoid_sps
     say("import etsc_gym")
     results.update(bench_import(2 if quick else 5))
     return results
@@ -661,14 +685,17 @@ def format_report(results: dict[str, Any]) -> str:
         return f"{value:{fmt}} {unit}" if _number(value) is not None else str(value)
 
     lines += [
-        f"  ETSCMarch-v0, 1 env                     {fig('env_sps_1', '.0f', 'steps/s')}",
-        f"  ETSCMarch-v0, 2 envs in SubprocVecEnv   {fig('env_sps_subproc_2', '.0f', 'steps/s')}",
+        f"  ETSCMarch-v0, 1 env                     python {fig('env_sps_1', '.0f', 'steps/s')}"
+        f", native {fig('env_sps_1_native', '.0f', 'steps/s')}",
+        f"  ETSCMarch-v0, 2 envs in SubprocVecEnv   python "
+        f"{fig('env_sps_subproc_2', '.0f', 'steps/s')}, native "
+        f"{fig('env_sps_subproc_2_native', '.0f', 'steps/s')}",
         f"  raw mj_step of the same model           {fig('mujoco_raw_sps', '.0f', 'steps/s')}",
         f"  Humanoid-v5 (random actions)            {fig('humanoid_v5_sps', '.0f', 'steps/s')}",
         f"  import etsc_gym (min / median)          {results['import_time_min_s']:.3f} / "
         f"{results['import_time_s']:.3f} s",
-        f"  one env process RSS (peak)              {fig('env_rss_mb', '.0f', 'MB')} "
-        f"({fig('env_rss_peak_mb', '.0f', 'MB')})",
+        f"  one env process RSS (peak)              python {fig('env_rss_mb', '.0f', 'MB')} "
+        f"({fig('env_rss_peak_mb', '.0f', 'MB')}), native {fig('env_rss_mb_native', '.0f', 'MB')}",
         "",
         "targets" + " " * 44 + "value        target     ",
     ]
@@ -691,6 +718,7 @@ def _native_rows(results: dict[str, Any]) -> list[str]:
         ("controller tick, p90", "native_{kind}_tick_p90_us", ""),
         ("simulation loop per tick", "native_{kind}_loop_median_us", ""),
         ("real-time factor", "sim_rtf_native_{kind}", "x"),
+        ("real-time factor, run_ticks(10)", "sim_rtf_native_run_{kind}", "x"),
     ):
         row = f"  {label:<39s}"
         for kind in CONTROLLERS:

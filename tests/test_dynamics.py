@@ -180,7 +180,7 @@ def test_null_basis_is_continuous_along_a_trajectory(robot: Robot) -> None:
 
 
 def test_coupling_inertia(robot: Robot) -> None:
-    """Λ̃_N of Λ_E (10) vanishes to round-off for IDC weights and is clearly non-zero for KDC."""
+    """Λ̃_N of Λ_E (10) vanishes to round-off for IDC, not for KDC; null_task_inertia is it."""
     data = robot.model.createData()
     for s in _states(robot):
         for kind in KINDS:
@@ -191,6 +191,12 @@ def test_coupling_inertia(robot: Robot) -> None:
                 assert coupling < 1e-10
             else:
                 assert coupling > 1e-3
+            np.testing.assert_allclose(
+                ext.null_task_inertia(space.T_E_inv, s.M_xi, space.r),
+                ext.coupling_inertia(L, space.r),
+                rtol=0.0,
+                atol=1e-12 * np.abs(L).max(),
+            )
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -307,7 +307,11 @@ def test_bench_reports_both_backends() -> None:
     assert results["backends"] == "python,native" and results["backend_native"] is True
     keys = {"idc_interleaved_python_tick_median_us", "idc_interleaved_native_tick_median_us"}
     for kind in CONTROLLERS:
-        keys |= {f"native_{kind}_tick_median_us", f"sim_rtf_native_{kind}"}
+        keys |= {
+            f"native_{kind}_tick_median_us",
+            f"sim_rtf_native_{kind}",
+            f"sim_rtf_native_run_{kind}",
+        }
     assert keys <= set(results), sorted(keys - set(results))
 
 

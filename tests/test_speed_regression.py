@@ -337,5 +337,7 @@ def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> N
         "machine_cpu",
         "machine_cores",
     }
+    if results["backend_native"]:
+        keys |= {"env_sps_1_native", "env_sps_subproc_2_native", "env_vs_humanoid_native"}
     assert keys <= set(results), sorted(keys - set(results))
     assert results["quick"] is True

@@ -213,6 +213,15 @@ def coupling_inertia(Lambda_E_: np.ndarray, r: int) -> np.ndarray:
     return Lambda_E_[-r:, :-r]
 
 
+def null_task_inertia(T_E_inv: np.ndarray, M_xi: np.ndarray, r: int) -> np.ndarray:
+    """Λ̃_N of (10), the null rows times task columns of Λ_E (9), without forming Λ_E.
+
+    Equal to ``coupling_inertia(Lambda_E(T_E_inv, M_xi), r)``: (T_E^-1)_N^T M (T_E^-1)_T with
+    (T_E^-1)_N the last r columns of T_E^-1 and (T_E^-1)_T the others.
+    """
+    return (T_E_inv[:, -r:].T @ M_xi) @ T_E_inv[:, :-r]
+
+
 def null_projector(J_hat_T_sharp: np.ndarray, J_hat_T: np.ndarray) -> np.ndarray:
     """P_N = E_n - Ĵ_T^# Ĵ_T, the null projector of Sec. 3.2 (equal to V̂ Ĵ_N by (23))."""
     return np.eye(J_hat_T.shape[1]) - J_hat_T_sharp @ J_hat_T

@@ -154,10 +154,11 @@ RUN_COLUMNS: tuple[tuple[str, int], ...] = (
     ("push_force", 3),  # its force [N], world (zeros if none)
 )
 RUN_WIDTH = sum(width for _, width in RUN_COLUMNS)
-_RUN_AT: dict[str, slice] = {}
+#: Column name -> its slice of a row.
+RUN_SLICES: dict[str, slice] = {}
 for _i, (_name, _width) in enumerate(RUN_COLUMNS):
     _start = sum(w for _, w in RUN_COLUMNS[:_i])
-    _RUN_AT[_name] = slice(_start, _start + _width)
+    RUN_SLICES[_name] = slice(_start, _start + _width)
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,7 +187,7 @@ class TicksRecord:
     diverged: bool
 
     def _column(self, name: str) -> np.ndarray:
-        return self.rows[:, _RUN_AT[name]]
+        return self.rows[:, RUN_SLICES[name]]
 
     @property
     def ticks(self) -> int:
@@ -249,18 +250,18 @@ class TicksRecord:
         row = np.zeros(RUN_WIDTH)
         out = record.output
         row[0] = record.t
-        row[_RUN_AT["com_error"]] = out.e[0:3]
-        row[_RUN_AT["null_rate"]] = out.e_N_dot
-        row[_RUN_AT["tau"]] = out.tau
+        row[RUN_SLICES["com_error"]] = out.e[0:3]
+        row[RUN_SLICES["null_rate"]] = out.e_N_dot
+        row[RUN_SLICES["tau"]] = out.tau
         if record.measured is not None:
             assert record.sole_positions is not None and record.sole_velocities is not None
-            row[_RUN_AT["measured"]] = 1.0
-            row[_RUN_AT["in_contact"]] = record.measured.in_contact
-            row[_RUN_AT["sole_positions"]] = record.sole_positions.ravel()
-            row[_RUN_AT["sole_velocities"]] = record.sole_velocities.ravel()
+            row[RUN_SLICES["measured"]] = 1.0
+            row[RUN_SLICES["in_contact"]] = record.measured.in_contact
+            row[RUN_SLICES["sole_positions"]] = record.sole_positions.ravel()
+            row[RUN_SLICES["sole_velocities"]] = record.sole_velocities.ravel()
         if record.push_force is not None:
-            row[_RUN_AT["push_active"]] = 1.0
-            row[_RUN_AT["push_force"]] = record.push_force
+            row[RUN_SLICES["push_active"]] = 1.0
+            row[RUN_SLICES["push_force"]] = record.push_force
         return row
 
 
@@ -1016,7 +1017,7 @@ class MarchSimulation:
             last_output = controller.last_tick_output(MODE_FEET[mode])
             self.last_output = last_output
         measured: Measured | None = None
-        if ticks and rows[:, _RUN_AT["measured"]].any():
+        if ticks and rows[:, RUN_SLICES["measured"]].any():
             w = np.array(wrenches).reshape(2, 6)
             w.flags.writeable = False
             measured = Measured(in_contact=(bool(contact[0]), bool(contact[1])), wrenches=w)

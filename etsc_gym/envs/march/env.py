@@ -645,8 +645,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             if measured is not None:
                 planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
                 info["delta_C_norm"] = float(np.linalg.norm(planned - measured.wrenches[:, :3]))
-            L = ext.Lambda_E(out.space.T_E_inv, out.state.M_xi)
-            info["Lambda_N_norm"] = float(np.linalg.norm(ext.coupling_inertia(L, out.space.r)))
+            L_N = ext.null_task_inertia(out.space.T_E_inv, out.state.M_xi, out.space.r)
+            info["Lambda_N_norm"] = float(np.linalg.norm(L_N))
             info["qp_status"] = out.qp_status
         info.update(
             qp_failures=sim.qp_failures,

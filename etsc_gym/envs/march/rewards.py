@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
+from etsc_gym.sim.simulation import RUN_SLICES as COLUMNS
 from etsc_gym.sim.simulation import Measured, TicksRecord
 
 __all__ = [
@@ -88,34 +89,59 @@ class StepSummary:
 
 
 def summarize_ticks(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
-    """The per-tick reward quantities of a step's ticks, summed (``tau_max`` the motor limits)."""
-    e_G = np.einsum("ij,ij->i", run.com_error, run.com_error)
-    e_N = np.einsum("ij,ij->i", run.null_rate, run.null_rate)
+    """The per-tick reward quantities of a step's ticks, summed (``tau_max`` the motor limits).
+
+    A step has a handful of ticks: the torques are reduced by numpy, the rest in Python floats
+    (cheaper than numpy's per-call overhead at this size).
+    """
     tau = run.tau
     tau_n = tau / tau_max
     n_tau = tau_max.size
-    # The soles in contact after each tick (ticks that diverged have none).
-    touching = run.in_contact & run.measured[:, None]
-    vel = run.sole_velocities
-    speed = np.hypot(vel[..., 0], vel[..., 1])
-    slip_sq = np.minimum((speed / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
-    planted = touching & run.planned_contact
-    gap = run.sole_positions[..., :2] - run.foot_references[..., :2]
-    drift = np.hypot(gap[..., 0], gap[..., 1])
-    push_rows = np.flatnonzero(run.push_active)
+    add = np.add.reduce
+    com = null = com_sq = null_sq = slip_sum = slip = slip_speed = 0.0
+    planned = run.planned_contact.tolist()
+    feet = run.foot_references.tolist()
+    push_force: list[float] | None = None
+    for i, row in enumerate(run.rows.tolist()):
+        c0, c1, c2 = row[COLUMNS["com_error"]]
+        e_G = c0 * c0 + c1 * c1 + c2 * c2
+        e_N = 0.0
+        for x in row[COLUMNS["null_rate"]]:
+            e_N += x * x
+        com += math.exp(-e_G / COM_ERROR_SCALE**2)
+        null += min(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP)
+        com_sq += e_G
+        null_sq += e_N
+        if row[COLUMNS["push_active"]][0] > 0.5:
+            push_force = row[COLUMNS["push_force"]]
+        if row[COLUMNS["measured"]][0] < 0.5:
+            continue
+        contact = row[COLUMNS["in_contact"]]
+        positions = row[COLUMNS["sole_positions"]]
+        velocities = row[COLUMNS["sole_velocities"]]
+        for k in (0, 1):
+            if contact[k] < 0.5:
+                continue
+            v = math.hypot(velocities[3 * k], velocities[3 * k + 1])
+            slip_sum += min((v / SLIP_SPEED_SCALE) ** 2, PENALTY_CAP)
+            slip_speed = max(slip_speed, v)
+            if planned[i][k]:
+                r = feet[i][k]
+                gap = math.hypot(positions[3 * k] - r[0], positions[3 * k + 1] - r[1])
+                slip = max(slip, gap)
     return StepSummary(
         ticks=run.ticks,
-        com=float(np.exp(-e_G / COM_ERROR_SCALE**2).sum()),
-        slip=float(slip_sq[touching].sum()),
-        null=float(np.minimum(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP).sum()),
-        torque=float(np.einsum("ij,ij->i", tau_n, tau_n).sum()) / n_tau,
-        com_sq=float(e_G.sum()),
-        null_sq=float(e_N.sum()),
-        tau_sq=float(np.einsum("ij,ij->i", tau, tau).sum()) / n_tau,
-        foot_slip=float(drift[planted].max()) if planted.any() else 0.0,
-        foot_slip_speed=float(speed[touching].max()) if touching.any() else 0.0,
-        push_active=bool(push_rows.size),
-        push_force=run.push_force[push_rows[-1]].copy() if push_rows.size else np.zeros(3),
+        com=com,
+        slip=slip_sum,
+        null=null,
+        torque=float(add(add(tau_n * tau_n, axis=1))) / n_tau,
+        com_sq=com_sq,
+        null_sq=null_sq,
+        tau_sq=float(add(add(tau * tau, axis=1))) / n_tau,
+        foot_slip=slip,
+        foot_slip_speed=slip_speed,
+        push_active=push_force is not None,
+        push_force=np.zeros(3) if push_force is None else np.array(push_force),
         last_output=run.last_output,
         last_measured=run.last_measured,
     )

@@ -221,7 +221,8 @@ def build_observation(
         obs[S["planned_contact"]] = ref.planned_contact
     if measured is not None:
         obs[S["measured_contact"]] = measured.in_contact
-    np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
+    if not np.isfinite(obs).all():
+        np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
     if noise > 0.0:
         if rng is None:
             raise ValueError("build_observation: noise > 0 needs an rng")
