@@ -265,6 +265,23 @@ class TicksRecord:
         return row
 
 
+_RUN_MODULE: Any = None
+
+
+def _run_module() -> Any:
+    """``etsc_gym._native``, checked once to write the rows of :data:`RUN_COLUMNS`."""
+    global _RUN_MODULE
+    if _RUN_MODULE is None:
+        mod = native_module()
+        if tuple(tuple(c) for c in mod.RUN_COLUMNS) != RUN_COLUMNS:
+            raise ImportError(
+                "etsc_gym._native writes another run_ticks row layout than etsc_gym.sim reads; "
+                "rebuild it (`pip install -e . --no-build-isolation`)"
+            )
+        _RUN_MODULE = mod
+    return _RUN_MODULE
+
+
 @dataclass(frozen=True, eq=False)
 class _TickPlan:
     """The references and pushes of the ticks ahead, for ``_native.run_ticks``.
@@ -917,6 +934,18 @@ class MarchSimulation:
         last_output: ControlOutput | None = None,
     ) -> TicksRecord:
         """A :class:`TicksRecord` of native rows (optional) followed by control_step records."""
+        if not records and rows is not None and planned is not None and feet is not None:
+            for a in (rows, planned, feet):
+                a.flags.writeable = False
+            return TicksRecord(
+                rows=rows,
+                planned_contact=planned,
+                foot_references=feet,
+                last_output=last_output,
+                last_measured=last_measured,
+                fell=self.fell,
+                diverged=self.diverged,
+            )
         parts = [] if rows is None else [rows]
         plan_parts = [] if planned is None else [planned]
         feet_parts = [] if feet is None else [feet]
@@ -973,12 +1002,7 @@ class MarchSimulation:
 
     def _run_ticks_native(self, n: int, xdd_residual: np.ndarray | None) -> TicksRecord:
         """:meth:`run_ticks` in one call of ``etsc_gym._native.run_ticks``."""
-        mod = native_module()
-        if tuple(mod.RUN_COLUMNS) != RUN_COLUMNS:
-            raise ImportError(
-                "etsc_gym._native has another run_ticks row layout than etsc_gym.sim; rebuild it "
-                "(`pip install -e . --no-build-isolation`)"
-            )
+        mod = _run_module()
         controller = self._active
         if not isinstance(controller, NativeController):  # pragma: no cover - made by backend
             raise TypeError("the native run needs the native controller")
