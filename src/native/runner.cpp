@@ -36,6 +36,7 @@ RunResult run_ticks(Controller &ctl, const Stepper &st, const TickPlan &plan, in
   Vec q(nq), v(nv);
   std::array<bool, 2> before{};
   double wrenches[12];
+  bool measured = false;  // `before` holds the contacts of the current state (the last tick's)
   mjtNum vel[6];
   if (residual != nullptr) {
     for (int i = 0; i < nv; ++i) {
@@ -55,7 +56,7 @@ RunResult run_ticks(Controller &ctl, const Stepper &st, const TickPlan &plan, in
     st.pin_state(q.data(), v.data());
     const double *ref = plan.refs + static_cast<long>(REF_SIZE) * row;
     if (push_body >= 0) set_push(d, push_body, plan, row);
-    st.measure(before, wrenches);
+    if (!measured) st.measure(before, wrenches);
     const int mode = contact_mode(plan.planned + 2 * row, before);
     bool ok = q.allFinite() && v.allFinite();
     if (ok) {
@@ -89,6 +90,8 @@ RunResult run_ticks(Controller &ctl, const Stepper &st, const TickPlan &plan, in
     for (int i = 0; i < 22; ++i) *w++ = o.tau[i];
     if (!res.diverged) {
       st.measure(res.in_contact, res.wrenches.data());
+      before = res.in_contact;  // the next tick's contacts: the same state, measured once
+      measured = true;
       *w++ = 1.0;
       *w++ = res.in_contact[0] ? 1.0 : 0.0;
       *w++ = res.in_contact[1] ? 1.0 : 0.0;
