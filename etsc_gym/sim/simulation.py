@@ -154,10 +154,11 @@ RUN_COLUMNS: tuple[tuple[str, int], ...] = (
     ("push_force", 3),  # its force [N], world (zeros if none)
 )
 RUN_WIDTH = sum(width for _, width in RUN_COLUMNS)
-_RUN_AT: dict[str, slice] = {}
+#: Column name -> its slice of a row.
+RUN_SLICES: dict[str, slice] = {}
 for _i, (_name, _width) in enumerate(RUN_COLUMNS):
     _start = sum(w for _, w in RUN_COLUMNS[:_i])
-    _RUN_AT[_name] = slice(_start, _start + _width)
+    RUN_SLICES[_name] = slice(_start, _start + _width)
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,7 +187,7 @@ class TicksRecord:
     diverged: bool
 
     def _column(self, name: str) -> np.ndarray:
-        return self.rows[:, _RUN_AT[name]]
+        return self.rows[:, RUN_SLICES[name]]
 
     @property
     def ticks(self) -> int:
@@ -249,19 +250,36 @@ class TicksRecord:
         row = np.zeros(RUN_WIDTH)
         out = record.output
         row[0] = record.t
-        row[_RUN_AT["com_error"]] = out.e[0:3]
-        row[_RUN_AT["null_rate"]] = out.e_N_dot
-        row[_RUN_AT["tau"]] = out.tau
+        row[RUN_SLICES["com_error"]] = out.e[0:3]
+        row[RUN_SLICES["null_rate"]] = out.e_N_dot
+        row[RUN_SLICES["tau"]] = out.tau
         if record.measured is not None:
             assert record.sole_positions is not None and record.sole_velocities is not None
-            row[_RUN_AT["measured"]] = 1.0
-            row[_RUN_AT["in_contact"]] = record.measured.in_contact
-            row[_RUN_AT["sole_positions"]] = record.sole_positions.ravel()
-            row[_RUN_AT["sole_velocities"]] = record.sole_velocities.ravel()
+            row[RUN_SLICES["measured"]] = 1.0
+            row[RUN_SLICES["in_contact"]] = record.measured.in_contact
+            row[RUN_SLICES["sole_positions"]] = record.sole_positions.ravel()
+            row[RUN_SLICES["sole_velocities"]] = record.sole_velocities.ravel()
         if record.push_force is not None:
-            row[_RUN_AT["push_active"]] = 1.0
-            row[_RUN_AT["push_force"]] = record.push_force
+            row[RUN_SLICES["push_active"]] = 1.0
+            row[RUN_SLICES["push_force"]] = record.push_force
         return row
+
+
+_RUN_MODULE: Any = None
+
+
+def _run_module() -> Any:
+    """``etsc_gym._native``, checked once to write the rows of :data:`RUN_COLUMNS`."""
+    global _RUN_MODULE
+    if _RUN_MODULE is None:
+        mod = native_module()
+        if tuple(tuple(c) for c in mod.RUN_COLUMNS) != RUN_COLUMNS:
+            raise ImportError(
+                "etsc_gym._native writes another run_ticks row layout than etsc_gym.sim reads; "
+                "rebuild it (`pip install -e . --no-build-isolation`)"
+            )
+        _RUN_MODULE = mod
+    return _RUN_MODULE
 
 
 @dataclass(frozen=True, eq=False)
@@ -932,6 +950,18 @@ class MarchSimulation:
         last_output: ControlOutput | None = None,
     ) -> TicksRecord:
         """A :class:`TicksRecord` of native rows (optional) followed by control_step records."""
+        if not records and rows is not None and planned is not None and feet is not None:
+            for a in (rows, planned, feet):
+                a.flags.writeable = False
+            return TicksRecord(
+                rows=rows,
+                planned_contact=planned,
+                foot_references=feet,
+                last_output=last_output,
+                last_measured=last_measured,
+                fell=self.fell,
+                diverged=self.diverged,
+            )
         parts = [] if rows is None else [rows]
         plan_parts = [] if planned is None else [planned]
         feet_parts = [] if feet is None else [feet]
@@ -988,12 +1018,7 @@ class MarchSimulation:
 
     def _run_ticks_native(self, n: int, xdd_residual: np.ndarray | None) -> TicksRecord:
         """:meth:`run_ticks` in one call of ``etsc_gym._native.run_ticks``."""
-        mod = native_module()
-        if tuple(mod.RUN_COLUMNS) != RUN_COLUMNS:
-            raise ImportError(
-                "etsc_gym._native has another run_ticks row layout than etsc_gym.sim; rebuild it "
-                "(`pip install -e . --no-build-isolation`)"
-            )
+        mod = _run_module()
         controller = self._active
         if not isinstance(controller, NativeController):  # pragma: no cover - made by backend
             raise TypeError("the native run needs the native controller")
@@ -1032,7 +1057,7 @@ class MarchSimulation:
             last_output = controller.last_tick_output(MODE_FEET[mode])
             self.last_output = last_output
         measured: Measured | None = None
-        if ticks and rows[:, _RUN_AT["measured"]].any():
+        if ticks and rows[:, RUN_SLICES["measured"]].any():
             w = np.array(wrenches).reshape(2, 6)
             w.flags.writeable = False
             measured = Measured(in_contact=(bool(contact[0]), bool(contact[1])), wrenches=w)
