@@ -127,6 +127,7 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
         ControllerConfig(kind=kind),
         MarchConfig(duration=MARCH_DURATION, touchdown_velocity=-0.5),
         log=False,
+        backend="python",  # the stages of the Python tick; the native one is bench_native's
     )
     timer = TickTimer()
     sim.controller.timer = timer

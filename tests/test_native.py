@@ -9,6 +9,7 @@ built.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -296,6 +297,24 @@ def test_backend_selection(robot: Robot, monkeypatch: pytest.MonkeyPatch) -> Non
     else:
         with pytest.raises(ImportError, match="pip install"):
             make_controller(robot, backend="native")
+
+
+def test_default_backend_falls_back_with_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default is native when the module works, else Python with one RuntimeWarning."""
+    import etsc_gym.control.native as native_mod
+
+    monkeypatch.delenv(BACKEND_ENV, raising=False)
+    monkeypatch.setattr(native_mod, "_default_resolved", None)
+    assert resolve_backend() == ("native" if _OK else "python")
+    monkeypatch.setattr(native_mod, "_default_resolved", None)
+    monkeypatch.setattr(native_mod, "native_available", lambda: (False, "not built here"))
+    with pytest.warns(RuntimeWarning, match="not built here"):
+        assert resolve_backend() == "python"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # decided once per process: no second warning
+        assert resolve_backend() == "python"
+    assert resolve_backend("python") == "python"
+    monkeypatch.setattr(native_mod, "_default_resolved", None)
 
 
 @native

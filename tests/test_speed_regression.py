@@ -165,7 +165,10 @@ class ReferenceController:
 def _march(kind: str, n_ticks: int) -> tuple[Robot, ControllerConfig, list[tuple], list]:
     """Run the optimized controller in MuJoCo; record its inputs and outputs at every tick."""
     sim = MarchSimulation(
-        ControllerConfig(kind=kind), MarchConfig(duration=2.0, t_settle=0.1), log=False
+        ControllerConfig(kind=kind),
+        MarchConfig(duration=2.0, t_settle=0.1),
+        log=False,
+        backend="python",  # the optimized Python controller against its own reference
     )
     controller = sim.controller
     inputs: list[tuple] = []
@@ -285,7 +288,7 @@ def test_state_rates_match_finite_difference(robot: Robot) -> None:
 def test_fast_outputs_have_every_field(robot: Robot) -> None:
     """The per-tick outputs built without __init__ carry exactly their dataclass fields."""
     controller = WholeBodyController(robot, ControllerConfig(kind="kdc"))
-    sim = MarchSimulation(ControllerConfig(kind="kdc"), log=False)
+    sim = MarchSimulation(ControllerConfig(kind="kdc"), log=False, backend="python")
     q, v = sim.pin_state()
     out = controller.compute(q, v, sim.planner.reference(0.0), (0, 1))
     for obj in (out, out.state, out.space):
@@ -297,7 +300,7 @@ def test_fast_outputs_have_every_field(robot: Robot) -> None:
 
 def test_timer_splits_each_tick(robot: Robot) -> None:
     """With a TickTimer the controller records one entry per stage per tick, summing to total."""
-    sim = MarchSimulation(ControllerConfig(kind="idc"), log=False)
+    sim = MarchSimulation(ControllerConfig(kind="idc"), log=False, backend="python")
     timer = TickTimer()
     sim.controller.timer = timer
     for _ in range(5):

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import os
+import warnings
 from collections import Counter
 from time import perf_counter_ns
 from types import ModuleType
@@ -45,10 +46,11 @@ from etsc_gym.model.robot import FOOT_FRAMES, HAND_FRAMES, Robot
 BACKENDS: tuple[str, ...] = ("python", "native")
 #: The environment variable that selects the backend when none is given.
 BACKEND_ENV = "ETSC_GYM_BACKEND"
-#: The backend used when neither the argument nor the environment variable names one. Python
-#: until the native tick is proven equal at every tick (tests/test_native.py) and the
-#: simulation and environments select it too.
-DEFAULT_BACKEND = "python"
+#: The backend used when neither the argument nor the environment variable names one: the
+#: compiled one, which is proven against the Python reference at every tick
+#: (tests/test_native*.py). If the module is not available, the default falls back to Python
+#: with one warning; a backend asked for by name ("native") raises instead.
+DEFAULT_BACKEND = "native"
 #: How to rebuild the module (the error messages say it).
 REBUILD_HINT = (
     "rebuild it from the repository root with `pip install -e . --no-build-isolation` "
@@ -105,14 +107,42 @@ def native_available() -> tuple[bool, str]:
 
 
 def resolve_backend(backend: str | None = None) -> str:
-    """The backend to use: `backend`, else ``$ETSC_GYM_BACKEND``, else :data:`DEFAULT_BACKEND`."""
+    """The backend to use: `backend`, else ``$ETSC_GYM_BACKEND``, else :data:`DEFAULT_BACKEND`.
+
+    The default (neither given) is "native" when ``etsc_gym._native`` can be used and
+    "python" otherwise, with a :class:`RuntimeWarning` saying why (once per process).
+
+    Raises:
+        ValueError: `backend` or the environment variable is not one of :data:`BACKENDS`.
+    """
     source = "backend"
     if backend is None:
-        backend = os.environ.get(BACKEND_ENV) or DEFAULT_BACKEND
+        backend = os.environ.get(BACKEND_ENV)
         source = BACKEND_ENV
+        if not backend:
+            return _default_backend()
     if backend not in BACKENDS:
         raise ValueError(f"{source} must be one of {BACKENDS}, got {backend!r}")
     return backend
+
+
+_default_resolved: str | None = None
+
+
+def _default_backend() -> str:
+    global _default_resolved
+    if _default_resolved is None:
+        _default_resolved = DEFAULT_BACKEND
+        if DEFAULT_BACKEND == "native":
+            ok, why = native_available()
+            if not ok:
+                warnings.warn(
+                    f"etsc-gym falls back to backend='python' (about 5x slower): {why}",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                _default_resolved = "python"
+    return _default_resolved
 
 
 def make_controller(
