@@ -22,7 +22,10 @@ struct Space {
   Mat Lambda_NN;    // V̂^T M_22 V̂ (r, r)
   Eigen::LLT<Mat> Lambda_llt;  // its Cholesky factor
   // scratch
-  Mat K, Q, R_inv, Y, R_Y_inv, VtN, KJV, U, V_hat_dot;
+  Mat K, Q, R_inv, Y, R_Y_inv, VtN, KJV, U, V_hat_dot;  // R_inv: unused (triangular solves)
+  Mat JJt, QT, KT, QTp, Yp, JNK, JdV, KJVp, skew;
+  Vec xdot_N, xi_t, Mxt, Mdxt, Vdx;
+  Eigen::LLT<Mat> JJt_llt, Yp_llt;
 };
 
 // extended_space of extended.py; throws std::runtime_error (LinAlgError in Python) when Ĵ_T

@@ -1,5 +1,7 @@
 // The per-tick dynamics state in the paper's ξ = (ṗ_G, ω_B, q̇): the C++ twin of
-// etsc_gym/dynamics/state.py compute_state (same pinocchio passes, same products).
+// etsc_gym/dynamics/state.py compute_state (the same quantities to round-off; two pinocchio
+// passes instead of three: J_G, J̇_G and p_G come from what the Coriolis pass leaves in Data,
+// and the products with X^-1 use its block structure).
 #pragma once
 
 #include <pinocchio/spatial.hpp>
@@ -22,6 +24,9 @@ struct State {
   // scratch
   Mat H;  // the Coriolis matrix of (1) in ξ, X^-T (C X^-1 - M X^-1 Ẋ X^-1) (with Ṁ_xi)
   Mat C, J_stack, X_dot_top, Y, J6;
+  Mat MXi, H0, XdXi, A_t;  // M X^-1, C X^-1 - M X^-1 Ẋ X^-1, Ẋ X^-1 (rows 0:6), X^-1[:3]^T
+  Vec Cv;
+  std::vector<Eigen::Vector3d> p_sub;  // linear momentum of each joint's subtree [kg m/s]
   void resize(int nv);
 };
 

@@ -53,7 +53,8 @@ void Controller::task_errors(const double *ref) {
         orientation_error(rotation_at(foot_R + 9 * k), s_.foot_poses[k].rotation());
     e.segment<3>(18 + 3 * k) = vector_at(hand_p + 3 * k) - s_.hand_positions[k];
   }
-  Vec xd_d = Vec::Zero(N_TASK_ROWS);
+  Vec &xd_d = xd_d_;
+  xd_d.setZero(N_TASK_ROWS);
   Vec &xdd_d = out_.xdd_d;
   xdd_d.setZero(N_TASK_ROWS);
   xd_d.segment<3>(0) = vector_at(com_vel);
@@ -78,21 +79,27 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
   task_errors(ref);
 
   // Null space: (26) desired velocity, (17) integral, ẍ_N,d by a backward difference.
-  const Vec grad_U = cfg_.eta.cwiseProduct(cfg_.q_d - s_.q.tail(n));
+  Vec &grad_U = grad_U_;
+  grad_U = cfg_.eta.cwiseProduct(cfg_.q_d - s_.q.tail(n));
   if (weighting == Weighting::idc) {  // (26) with J_N M^-1 = Λ_NN^-1 V^T
-    out_.xdot_N_d = sp_.Lambda_llt.solve(sp_.V_hat.transpose() * grad_U);
+    out_.xdot_N_d.resize(r);
+    out_.xdot_N_d.noalias() = sp_.V_hat.transpose() * grad_U;
+    sp_.Lambda_llt.solveInPlace(out_.xdot_N_d);
   } else {  // KDC: (26) as written, J_N M^-1 (0, ∇U)
     M_llt_.compute(s_.M_xi);
     if (M_llt_.info() != Eigen::Success) throw LinAlgError("M_xi is not positive definite");
-    Vec force = Vec::Zero(nv);
-    force.tail(n) = grad_U;
-    out_.xdot_N_d = sp_.J_N * M_llt_.solve(force);
+    force_.setZero(nv);
+    force_.tail(n) = grad_U;
+    M_llt_.solveInPlace(force_);
+    out_.xdot_N_d.resize(r);
+    out_.xdot_N_d.noalias() = sp_.J_N * force_;
   }
   const auto xdot_N = sp_.xdot_E.tail(r);
   out_.e_N_dot = out_.xdot_N_d - xdot_N;
   const double lim = cfg_.null_integral_limit;
   e_N_int = (e_N_int + out_.e_N_dot * cfg_.control_dt).cwiseMin(lim).cwiseMax(-lim);
-  Vec xdd_N_d = Vec::Zero(r);
+  Vec &xdd_N_d = xdd_N_d_;
+  xdd_N_d.setZero(r);
   if (has_prev) xdd_N_d = (out_.xdot_N_d - prev_xdot_N_d) / cfg_.control_dt;
   prev_xdot_N_d = out_.xdot_N_d;
   has_prev = true;
@@ -106,38 +113,51 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
 
   const bool osc = cfg_.kind == Kind::osc || cfg_.kind == Kind::osc_full;
   Eigen::Matrix<double, 6, 1> b;
-  Vec h, y;
+  Vec &h = h_, &y = y_;
   const auto Q_T_t = s_.J_xi.leftCols(6);
   const auto J_hat_T = s_.J_xi.rightCols(n);
   if (osc) {
-    // Y = T^#T (M T^# (ẍ^ref - Ṫ ξ) + C ξ) (4), T^# = [[E, 0], [-Ĵ_T^# Q_T^T, Ĵ_T^#]] (3).
-    Mat T_sharp = Mat::Zero(nv, N_TASK_ROWS);
-    T_sharp.topLeftCorner(6, 6).setIdentity();
-    T_sharp.bottomLeftCorner(n, 6) = -(sp_.J_sharp * Q_T_t);
-    T_sharp.bottomRightCorner(n, m) = sp_.J_sharp;
-    const Vec a = xdd_E_ref.head(N_TASK_ROWS) - sp_.T_E_dot_xi.head(N_TASK_ROWS);
-    const Vec Ta = T_sharp * a;
-    Vec f = s_.M_xi * Ta;
+    // Y = T^#T (M T^# (ẍ^ref - Ṫ ξ) + C ξ) (4), T^# = [[E, 0], [-Ĵ_T^# Q_T^T, Ĵ_T^#]] (3),
+    // applied by blocks: T^# a = (a_G, Ĵ_T^# (a_T - Q_T^T a_G)),
+    // T^#T f = (f_G - Q_T (Ĵ_T^#T f_q), Ĵ_T^#T f_q).
+    Vec &a = a_, &Ta = Ta_, &f = f_;
+    a = xdd_E_ref.head(N_TASK_ROWS) - sp_.T_E_dot_xi.head(N_TASK_ROWS);
+    Ta.resize(nv);
+    Ta.head(6) = a.head(6);
+    tmp_m_ = a.tail(m);
+    tmp_m_.noalias() -= Q_T_t * a.head(6);
+    Ta.tail(n).noalias() = sp_.J_sharp * tmp_m_;
+    f.noalias() = s_.M_xi * Ta;
     f += s_.C_xi;
-    y = T_sharp.transpose() * f;
+    y.resize(N_TASK_ROWS);
+    y.tail(m).noalias() = sp_.J_sharp.transpose() * f.tail(n);
+    y.head(6) = f.head(6);
+    y.head(6).noalias() -= Q_T_t.transpose() * y.tail(m);
     if (cfg_.kind == Kind::osc) {
       // (20): leave (Γ_GN; Γ_TN) ẋ_N uncompensated, as (24) does. With u = (0, V̂ ẋ_N) and
       // R = T_E^-1[:, :6+m]: (Γ_GN; Γ_TN) ẋ_N = R^T (C_ξ u - M R (0, J̇_ξ u)), C_ξ the
       // Coriolis matrix of (1) in ξ (the state's H, Ṁ_ξ = H + H^T).
-      Vec u = Vec::Zero(nv);
-      u.tail(n) = sp_.V_hat * xdot_N;
-      Vec task_rate = Vec::Zero(N_TASK_ROWS);
-      task_rate.tail(m) = s_.J_xi_dot * u;
+      Vec &u = u_, &task_rate = task_rate_, &w = w_;
+      u.setZero(nv);
+      u.tail(n).noalias() = sp_.V_hat * xdot_N;
+      task_rate.setZero(N_TASK_ROWS);
+      task_rate.tail(m).noalias() = s_.J_xi_dot * u;
       const auto R_t = sp_.T_E_inv.leftCols(N_TASK_ROWS);
-      Vec w = s_.H * u;
-      w.noalias() -= s_.M_xi * (R_t * task_rate);
+      Rtr_.noalias() = R_t * task_rate;
+      w.noalias() = s_.H * u;
+      w.noalias() -= s_.M_xi * Rtr_;
       y.noalias() -= R_t.transpose() * w;
     }
     b = y.head(6) + Q_T_t.transpose() * y.tail(m) + s_.g_xi.head(6);
   } else {
     // (29), then h = M ξ̇^ref + C ξ: base rows the QP demand, joint rows the torque (28).
-    const Vec xi_dot_ref = sp_.T_E_inv * (xdd_E_ref - sp_.T_E_dot_xi);
-    h = s_.M_xi * xi_dot_ref;
+    // T_E^-1 = [[E, 0], [T_E^-1[6:, :6], T_E^-1[6:, 6:]]].
+    Vec &a = a_, &xi_dot_ref = xi_dot_ref_;
+    a = xdd_E_ref - sp_.T_E_dot_xi;
+    xi_dot_ref.resize(nv);
+    xi_dot_ref.head(6) = a.head(6);
+    xi_dot_ref.tail(n).noalias() = sp_.T_E_inv.bottomRows(n) * a;
+    h.noalias() = s_.M_xi * xi_dot_ref;
     h += s_.C_xi;
     b = h.head(6) + s_.g_xi.head(6);
   }
@@ -151,8 +171,9 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
     out_.qp_solved = true;
   } else {
     const int row0 = mode == 2 ? 6 : 0, rows = mode == 3 ? 12 : 6;
-    const Mat Q_c = Q_T_t.middleRows(row0, rows).transpose();
-    Mat p(rows / 6 * 4, 3);
+    Mat &Q_c = Q_c_, &p = p_;
+    Q_c = Q_T_t.middleRows(row0, rows).transpose();
+    p.resize(rows / 6 * 4, 3);
     int j = 0;
     for (int k = 0; k < 2; ++k) {
       if (!(mode & (1 << k))) continue;
@@ -168,15 +189,18 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
   }
 
   Vec &tau = out_.tau_unclipped;
+  tau.resize(n);
   if (osc) {
-    // τ = Ĵ_T^T (y_T - λ̃) + P_N^T τ_q (20)-(22), P_N = E - Ĵ_T^# Ĵ_T.
-    Mat P_N = -(sp_.J_sharp * J_hat_T);
-    P_N.diagonal().array() += 1.0;
+    // τ = Ĵ_T^T (y_T - λ̃) + P_N^T τ_q (20)-(22), P_N = E - Ĵ_T^# Ĵ_T, so
+    // P_N^T τ_q = τ_q - Ĵ_T^T (Ĵ_T^#T τ_q).
     const double kappa = cfg_.kappa;
-    const Vec tau_q = kappa * cfg_.eta.cwiseProduct(cfg_.q_d - s_.q.tail(n)) -
-                      kappa * (s_.M_xi.bottomRightCorner(n, n) * s_.v.tail(n));
-    tau = J_hat_T.transpose() * (y.tail(m) - lam);
-    tau.noalias() += P_N.transpose() * tau_q;
+    Vec &tau_q = tau_q_;
+    tau_q = kappa * cfg_.eta.cwiseProduct(cfg_.q_d - s_.q.tail(n));
+    tau_q.noalias() -= kappa * (s_.M_xi.bottomRightCorner(n, n) * s_.v.tail(n));
+    tmp_m_ = y.tail(m) - lam;
+    tmp_m_.noalias() -= sp_.J_sharp.transpose() * tau_q;
+    tau = tau_q;
+    tau.noalias() += J_hat_T.transpose() * tmp_m_;
   } else {  // (28): τ = [M ξ̇^ref + C ξ]_joints - Ĵ_T^T λ̃
     tau = h.tail(n);
     tau.noalias() -= J_hat_T.transpose() * lam;
@@ -190,11 +214,16 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
   if (weighting == Weighting::idc) {
     out_.e_N_dot_idc = out_.e_N_dot;
   } else {
-    const Vec w = grad_U - s_.M_xi.bottomRows(n) * s_.xi;
-    out_.e_N_dot_idc = sp_.Lambda_llt.solve(sp_.V_hat.transpose() * w);
+    Vec &w = w_;
+    w = grad_U;
+    w.noalias() -= s_.M_xi.bottomRows(n) * s_.xi;
+    out_.e_N_dot_idc.resize(r);
+    out_.e_N_dot_idc.noalias() = sp_.V_hat.transpose() * w;
+    sp_.Lambda_llt.solveInPlace(out_.e_N_dot_idc);
   }
   out_.e_N_int = e_N_int;
-  out_.nvej = sp_.V_hat * out_.e_N_dot;
+  out_.nvej.resize(n);
+  out_.nvej.noalias() = sp_.V_hat * out_.e_N_dot;
 }
 
 }  // namespace etsc

@@ -66,6 +66,10 @@ class Controller {
   QPResult qr_;
   Output out_;
   Eigen::LLT<Mat> M_llt_;
+  // scratch of compute()
+  Vec xd_d_, grad_U_, force_, xdd_N_d_, h_, y_, a_, Ta_, f_, tmp_m_, u_, task_rate_, w_, Rtr_,
+      xi_dot_ref_, tau_q_;
+  Mat Q_c_, p_;
 };
 
 }  // namespace etsc
