@@ -34,6 +34,17 @@ void ModeWorkspace::setup(int k_feet) {
   }
   P.resize(n, n);
   q.resize(n);
+  KG.resize(6 * k, n);
+  KC.resize(6 * k, n);
+  T.resize(n, n);
+  c.resize(n);
+  g.resize(n);
+  x.resize(n);
+  f.resize(n);
+  forces.resize(n_pts, 3);
+  llt = Eigen::LLT<Mat>(n);
+  w.resize(n_pts);
+  nw.resize(n_pts);
   last.resize(n_pts);
   has_last = false;
   has_last_forces = false;
@@ -59,56 +70,66 @@ void ContactQP::build(ModeWorkspace &ws, const Eigen::Matrix<double, 6, 1> &b, c
   // K = √2 [W_G^½ Q_c G ; W_C^½ G]: P = KᵀK + 2εI, q = -2 (Q_c G)ᵀ W_G b / force_scale.
   const double s2 = std::sqrt(2.0);
   const Eigen::Matrix<double, 6, 1> wG = s2 * cfg_.W_G.array().sqrt().matrix();
-  Mat KG = Q_c * ws.G;
+  Mat &KG = ws.KG, &KC = ws.KC;
+  KG.noalias() = Q_c * ws.G;
   KG = wG.asDiagonal() * KG;
-  Mat KC = ws.G;
+  const Eigen::Matrix<double, 6, 1> wC = s2 * cfg_.W_C.array().sqrt().matrix();
   for (int j = 0; j < ws.k; ++j) {
-    KC.middleRows(6 * j, 6) = (s2 * cfg_.W_C.array().sqrt().matrix()).asDiagonal() *
-                              ws.G.middleRows(6 * j, 6);
+    KC.middleRows(6 * j, 6) = wC.asDiagonal() * ws.G.middleRows(6 * j, 6);
   }
   ws.P.noalias() = KG.transpose() * KG;
-  ws.P.noalias() += KC.transpose() * KC;
+  // KC^T KC by blocks: KC is block diagonal over the feet (6 rows, 3 columns per point).
+  const int ppf = POINTS_PER_FOOT;
+  for (int j = 0; j < ws.k; ++j) {
+    for (int a = 0; a < ppf; ++a) {
+      const auto Ka = KC.block<6, 3>(6 * j, 3 * (ppf * j + a));
+      for (int b = 0; b < ppf; ++b) {
+        ws.P.block<3, 3>(3 * (ppf * j + a), 3 * (ppf * j + b)).noalias() +=
+            Ka.transpose() * KC.block<6, 3>(6 * j, 3 * (ppf * j + b));
+      }
+    }
+  }
   ws.P.diagonal().array() += 2.0 * cfg_.regularization;
   const Eigen::Matrix<double, 6, 1> qb =
       (-s2 * cfg_.W_G.array().sqrt() / cfg_.force_scale * b.array()).matrix();
   ws.q.noalias() = KG.transpose() * qb;
 }
 
-bool ContactQP::minimize(const ModeWorkspace &ws, const WorkingSet &w, Vec &x) const {
-  const int n = ws.n;
+bool ContactQP::minimize(ModeWorkspace &ws, const WorkingSet &w, Vec &x) const {
   const double mu = cfg_.mu;
   const double f_max = cfg_.has_f_max() ? cfg_.f_max / cfg_.force_scale : 0.0;
-  // x = T z + c on the working set's affine subspace.
-  Mat T = Mat::Zero(n, n);
-  Vec c = Vec::Zero(n);
-  int nf = 0;
   bool identity = true;
   for (int i = 0; i < ws.n_pts; ++i) {
+    if (!w.on[i] || w.top[i] || w.sx[i] != 0 || w.sy[i] != 0) identity = false;
+  }
+  if (identity) {  // nothing active: the unconstrained minimiser
+    ws.llt.compute(ws.P);
+    if (ws.llt.info() != Eigen::Success) return false;
+    x = -ws.q;
+    ws.llt.solveInPlace(x);
+    return true;
+  }
+  // x = T z + c on the working set's affine subspace.
+  Mat &T = ws.T;
+  Vec &c = ws.c;
+  T.setZero();
+  c.setZero();
+  int nf = 0;
+  for (int i = 0; i < ws.n_pts; ++i) {
     const int ix = 3 * i, iy = ix + 1, iz = ix + 2;
-    if (!w.on[i]) {
-      identity = false;
-      continue;
-    }
+    if (!w.on[i]) continue;
     if (w.sx[i] == 0) T(ix, nf++) = 1.0;
     if (w.sy[i] == 0) T(iy, nf++) = 1.0;
     if (w.top[i]) {
       c[iz] = f_max;
       c[ix] = w.sx[i] * mu * f_max;
       c[iy] = w.sy[i] * mu * f_max;
-      identity = false;
     } else {
       T(iz, nf) = 1.0;
       if (w.sx[i] != 0) T(ix, nf) = w.sx[i] * mu;
       if (w.sy[i] != 0) T(iy, nf) = w.sy[i] * mu;
       ++nf;
     }
-    if (w.sx[i] != 0 || w.sy[i] != 0) identity = false;
-  }
-  if (identity) {  // nothing active: the unconstrained minimiser
-    Eigen::LLT<Mat> llt(ws.P);
-    if (llt.info() != Eigen::Success) return false;
-    x = llt.solve(-ws.q);
-    return true;
   }
   if (nf == 0) {
     x = c;
@@ -149,19 +170,21 @@ void ContactQP::project(Mat &f, double f_max) const {
   }
 }
 
-bool ContactQP::pdas(ModeWorkspace &ws, WorkingSet w, double tol_p, double tol_d, Vec &x,
-                     int &rounds) const {
+bool ContactQP::pdas(ModeWorkspace &ws, const WorkingSet &w0, double tol_p, double tol_d,
+                     Vec &x, int &rounds) const {
   const double mu = cfg_.mu;
   const bool has_max = cfg_.has_f_max();
   const double f_max = has_max ? cfg_.f_max / cfg_.force_scale : 0.0;
-  Vec g(ws.n);
+  WorkingSet &w = ws.w, &nw = ws.nw;
+  w = w0;
+  Vec &g = ws.g;
   for (int round = 0; round < PDAS_ROUNDS; ++round) {
     ++rounds;
     if (!minimize(ws, w, x)) return false;
     g.noalias() = ws.P * x;
     g += ws.q;
     bool violated = false;
-    WorkingSet nw = w;
+    nw = w;
     for (int i = 0; i < ws.n_pts; ++i) {
       const double fx = x[3 * i], fy = x[3 * i + 1], fz = x[3 * i + 2];
       const double gx = g[3 * i], gy = g[3 * i + 1], gz = g[3 * i + 2];
@@ -362,6 +385,7 @@ void ContactQP::result(const ModeWorkspace &ws, const Mat &forces,
   for (int i = 0; i < ws.n_pts; ++i)
     for (int c = 0; c < 3; ++c) f[3 * i + c] = forces(i, c);
   out.forces = forces;
+  out.lambda.resize(ws.G.rows());
   out.lambda.noalias() = ws.G * f;
   out.delta_G = b - Q_c * out.lambda;
   out.status = status;
@@ -424,7 +448,7 @@ void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
   // set is the exact one up to round-off (a looser tolerance keeps slightly violated sets).
   const double tol_p = 1e-10 * std::max(1.0, ws.has_last_forces ? ws.last_forces.col(2).maxCoeff() / cfg_.force_scale : 1.0);
   const double tol_d = 1e-12 * std::max(1.0, ws.q.cwiseAbs().maxCoeff());
-  Vec x(ws.n);
+  Vec &x = ws.x;
   int iters = 0;
   bool ok = !cfg_.proxqp && ws.has_last && pdas(ws, ws.last, tol_p, tol_d, x, iters);
   if (!ok) {
@@ -446,7 +470,7 @@ void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
              out);
     return;
   }
-  Mat forces(ws.n_pts, 3);
+  Mat &forces = ws.forces;
   for (int i = 0; i < ws.n_pts; ++i)
     for (int c = 0; c < 3; ++c) forces(i, c) = x[3 * i + c] * cfg_.force_scale;
   project(forces, cfg_.has_f_max() ? cfg_.f_max : 0.0);

@@ -9,6 +9,8 @@
 #include <memory>
 #include <string>
 
+#include <Eigen/Cholesky>
+
 #include "model.hpp"
 
 namespace etsc {
@@ -61,6 +63,11 @@ struct ModeWorkspace {
   bool has_last = false;
   Mat last_forces;
   bool has_last_forces = false;
+  // scratch of one solve (preallocated by setup)
+  Mat KG, KC, T, TP, H, forces;
+  Vec c, rhs, g, x, f;
+  WorkingSet w, nw;
+  Eigen::LLT<Mat> llt;
   void setup(int k_feet);
 };
 
@@ -82,8 +89,9 @@ class ContactQP {
                   QPResult &out);
   void build(ModeWorkspace &ws, const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
              const Mat &p) const;
-  bool minimize(const ModeWorkspace &ws, const WorkingSet &w, Vec &x) const;
-  bool pdas(ModeWorkspace &ws, WorkingSet w, double tol_p, double tol_d, Vec &x, int &rounds) const;
+  bool minimize(ModeWorkspace &ws, const WorkingSet &w, Vec &x) const;
+  bool pdas(ModeWorkspace &ws, const WorkingSet &w0, double tol_p, double tol_d, Vec &x,
+            int &rounds) const;
   bool primal(ModeWorkspace &ws, Mat xpts, WorkingSet w, double tol_d, Vec &x, int &iters) const;
   void working_set_of(const Mat &xpts, double tau, WorkingSet &w) const;
   void project(Mat &f, double f_max) const;
