@@ -1,6 +1,5 @@
 #include "state.hpp"
 
-#include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
@@ -132,6 +131,21 @@ void centroidal_linear(const pinocchio::Model &model, const pinocchio::Data &dat
   }
 }
 
+// M from what computeCoriolisMatrix leaves in `data`: its backward pass fills data.Ag with
+// the columns Y_i J_j of the world-convention CRBA (Y_i the composite inertia of joint i's
+// subtree), so M's upper rows of joint i are J_i^T Ag over the subtree's columns, as
+// pinocchio's crba with Convention::WORLD computes them (the same products), without its pass.
+void crba_world(const pinocchio::Model &model, const pinocchio::Data &data, Mat &M) {
+  M.setZero();
+  for (int i = 1; i < model.njoints; ++i) {
+    const int j0 = model.joints[i].idx_v(), nvi = model.joints[i].nv(),
+              nsub = data.nvSubtree[i];
+    M.block(j0, j0, nvi, nsub).noalias() =
+        data.J.middleCols(j0, nvi).transpose() * data.Ag.middleCols(j0, nsub);
+  }
+  M.triangularView<Eigen::StrictlyLower>() = M.transpose();
+}
+
 }  // namespace
 
 void compute_state(const RobotModel &robot, pinocchio::Data &data, const Vec &q, const Vec &v,
@@ -143,13 +157,12 @@ void compute_state(const RobotModel &robot, pinocchio::Data &data, const Vec &q,
   s.q = q;
   s.v = v;
 
-  // ---- pinocchio: M (CRBA), then C, whose pass also leaves the joint Jacobians J, J̇ (world),
-  // the joint placements and what J_G, J̇_G and p_G follow from (centroidal_linear).
-  pinocchio::crba(model, data, s.q);
-  s.M = data.M.triangularView<Eigen::Upper>();
-  s.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
+  // ---- pinocchio: one pass, computeCoriolisMatrix: C, the joint placements, the joint
+  // Jacobians J, J̇ (world), and what M (crba_world) and J_G, J̇_G, p_G (centroidal_linear)
+  // follow from.
   pinocchio::computeCoriolisMatrix(model, data, s.q, s.v);
   s.C = data.C;
+  crba_world(model, data, s.M);
   auto X_G = s.X.topRows(3);
   auto X_dot_G = s.X_dot_top.topRows(3);
   centroidal_linear(model, data, m, s.p_sub, X_G, X_dot_G, s.p_G);

@@ -1,6 +1,6 @@
 // The per-tick dynamics state in the paper's ξ = (ṗ_G, ω_B, q̇): the C++ twin of
-// etsc_gym/dynamics/state.py compute_state (the same quantities to round-off; two pinocchio
-// passes instead of three: J_G, J̇_G and p_G come from what the Coriolis pass leaves in Data,
+// etsc_gym/dynamics/state.py compute_state (the same quantities to round-off; one pinocchio
+// pass instead of three: M, J_G, J̇_G and p_G come from what the Coriolis pass leaves in Data,
 // and the products with X^-1 use its block structure).
 #pragma once
 
