@@ -213,7 +213,8 @@ void compute_state(const RobotModel &robot, pinocchio::Data &data, const Vec &q,
   times_top<Op::set, true>(s.X_dot_top.topRows(3), P, Rt, s.XdXi.topRows(3));
   s.XdXi.bottomRows(3).setZero();
   s.XdXi.block<3, 3>(3, 3).noalias() = RW * Rt;
-  // Y = X^-1[:6, :6] (Ẋ X^-1)[:6] = [[R^T Y_0 + P[:, 3:6] (R W R^T) at columns 3:6], [0, R^T R W R^T, 0]].
+  // Y = X^-1[:6, :6] (Ẋ X^-1)[:6]: rows 0:3 R^T (Ẋ X^-1)[:3] + P[:, 3:6] R W R^T (the latter
+  // at columns 3:6), rows 3:6 [0, R^T R W R^T, 0].
   s.Y.topRows(3).noalias() = Rt * s.XdXi.topRows(3);
   s.Y.block<3, 3>(0, 3).noalias() += P.middleCols<3>(3) * s.XdXi.block<3, 3>(3, 3);
   s.Y.bottomRows(3).setZero();
