@@ -71,6 +71,7 @@ void ContactQP::build(ModeWorkspace &ws, const Eigen::Matrix<double, 6, 1> &b, c
   const double s2 = std::sqrt(2.0);
   const Eigen::Matrix<double, 6, 1> wG = s2 * cfg_.W_G.array().sqrt().matrix();
   Mat &KG = ws.KG, &KC = ws.KC;
+  KC.resize(ws.G.rows(), ws.G.cols());  // no-ops after setup: the scratch keeps its size
   KG.noalias() = Q_c * ws.G;
   KG = wG.asDiagonal() * KG;
   const Eigen::Matrix<double, 6, 1> wC = s2 * cfg_.W_C.array().sqrt().matrix();
@@ -112,8 +113,8 @@ bool ContactQP::minimize(ModeWorkspace &ws, const WorkingSet &w, Vec &x) const {
   // x = T z + c on the working set's affine subspace.
   Mat &T = ws.T;
   Vec &c = ws.c;
-  T.setZero();
-  c.setZero();
+  T.setZero(ws.n, ws.n);
+  c.setZero(ws.n);
   int nf = 0;
   for (int i = 0; i < ws.n_pts; ++i) {
     const int ix = 3 * i, iy = ix + 1, iz = ix + 2;
@@ -471,6 +472,7 @@ void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
     return;
   }
   Mat &forces = ws.forces;
+  forces.resize(ws.n_pts, 3);
   for (int i = 0; i < ws.n_pts; ++i)
     for (int c = 0; c < 3; ++c) forces(i, c) = x[3 * i + c] * cfg_.force_scale;
   project(forces, cfg_.has_f_max() ? cfg_.f_max : 0.0);
