@@ -112,7 +112,9 @@ def _episodes_job(
         def policy(obs: np.ndarray) -> np.ndarray:
             return policy_action(model, norm, obs)
 
-    return evaluate_baseline(
+    from etsc_gym.control.native import resolve_backend
+
+    results = evaluate_baseline(
         controller=agent.controller,
         episodes=episodes,
         seed=seed,
@@ -120,6 +122,8 @@ def _episodes_job(
         env_id=env_id,
         env_kwargs={**env_kwargs, "action_mode": agent.action_mode},
     )
+    backend = resolve_backend()  # the compute backend the env's simulation resolved, too
+    return [{**episode, "compute_backend": backend} for episode in results]
 
 
 def evaluate_agents(

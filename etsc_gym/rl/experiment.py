@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -63,6 +64,12 @@ class ExperimentConfig:
         baselines: the analytic controllers compared (default: every name of `CONTROLLERS`).
         chunk: episodes per evaluation job.
         cpus_per_seed: CPUs each training task requests from Ray (None: the run's n_envs).
+        compute_backend: the simulations' backend, "python" or "native" (see
+            `etsc_gym.control.native`): `run_experiment` sets ``ETSC_GYM_BACKEND`` to it before
+            any job starts, so a local Ray instance's workers inherit it (the workers of a
+            cluster joined with an address must have it set themselves; every evaluated
+            episode records the backend it ran on and a mismatch is an error). None: whatever
+            ``ETSC_GYM_BACKEND`` says (default "python").
         description: free text, copied into the summary.
     """
 
@@ -75,6 +82,7 @@ class ExperimentConfig:
     baselines: tuple[str, ...] = ()
     chunk: int = 10
     cpus_per_seed: float | None = None
+    compute_backend: str | None = None
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -109,6 +117,13 @@ class ExperimentConfig:
         ):
             raise ValueError(
                 f"ExperimentConfig.cpus_per_seed must be None or > 0, got {self.cpus_per_seed!r}"
+            )
+        from etsc_gym.control.native import BACKENDS as COMPUTE_BACKENDS
+
+        if self.compute_backend is not None and self.compute_backend not in COMPUTE_BACKENDS:
+            raise ValueError(
+                f"ExperimentConfig.compute_backend must be None or one of {COMPUTE_BACKENDS}, "
+                f"got {self.compute_backend!r}"
             )
         config_from_dict(self.train)  # validates the training run
 
@@ -331,10 +346,15 @@ def run_experiment(
         address: join this Ray cluster instead of starting a local one.
         train_only: stop after training (e.g. to evaluate later on another machine).
     """
+    from etsc_gym.control.native import BACKEND_ENV
+    from etsc_gym.control.native import resolve_backend as resolve_compute_backend
     from etsc_gym.rl.parallel import resolve_backend
     from etsc_gym.rl.train import config_from_dict, train_seeds
 
     backend = resolve_backend(backend, address)
+    if config.compute_backend is not None:
+        os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
+    compute_backend = resolve_compute_backend()
     summary_dir = summary_dir or out
     out.mkdir(parents=True, exist_ok=True)
     (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
@@ -380,6 +400,12 @@ def run_experiment(
         label="test episode chunks",
     )
     timings["test_s"] = time.perf_counter() - t0
+    ran_on = sorted({str(e.get("compute_backend")) for eps in test.values() for e in eps})
+    if ran_on != [compute_backend]:
+        raise RuntimeError(
+            f"the test episodes ran on the compute backends {ran_on}, expected "
+            f"[{compute_backend!r}] (a Ray cluster's workers need {BACKEND_ENV} set)"
+        )
     (out / TEST_FILE).write_text(json.dumps(test, indent=2) + "\n")
 
     baselines = {kind: test[kind] for kind in config.baselines}
@@ -404,7 +430,8 @@ def run_experiment(
         "seeds": seeds,
         "target_met_every_seed": all(s["target_met"] for s in seeds),
         "config": config.to_json(),
-        "backend": backend,
+        "parallel": backend,
+        "compute_backend": compute_backend,
         "timings_s": timings,
     }
     write_summary(summary, summary_dir)
@@ -482,6 +509,11 @@ def markdown_summary(summary: dict[str, Any]) -> str:
     t = summary.get("timings_s", {})
     if t:
         lines += ["", "Wall time: " + ", ".join(f"{k[:-2]} {v / 60:.1f} min" for k, v in t.items())]
+    if "compute_backend" in summary:
+        lines += [
+            "",
+            f"Compute backend: {summary['compute_backend']}; jobs: {summary.get('parallel', '?')}",
+        ]
     return "\n".join(lines) + "\n"
 
 

@@ -46,6 +46,7 @@ MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
 BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
+RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library versions
 LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
 _CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
@@ -278,6 +279,7 @@ def train(
     torch.set_num_threads(config.torch_threads)
     out.mkdir(parents=True, exist_ok=True)
     (out / CONFIG_FILE).write_text(json.dumps(_config_json(config), indent=2) + "\n")
+    (out / RUN_INFO_FILE).write_text(json.dumps(run_info(), indent=2) + "\n")
     env = make_vec_env(config, config.n_envs, config.seed)
     eval_env = make_vec_env(config, 1, config.seed + 10_000)
     algo = PPO if config.algo == "ppo" else SAC
@@ -325,6 +327,22 @@ def train(
     env.close()
     eval_env.close()
     return out
+
+
+def run_info() -> dict[str, str]:
+    """The compute backend of this process's simulations, and the torch and SB3 versions.
+
+    The backend is "python" or "native", from ``ETSC_GYM_BACKEND`` (what the envs resolve).
+    """
+    import stable_baselines3
+
+    from etsc_gym.control.native import resolve_backend
+
+    return {
+        "compute_backend": resolve_backend(),
+        "torch": str(torch.__version__),
+        "stable_baselines3": str(stable_baselines3.__version__),
+    }
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainConfig:
