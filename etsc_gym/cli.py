@@ -185,17 +185,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
             target_kl=args.target_kl,
         )
         if args.seeds is None and (
-            args.address is not None or args.backend != "auto" or args.cpus_per_seed is not None
+            args.address is not None or args.serial or args.cpus_per_seed is not None
         ):
-            raise ValueError("--address, --backend and --cpus-per-seed need --seeds")
+            raise ValueError("--address, --serial and --cpus-per-seed need --seeds")
         if args.cpus_per_seed is not None and not args.cpus_per_seed > 0:
             raise ValueError(f"--cpus-per-seed must be > 0, got {args.cpus_per_seed}")
         if args.seeds is not None and args.resume:
             raise ValueError("--resume continues one run: it cannot be combined with --seeds")
         if args.seeds is not None:
-            from etsc_gym.rl.parallel import resolve_backend
-
-            resolve_backend(args.backend, args.address)
+            jobs = _job_backend(args.serial, args.address)
     except ValueError as exc:
         print(f"etsc-gym train: error: {exc}", file=sys.stderr)
         return 2
@@ -205,7 +203,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             config,
             args.seeds,
             out,
-            backend=args.backend,
+            backend=jobs,
             address=args.address,
             cpus_per_seed=args.cpus_per_seed,
         )
@@ -341,17 +339,54 @@ def _positive_int(text: str) -> int:
     return value
 
 
+class _RemovedBackendFlag(argparse.Action):
+    """``--backend`` of train / rl-experiment (auto|ray|serial) was replaced by ``--serial``."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: str | None = None,
+    ) -> None:
+        parser.error(
+            "--backend was removed: the jobs run on Ray by default (--address joins a cluster), "
+            "--serial runs them in this process without Ray, as in `etsc-gym sweep`; the "
+            "simulations' compute backend (python|native) is ETSC_GYM_BACKEND (or an "
+            "experiment config's compute_backend)"
+        )
+
+
+def _add_removed_backend_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", action=_RemovedBackendFlag, help=argparse.SUPPRESS)
+
+
+def _job_backend(serial: bool, address: str | None) -> str:
+    """The job runner of --serial / --address: "serial", or "ray" (ValueError without Ray)."""
+    from etsc_gym.rl.parallel import resolve_backend
+
+    if serial and address is not None:
+        raise ValueError("--serial runs without Ray; drop --address")
+    if serial:
+        return "serial"
+    try:
+        return resolve_backend("ray", address)
+    except ValueError as exc:
+        raise ValueError(
+            "the jobs run on Ray: pip install 'etsc-gym[sweep]' (or run them with --serial)"
+        ) from exc
+
+
 def _cmd_rl_experiment(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     try:
         from etsc_gym.rl.experiment import ExperimentConfig, markdown_summary, run_experiment
-        from etsc_gym.rl.parallel import resolve_backend
     except ImportError as exc:  # the rl extra is missing
         return _missing_rl_extra("rl-experiment", exc)
     try:
         config = ExperimentConfig.from_json(Path(args.config))
-        resolve_backend(args.backend, args.address)
+        jobs = _job_backend(args.serial, args.address)
     except (ValueError, TypeError) as exc:
         print(f"etsc-gym rl-experiment: error: {exc}", file=sys.stderr)
         return 2
@@ -360,7 +395,7 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
         config,
         out,
         summary_dir=Path(args.summary_dir) if args.summary_dir else None,
-        backend=args.backend,
+        backend=jobs,
         address=args.address,
         train_only=args.train_only,
     )
@@ -469,14 +504,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="train one run per seed into OUT/seed<k>/, in parallel on Ray (sweep extra)",
     )
     tr.add_argument(
-        "--backend",
-        choices=["auto", "ray", "serial"],
-        default="auto",
-        help="with --seeds: Ray tasks (auto: when Ray is installed) or one after the other",
+        "--serial",
+        action="store_true",
+        help="with --seeds: train the seeds one after the other in this process, without Ray",
     )
     tr.add_argument(
-        "--address", default=None, help="with --seeds: join this Ray cluster (e.g. auto)"
+        "--address",
+        default=None,
+        help="with --seeds: join this Ray cluster ('auto': a `ray start` one here; default: "
+        "a new local Ray)",
     )
+    _add_removed_backend_flag(tr)
     tr.add_argument(
         "--cpus-per-seed",
         type=float,
@@ -531,8 +569,15 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument(
         "--summary-dir", default=None, help="where summary.json, .md and plots go (default OUT)"
     )
-    ex.add_argument("--backend", choices=["auto", "ray", "serial"], default="auto")
-    ex.add_argument("--address", default=None, help="join this Ray cluster (e.g. auto)")
+    ex.add_argument(
+        "--serial", action="store_true", help="run every job in this process, without Ray"
+    )
+    ex.add_argument(
+        "--address",
+        default=None,
+        help="join this Ray cluster ('auto': a `ray start` one here; default: a new local Ray)",
+    )
+    _add_removed_backend_flag(ex)
     ex.add_argument("--train-only", action="store_true", help="stop after training")
     ex.set_defaults(func=_cmd_rl_experiment)
     return parser

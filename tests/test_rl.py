@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import etsc_gym  # noqa: F401
 from etsc_gym.cli import main
 from etsc_gym.control.config import PAPER_CONTROLLERS
+from etsc_gym.control.native import resolve_backend as resolve_compute_backend
 from etsc_gym.rl.train import (
     TrainConfig,
     build_model,
@@ -247,9 +248,11 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
     path.write_text(json.dumps(config))
     out, docs = tmp_path / "runs", tmp_path / "docs"
     argv = ["rl-experiment", "--config", str(path), "--out", str(out)]
-    assert main([*argv, "--summary-dir", str(docs), "--backend", "serial"]) == 0
+    assert main([*argv, "--summary-dir", str(docs), "--serial"]) == 0
     summary = json.loads((docs / "summary.json").read_text())
     assert summary["test_episodes"] == 3 and summary["test_seed"] == 20_000
+    assert summary["parallel"] == "serial"
+    assert summary["compute_backend"] == resolve_compute_backend()
     assert [s["seed"] for s in summary["seeds"]] == [0, 1]
     test = json.loads((out / "test_episodes.json").read_text())
     for row in summary["seeds"]:
@@ -276,7 +279,7 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
     assert serial == {key: test[key] for key in agents}
     # Run again: the trained seeds and the validation are reused, the numbers are the same.
     stamp = (out / "seed0" / "model.zip").stat().st_mtime_ns
-    assert main([*argv, "--summary-dir", str(docs), "--backend", "serial"]) == 0
+    assert main([*argv, "--summary-dir", str(docs), "--serial"]) == 0
     again = json.loads((docs / "summary.json").read_text())
     assert [s["policy"] for s in again["seeds"]] == [s["policy"] for s in summary["seeds"]]
     assert (out / "seed0" / "model.zip").stat().st_mtime_ns == stamp
@@ -356,10 +359,28 @@ def test_bad_experiment_config() -> None:
         ExperimentConfig(train={**TINY_TRAIN, "lr": 1e-3})
     with pytest.raises(ValueError, match="lr_schedule"):
         TrainConfig(env_id="ETSCMarch-v0", lr_schedule="cosine")
+    with pytest.raises(ValueError, match="compute_backend"):
+        ExperimentConfig(train=TINY_TRAIN, compute_backend="cuda")
     with pytest.raises(ValueError, match="backend"):
         from etsc_gym.rl.parallel import resolve_backend
 
         resolve_backend("dask")
+
+
+def test_cli_job_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    """train / rl-experiment take --serial / --address; the removed --backend is a clear error."""
+    for argv in (
+        ["train", "--seeds", "0", "1", "--backend", "serial"],
+        ["rl-experiment", "--config", "x.json", "--backend", "ray"],
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert "--backend was removed" in capsys.readouterr().err
+    assert main(["train", "--serial", "--timesteps", "8"]) == 2
+    assert "need --seeds" in capsys.readouterr().err
+    assert main(["train", "--seeds", "0", "--serial", "--address", "auto"]) == 2
+    assert "drop --address" in capsys.readouterr().err
 
 
 def test_linear_schedule_reaches_zero() -> None:
