@@ -97,6 +97,20 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
     resumed = train(config, tmp_path / "resumed", resume=ckpt, progress_bar=False)
     assert (resumed / "model.zip").is_file()
+    # An exported policy (no optimizer state, deflated) acts the same and is smaller.
+    from etsc_gym.rl.export import export_policy
+
+    shipped = export_policy(ckpt, tmp_path / "shipped", note={"from": str(ckpt)})
+    model_s, norm_s = load_policy(shipped)
+    model_c, norm_c = load_policy(ckpt)
+    np.testing.assert_array_equal(
+        policy_action(model_s, norm_s, obs), policy_action(model_c, norm_c, obs)
+    )
+    assert (shipped / "model.zip").stat().st_size < 0.5 * ckpt.stat().st_size
+    assert json.loads((shipped / "run_info.json").read_text())["compute_backend"] in {
+        "python",
+        "native",
+    }
     # Every policy file train writes is a valid --policy (the run dir, model.zip, best, ckpts).
     files = policy_files(out)
     assert out / "model.zip" in files and out / "best" / "best_model.zip" in files
