@@ -35,10 +35,9 @@ def main() -> None:
     parser.add_argument("--reference", type=Path, default=None, help="an evaluation.json")
     parser.add_argument("--replot", action="store_true", help="redraw checkpoint_curve.json")
     parser.add_argument(
-        "--backend",
-        choices=["auto", "ray", "serial"],
-        default="auto",
-        help="episode chunks as parallel Ray tasks (auto: when Ray is installed)",
+        "--serial",
+        action="store_true",
+        help="run the episodes in this process (default: parallel Ray tasks when Ray is installed)",
     )
     args = parser.parse_args()
     out = args.run / "checkpoint_curve.json"
@@ -62,7 +61,7 @@ def main() -> None:
         args.seed,
         config["env_id"],
         config.get("env_kwargs", {}),
-        backend=args.backend,
+        backend="serial" if args.serial else "auto",
     )
     rows = []
     for key, episodes in results.items():
