@@ -262,3 +262,18 @@ def test_bad_variant_kwarg(kwargs: dict[str, Any], name: str) -> None:
         ETSCMarchEnv(**kwargs)
     msg = str(exc.value)
     assert repr(kwargs[name]) in msg and "must be" in msg and "[" in msg
+
+
+def test_push_hard_is_push_with_stronger_pushes_on_osc() -> None:
+    """ETSCMarchPushHard-v0 is ETSCMarchPush-v0 with pushes up to 105 N and OSC as base."""
+    push = dict(gym.spec("ETSCMarchPush-v0").kwargs)
+    hard = dict(gym.spec("ETSCMarchPushHard-v0").kwargs)
+    assert hard.pop("push_force") == 105.0 and push.pop("push_force") == 80.0
+    assert hard.pop("controller") == "osc" and push.pop("controller") == "idc"
+    assert hard == push
+    env = gym.make("ETSCMarchPushHard-v0")
+    _, info = env.reset(seed=0)
+    forces = np.linalg.norm(info["episode_params"]["push_forces"], axis=1)
+    assert forces.size >= 2  # 6 s of pushes every 1-2 s
+    assert np.all((forces >= 52.5 - 1e-9) & (forces <= 105.0 + 1e-9))
+    env.close()
