@@ -9,6 +9,7 @@ built.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -20,12 +21,11 @@ from etsc_gym.control.controller import ControlOutput, WholeBodyController
 from etsc_gym.control.native import (
     BACKEND_ENV,
     NativeController,
-    flat_reference,
     make_controller,
     native_available,
     resolve_backend,
 )
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.planner import MarchConfig, flat_reference
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation
 from tests.conftest import random_state
@@ -299,6 +299,24 @@ def test_backend_selection(robot: Robot, monkeypatch: pytest.MonkeyPatch) -> Non
             make_controller(robot, backend="native")
 
 
+def test_default_backend_falls_back_with_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default is native when the module works, else Python with one RuntimeWarning."""
+    import etsc_gym.control.native as native_mod
+
+    monkeypatch.delenv(BACKEND_ENV, raising=False)
+    monkeypatch.setattr(native_mod, "_default_resolved", None)
+    assert resolve_backend() == ("native" if _OK else "python")
+    monkeypatch.setattr(native_mod, "_default_resolved", None)
+    monkeypatch.setattr(native_mod, "native_available", lambda: (False, "not built here"))
+    with pytest.warns(RuntimeWarning, match="not built here"):
+        assert resolve_backend() == "python"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # decided once per process: no second warning
+        assert resolve_backend() == "python"
+    assert resolve_backend("python") == "python"
+    monkeypatch.setattr(native_mod, "_default_resolved", None)
+
+
 @native
 def test_bench_reports_both_backends() -> None:
     """`bench`'s native rows name both backends and have every controller's figures."""
@@ -308,7 +326,11 @@ def test_bench_reports_both_backends() -> None:
     assert results["backends"] == "python,native" and results["backend_native"] is True
     keys = {"idc_interleaved_python_tick_median_us", "idc_interleaved_native_tick_median_us"}
     for kind in CONTROLLERS:
-        keys |= {f"native_{kind}_tick_median_us", f"sim_rtf_native_{kind}"}
+        keys |= {
+            f"native_{kind}_tick_median_us",
+            f"sim_rtf_native_{kind}",
+            f"sim_rtf_native_run_{kind}",
+        }
     assert keys <= set(results), sorted(keys - set(results))
 
 

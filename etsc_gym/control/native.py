@@ -14,6 +14,10 @@ Selection: :func:`make_controller` with ``backend="python"`` or ``"native"``; No
 environment variable ``ETSC_GYM_BACKEND`` and otherwise uses :data:`DEFAULT_BACKEND`. If the
 module is missing or does not match the installed pin and mujoco, :func:`native_module`
 raises an ImportError that says why and how to rebuild; the Python backend always works.
+
+Pickling: a :class:`NativeController` pickles its configuration, its gains and the core's
+exported state, and unpickling builds a new core and imports that state, so a copy ticks on
+bitwise like the original (docs/native.md, "Pickling"; ProxQP's own warm start is not saved).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import os
+import warnings
 from collections import Counter
 from time import perf_counter_ns
 from types import ModuleType
@@ -31,7 +36,7 @@ import pinocchio as pin
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
-from etsc_gym.control.planner import Reference
+from etsc_gym.control.planner import Reference, flat_reference
 from etsc_gym.dynamics.extended import ExtendedSpace
 from etsc_gym.dynamics.state import M_TASK, DynamicsState
 from etsc_gym.frozen import fast_frozen
@@ -41,10 +46,11 @@ from etsc_gym.model.robot import FOOT_FRAMES, HAND_FRAMES, Robot
 BACKENDS: tuple[str, ...] = ("python", "native")
 #: The environment variable that selects the backend when none is given.
 BACKEND_ENV = "ETSC_GYM_BACKEND"
-#: The backend used when neither the argument nor the environment variable names one. Python
-#: until the native tick is proven equal at every tick (tests/test_native.py) and the
-#: simulation and environments select it too.
-DEFAULT_BACKEND = "python"
+#: The backend used when neither the argument nor the environment variable names one: the
+#: compiled one, which is proven against the Python reference at every tick
+#: (tests/test_native*.py). If the module is not available, the default falls back to Python
+#: with one warning; a backend asked for by name ("native") raises instead.
+DEFAULT_BACKEND = "native"
 #: How to rebuild the module (the error messages say it).
 REBUILD_HINT = (
     "rebuild it from the repository root with `pip install -e . --no-build-isolation` "
@@ -57,6 +63,8 @@ REBUILD_HINT = (
 NATIVE_QP_SOLVERS: tuple[str, ...] = ("active_set", "proxqp")
 
 _MODES: dict[tuple[int, ...], int] = {(): 0, (0,): 1, (1,): 2, (0, 1): 3}
+#: The contact feet of each native contact mode (0 none, 1 left, 2 right, 3 both).
+MODE_FEET: tuple[tuple[int, ...], ...] = ((), (0,), (1,), (0, 1))
 _module: ModuleType | None = None
 
 
@@ -99,14 +107,42 @@ def native_available() -> tuple[bool, str]:
 
 
 def resolve_backend(backend: str | None = None) -> str:
-    """The backend to use: `backend`, else ``$ETSC_GYM_BACKEND``, else :data:`DEFAULT_BACKEND`."""
+    """The backend to use: `backend`, else ``$ETSC_GYM_BACKEND``, else :data:`DEFAULT_BACKEND`.
+
+    The default (neither given) is "native" when ``etsc_gym._native`` can be used and
+    "python" otherwise, with a :class:`RuntimeWarning` saying why (once per process).
+
+    Raises:
+        ValueError: `backend` or the environment variable is not one of :data:`BACKENDS`.
+    """
     source = "backend"
     if backend is None:
-        backend = os.environ.get(BACKEND_ENV) or DEFAULT_BACKEND
+        backend = os.environ.get(BACKEND_ENV)
         source = BACKEND_ENV
+        if not backend:
+            return _default_backend()
     if backend not in BACKENDS:
         raise ValueError(f"{source} must be one of {BACKENDS}, got {backend!r}")
     return backend
+
+
+_default_resolved: str | None = None
+
+
+def _default_backend() -> str:
+    global _default_resolved
+    if _default_resolved is None:
+        _default_resolved = DEFAULT_BACKEND
+        if DEFAULT_BACKEND == "native":
+            ok, why = native_available()
+            if not ok:
+                warnings.warn(
+                    f"etsc-gym falls back to backend='python' (about 5x slower): {why}",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                _default_resolved = "python"
+    return _default_resolved
 
 
 def make_controller(
@@ -116,28 +152,6 @@ def make_controller(
     if resolve_backend(backend) == "native":
         return NativeController(robot, config)
     return WholeBodyController(robot, config)
-
-
-def flat_reference(ref: Reference) -> np.ndarray:
-    """The planner's reference as the native tick's flat vector (78,), rotations row-major."""
-    return np.concatenate(
-        (
-            ref.com,
-            ref.com_vel,
-            ref.com_acc,
-            ref.base_rotation.ravel(),
-            ref.base_ang_vel,
-            ref.base_ang_acc,
-            *ref.foot_positions,
-            *ref.foot_velocities,
-            *ref.foot_accelerations,
-            ref.foot_rotations[0].ravel(),
-            ref.foot_rotations[1].ravel(),
-            *ref.hand_positions,
-            *ref.hand_velocities,
-            *ref.hand_accelerations,
-        )
-    )
 
 
 class NativeQPCounters:
@@ -301,12 +315,36 @@ class NativeController:
         g_xi[:3] = -robot.total_mass * robot.model.gravity.linear
         g_xi.flags.writeable = False
         self._g_xi = g_xi
-        self._eye_n = np.eye(n)
-        self._eye_nv = np.eye(nv)
-        for arr in (self._eye_n, self._eye_nv):
-            arr.flags.writeable = False
         self._weighting = cfg.weighting
-        self._spec = _field_spec(self._small, self._big, cfg.weighting, self._eye_n, self._eye_nv)
+        self._spec = _FieldSpec(self._small, self._big, cfg.weighting, n, nv)
+
+    # ------------------------------------------------------------------ pickle, deepcopy
+    def __getstate__(self) -> dict[str, Any]:
+        """The configuration, the gains in use and the C++ core's exported state.
+
+        The core (``etsc_gym._native.Controller``) cannot be pickled itself: :meth:`__setstate__`
+        builds a new one from ``robot``, ``config`` and ``qp_solver``, sets the gains and
+        imports the state (∫ė_N dt, the previous ẋ_N,d, the saturation and QP counters and the
+        QP's warm starts per contact mode), so the copy's ticks are bitwise the original's.
+        With ``qp_solver="proxqp"`` ProxQP's own iterate is not saved: the copy's first ProxQP
+        solve of each contact mode starts cold (its polished solution is the same optimum up
+        to round-off, not bitwise).
+        """
+        return {
+            "robot": self.robot,
+            "config": self.config,
+            "qp_solver": self.qp_solver,
+            "gains": self.gains,
+            "timer": self.timer,
+            "core": self._core.export_state(),
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild the core (ImportError if the module is not available) and import its state."""
+        NativeController.__init__(self, state["robot"], state["config"], state["qp_solver"])
+        self.set_gains(state["gains"])
+        self.timer = state["timer"]
+        self._core.import_state(**state["core"])
 
     @property
     def kind(self) -> str:
@@ -384,6 +422,33 @@ class NativeController:
             small,
             big,
         )
+        out = self._wrap(small, big, status, solved, has_M_dot, contact_feet)
+        if timer is not None:
+            t1 = perf_counter_ns()
+            timer.samples["total"].append(t1 - t0)
+        return out
+
+    def last_tick_output(self, contact_feet: tuple[int, ...]) -> ControlOutput:
+        """The output of the core's last tick (e.g. one run by ``_native.run_ticks``).
+
+        Raises:
+            ValueError: no tick was computed yet.
+        """
+        core = self._core
+        small = np.empty(core.small_size)
+        big = np.empty(core.big_size)
+        status, solved, has_M_dot = core.outputs(small, big)
+        return self._wrap(small, big, status, solved, has_M_dot, contact_feet)
+
+    def _wrap(
+        self,
+        small: np.ndarray,
+        big: np.ndarray,
+        status: str,
+        solved: bool,
+        has_M_dot: bool,
+        contact_feet: tuple[int, ...],
+    ) -> ControlOutput:
         src = _Source(small, big, self._spec, has_M_dot)
         state = fast_frozen(
             _LazyState,
@@ -407,46 +472,54 @@ class NativeController:
                 "space": space,
             },
         )
-        if timer is not None:
-            t1 = perf_counter_ns()
-            timer.samples["total"].append(t1 - t0)
         return out
 
 
 # ---- the outputs: views of the tick's two buffers, each made on first access -------------------
-_Spec = dict[str, Any]
+class _FieldSpec(dict[str, Any]):
+    """Field name -> (buffer, slice, shape) or a function of the :class:`_Source`.
 
+    Pickles as the arguments it is made from (its functions are closures), so the outputs of a
+    tick pickle and deep-copy with the controller that made them.
+    """
 
-def _field_spec(
-    small: list[tuple[str, slice, tuple[int, ...]]],
-    big: list[tuple[str, slice, tuple[int, ...]]],
-    weighting: str,
-    eye_n: np.ndarray,
-    eye_nv: np.ndarray,
-) -> _Spec:
-    """Field name -> (buffer, slice, shape) or a function of the :class:`_Source`."""
-    spec: _Spec = {name: (0, sl, shape) for name, sl, shape in small}
-    spec.update({name: (1, sl, shape) for name, sl, shape in big})
-    idc = weighting == "idc"
+    def __init__(
+        self,
+        small: list[tuple[str, slice, tuple[int, ...]]],
+        big: list[tuple[str, slice, tuple[int, ...]]],
+        weighting: str,
+        n: int,
+        nv: int,
+    ) -> None:
+        super().__init__()
+        self._args = (small, big, weighting, n, nv)
+        self.update({name: (0, sl, shape) for name, sl, shape in small})
+        self.update({name: (1, sl, shape) for name, sl, shape in big})
+        idc = weighting == "idc"
+        eye_n, eye_nv = np.eye(n), np.eye(nv)
+        for arr in (eye_n, eye_nv):
+            arr.flags.writeable = False
 
-    def foot_poses(src: _Source) -> tuple[pin.SE3, pin.SE3]:
-        R, t = src.field("foot_R"), src.field("foot_t")
-        return pin.SE3(R[0], t[0]), pin.SE3(R[1], t[1])
+        def foot_poses(src: _Source) -> tuple[pin.SE3, pin.SE3]:
+            R, t = src.field("foot_R"), src.field("foot_t")
+            return pin.SE3(R[0], t[0]), pin.SE3(R[1], t[1])
 
-    def pair(name: str) -> Any:
-        def get(src: _Source) -> tuple[np.ndarray, np.ndarray]:
-            x = src.field(name)
-            return x[0], x[1]
+        def pair(name: str) -> Any:
+            def get(src: _Source) -> tuple[np.ndarray, np.ndarray]:
+                x = src.field(name)
+                return x[0], x[1]
 
-        return get
+            return get
 
-    spec["foot_poses"] = foot_poses
-    spec["hand_positions"] = pair("hands")
-    spec["contact_points_world"] = pair("contact_world")
-    spec["xdot_N"] = lambda src: src.field("xdot_E")[24:]
-    spec["W_T"] = (lambda src: src.field("M_xi")[6:, 6:]) if idc else (lambda _src: eye_n)
-    spec["W_N"] = (lambda src: src.field("M_xi")) if idc else (lambda _src: eye_nv)
-    return spec
+        self["foot_poses"] = foot_poses
+        self["hand_positions"] = pair("hands")
+        self["contact_points_world"] = pair("contact_world")
+        self["xdot_N"] = lambda src: src.field("xdot_E")[24:]
+        self["W_T"] = (lambda src: src.field("M_xi")[6:, 6:]) if idc else (lambda _src: eye_n)
+        self["W_N"] = (lambda src: src.field("M_xi")) if idc else (lambda _src: eye_nv)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_FieldSpec, self._args)
 
 
 class _Source:
@@ -454,7 +527,9 @@ class _Source:
 
     __slots__ = ("big", "has_M_dot", "small", "spec")
 
-    def __init__(self, small: np.ndarray, big: np.ndarray, spec: _Spec, has_M_dot: bool) -> None:
+    def __init__(
+        self, small: np.ndarray, big: np.ndarray, spec: _FieldSpec, has_M_dot: bool
+    ) -> None:
         self.small, self.big, self.spec, self.has_M_dot = small, big, spec, has_M_dot
 
     def field(self, name: str) -> Any:
