@@ -69,7 +69,7 @@ class ExperimentConfig:
             any job starts, so a local Ray instance's workers inherit it (the workers of a
             cluster joined with an address must have it set themselves; every evaluated
             episode records the backend it ran on and a mismatch is an error). None: whatever
-            ``ETSC_GYM_BACKEND`` says (default "python").
+            ``ETSC_GYM_BACKEND`` says (else `DEFAULT_BACKEND` of that module).
         description: free text, copied into the summary.
     """
 
