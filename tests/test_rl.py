@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import etsc_gym  # noqa: F401
 from etsc_gym.cli import main
 from etsc_gym.control.config import PAPER_CONTROLLERS
+from etsc_gym.control.native import resolve_backend as resolve_compute_backend
 from etsc_gym.rl.train import (
     TrainConfig,
     build_model,
@@ -96,6 +97,20 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
     resumed = train(config, tmp_path / "resumed", resume=ckpt, progress_bar=False)
     assert (resumed / "model.zip").is_file()
+    # An exported policy (no optimizer state, deflated) acts the same and is smaller.
+    from etsc_gym.rl.export import export_policy
+
+    shipped = export_policy(ckpt, tmp_path / "shipped", note={"from": str(ckpt)})
+    model_s, norm_s = load_policy(shipped)
+    model_c, norm_c = load_policy(ckpt)
+    np.testing.assert_array_equal(
+        policy_action(model_s, norm_s, obs), policy_action(model_c, norm_c, obs)
+    )
+    assert (shipped / "model.zip").stat().st_size < 0.5 * ckpt.stat().st_size
+    assert json.loads((shipped / "run_info.json").read_text())["compute_backend"] in {
+        "python",
+        "native",
+    }
     # Every policy file train writes is a valid --policy (the run dir, model.zip, best, ckpts).
     files = policy_files(out)
     assert out / "model.zip" in files and out / "best" / "best_model.zip" in files
@@ -214,6 +229,57 @@ def test_shipped_policy_reproduces_its_documented_episode() -> None:
     assert policy["return"] == pytest.approx(441.04, rel=0.01)  # docs/rl.md, episode 1002
 
 
+POLICIES = Path(__file__).resolve().parents[1] / "examples" / "policies"
+#: One documented test episode per shipped policy of the ETSCMarchPushHard-v0 experiment
+#: (docs/rl.md; each directory's policy.json): episode seed, and the policy's return, length
+#: and fall on it as the experiment measured them (native backend).
+HARD_EPISODES: dict[str, tuple[int, float, int, bool]] = {
+    "hard_ppo_osc_seed0": (20005, 1547.0330542789804, 300, False),
+    "hard_ppo_osc_seed1": (20005, 1549.1567520425167, 300, False),
+    "hard_ppo_osc_seed2": (20005, 1597.9670994595465, 300, False),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HARD_EPISODES))
+def test_hard_policy_reproduces_its_documented_episode(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A shipped ETSCMarchPushHard-v0 policy replays its documented test episode (native).
+
+    Episode 20005, where OSC (20) falls after 276 steps and each policy stays up. The episode
+    is a deterministic function of its seed, the policy and the compute backend: on the
+    experiment's build of the native module it reproduces bitwise. Length and fall are
+    compared exactly, the return to 1 % relative: a float-level perturbation of the closed
+    loop (the same episode on the python backend, whose tick agrees with the native one to
+    about 1e-12) moved these three returns by 1.9e-6, 2.2e-3 and 1.1e-10 relative without
+    changing length or fall, so 1 % leaves a margin for another compiler or torch build while
+    any change of behaviour (a fall costs at least 2 per lost step, e.g. 48 steps = 6 %) fails.
+    This episode was chosen for that robustness: on episode 20001 seed 2's policy stays up
+    with the native tick and falls with the python one (this push level is at the edge of
+    what the controllers recover from).
+    """
+    pytest.importorskip("etsc_gym._native")
+    from etsc_gym.envs.evaluate import evaluate_baseline
+
+    monkeypatch.setenv("ETSC_GYM_BACKEND", "native")
+    seed, ret, length, fell = HARD_EPISODES[name]
+    path = POLICIES / name
+    note = json.loads((path / "policy.json").read_text())
+    assert note["documented_episode"]["seed"] == seed
+    assert note["compute_backend"] == "native"
+    model, norm = load_policy(path)
+    config = run_config(path)
+    [episode] = evaluate_baseline(
+        controller=config["controller"],
+        seed=seed,
+        policy=lambda obs: policy_action(model, norm, obs),
+        env_id=config["env_id"],
+        env_kwargs=config["env_kwargs"],
+    )
+    assert episode["length"] == length and episode["fell"] == fell
+    assert episode["return"] == pytest.approx(ret, rel=1e-6)
+
+
 TINY_TRAIN: dict[str, Any] = {
     "env_id": "ETSCMarchPush-v0",
     "timesteps": 256,
@@ -247,9 +313,11 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
     path.write_text(json.dumps(config))
     out, docs = tmp_path / "runs", tmp_path / "docs"
     argv = ["rl-experiment", "--config", str(path), "--out", str(out)]
-    assert main([*argv, "--summary-dir", str(docs), "--backend", "serial"]) == 0
+    assert main([*argv, "--summary-dir", str(docs), "--serial"]) == 0
     summary = json.loads((docs / "summary.json").read_text())
     assert summary["test_episodes"] == 3 and summary["test_seed"] == 20_000
+    assert summary["parallel"] == "serial"
+    assert summary["compute_backend"] == resolve_compute_backend()
     assert [s["seed"] for s in summary["seeds"]] == [0, 1]
     test = json.loads((out / "test_episodes.json").read_text())
     for row in summary["seeds"]:
@@ -276,7 +344,7 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
     assert serial == {key: test[key] for key in agents}
     # Run again: the trained seeds and the validation are reused, the numbers are the same.
     stamp = (out / "seed0" / "model.zip").stat().st_mtime_ns
-    assert main([*argv, "--summary-dir", str(docs), "--backend", "serial"]) == 0
+    assert main([*argv, "--summary-dir", str(docs), "--serial"]) == 0
     again = json.loads((docs / "summary.json").read_text())
     assert [s["policy"] for s in again["seeds"]] == [s["policy"] for s in summary["seeds"]]
     assert (out / "seed0" / "model.zip").stat().st_mtime_ns == stamp
@@ -356,10 +424,28 @@ def test_bad_experiment_config() -> None:
         ExperimentConfig(train={**TINY_TRAIN, "lr": 1e-3})
     with pytest.raises(ValueError, match="lr_schedule"):
         TrainConfig(env_id="ETSCMarch-v0", lr_schedule="cosine")
+    with pytest.raises(ValueError, match="compute_backend"):
+        ExperimentConfig(train=TINY_TRAIN, compute_backend="cuda")
     with pytest.raises(ValueError, match="backend"):
         from etsc_gym.rl.parallel import resolve_backend
 
         resolve_backend("dask")
+
+
+def test_cli_job_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    """train / rl-experiment take --serial / --address; the removed --backend is a clear error."""
+    for argv in (
+        ["train", "--seeds", "0", "1", "--backend", "serial"],
+        ["rl-experiment", "--config", "x.json", "--backend", "ray"],
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert "--backend was removed" in capsys.readouterr().err
+    assert main(["train", "--serial", "--timesteps", "8"]) == 2
+    assert "need --seeds" in capsys.readouterr().err
+    assert main(["train", "--seeds", "0", "--serial", "--address", "auto"]) == 2
+    assert "drop --address" in capsys.readouterr().err
 
 
 def test_linear_schedule_reaches_zero() -> None:
