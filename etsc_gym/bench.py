@@ -448,12 +448,34 @@ def _run_python(code: str, timeout: float = 600.0) -> dict[str, Any]:
     return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
+def _run_python_together(code: str, n: int, timeout: float = 600.0) -> list[dict[str, Any]]:
+    """Run `code` in `n` fresh interpreters at the same time; their JSON results."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(n)
+    ]
+    results = []
+    for proc in procs:
+        out, err = proc.communicate(timeout=timeout)
+        if proc.returncode != 0:
+            raise RuntimeError(err.strip().splitlines()[-1] if err else "failed")
+        results.append(dict(json.loads(out.strip().splitlines()[-1])))
+    return results
+
+
 def bench_env(
     n_steps: int, n_timed: int, n_vec_steps: int, backend: str = "python"
 ) -> dict[str, Any]:
-    """Env steps/s (1 env; 2 envs in SubprocVecEnv), their ratio, and one env's RSS.
+    """Env steps/s: 1 env, 2 in SubprocVecEnv, 2 env processes at once; ratios; RSS.
 
-    Keys end in ``_native`` for the native backend (none for Python).
+    Keys end in ``_native`` for the native backend (none for Python). The two independent
+    processes (``env_sps_2proc``) show what the cores give without SubprocVecEnv's per-step
+    round trip between processes.
     """
     import functools
 
@@ -468,6 +490,16 @@ def bench_env(
     except Exception as exc:  # the env module (or the native one) may not be importable
         return {f"{key}{tag}": f"unavailable: {exc}" for key in keys}
     out.update({f"{key}{tag}": value for key, value in probe.items()})
+    try:
+        code = (
+            "import json; from etsc_gym.bench import env_probe; "
+            f"print(json.dumps(env_probe({n_timed + 1}, {n_timed}, {backend!r})))"
+        )
+        pair = _run_python_together(code, 2)
+        out[f"env_sps_2proc{tag}"] = sum(float(p["env_sps_1"]) for p in pair)
+        out[f"env_sps_2proc_ratio{tag}"] = out[f"env_sps_2proc{tag}"] / out[f"env_sps_1{tag}"]
+    except Exception as exc:
+        out[f"env_sps_2proc{tag}"] = out[f"env_sps_2proc_ratio{tag}"] = f"unavailable: {exc}"
     try:
         import numpy as np
         from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -691,6 +723,9 @@ def format_report(results: dict[str, Any]) -> str:
         f"  ETSCMarch-v0, 2 envs in SubprocVecEnv   python "
         f"{fig('env_sps_subproc_2', '.0f', 'steps/s')}, native "
         f"{fig('env_sps_subproc_2_native', '.0f', 'steps/s')}",
+        f"  ETSCMarch-v0, 2 env processes at once   python "
+        f"{fig('env_sps_2proc', '.0f', 'steps/s')}, native "
+        f"{fig('env_sps_2proc_native', '.0f', 'steps/s')}",
         f"  raw mj_step of the same model           {fig('mujoco_raw_sps', '.0f', 'steps/s')}",
         f"  Humanoid-v5 (random actions)            {fig('humanoid_v5_sps', '.0f', 'steps/s')}",
         f"  import etsc_gym (min / median)          {results['import_time_min_s']:.3f} / "
