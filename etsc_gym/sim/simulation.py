@@ -268,6 +268,13 @@ class TicksRecord:
 _RUN_MODULE: Any = None
 
 
+def _joined(arrays: list[np.ndarray], empty: np.ndarray) -> np.ndarray:
+    """The arrays stacked along axis 0 (the one array itself, `empty` for none)."""
+    if len(arrays) == 1:
+        return arrays[0]
+    return np.concatenate(arrays) if arrays else empty
+
+
 def _run_module() -> Any:
     """``etsc_gym._native``, checked once to write the rows of :data:`RUN_COLUMNS`."""
     global _RUN_MODULE
@@ -930,6 +937,10 @@ class MarchSimulation:
         n = int(n)
         if self._stepper is not None and not self._log_enabled and not self.done:
             return self._run_ticks_native(n, xdd_residual)
+        return self._ticks_record(self._control_steps(n, xdd_residual))
+
+    def _control_steps(self, n: int, xdd_residual: np.ndarray | None) -> list[TickRecord]:
+        """Up to n :meth:`control_step` records, stopping after a fall or a divergence."""
         records: list[TickRecord] = []
         for _ in range(n):
             record = self.control_step(xdd_residual)
@@ -938,7 +949,7 @@ class MarchSimulation:
             records.append(record)
             if record.fell or record.diverged:
                 break
-        return self._ticks_record(records)
+        return records
 
     def _ticks_record(
         self,
@@ -950,18 +961,6 @@ class MarchSimulation:
         last_output: ControlOutput | None = None,
     ) -> TicksRecord:
         """A :class:`TicksRecord` of native rows (optional) followed by control_step records."""
-        if not records and rows is not None and planned is not None and feet is not None:
-            for a in (rows, planned, feet):
-                a.flags.writeable = False
-            return TicksRecord(
-                rows=rows,
-                planned_contact=planned,
-                foot_references=feet,
-                last_output=last_output,
-                last_measured=last_measured,
-                fell=self.fell,
-                diverged=self.diverged,
-            )
         parts = [] if rows is None else [rows]
         plan_parts = [] if planned is None else [planned]
         feet_parts = [] if feet is None else [feet]
@@ -971,9 +970,9 @@ class MarchSimulation:
             feet_parts.append(np.stack(record.reference.foot_positions)[None])
             if record.measured is not None:
                 last_measured = record.measured
-        all_rows = np.concatenate(parts) if parts else np.zeros((0, RUN_WIDTH))
-        all_planned = np.concatenate(plan_parts) if plan_parts else np.zeros((0, 2), dtype=bool)
-        all_feet = np.concatenate(feet_parts) if feet_parts else np.zeros((0, 2, 3))
+        all_rows = _joined(parts, np.zeros((0, RUN_WIDTH)))
+        all_planned = _joined(plan_parts, np.zeros((0, 2), dtype=bool))
+        all_feet = _joined(feet_parts, np.zeros((0, 2, 3)))
         for a in (all_rows, all_planned, all_feet):
             a.flags.writeable = False
         if records:
@@ -1066,13 +1065,7 @@ class MarchSimulation:
         records: list[TickRecord] = []
         if stop == "time mismatch":  # not expected: finish with control_step, plan anew
             self._plan = None
-            for _ in range(n - ticks):
-                record = self.control_step(xdd_residual)
-                if record is None:
-                    break
-                records.append(record)
-                if record.fell or record.diverged:
-                    break
+            records = self._control_steps(n - ticks, xdd_residual)
         return self._ticks_record(records, rows, planned, feet, measured, last_output)
 
     def _record(self, t: float, ref: Reference, measured: Measured, out: ControlOutput) -> None:
