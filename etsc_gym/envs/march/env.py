@@ -269,11 +269,11 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The seven from `push_force` to
     `observation_noise` make the task harder (see Randomization); their defaults are the
-    nominal task, bitwise.
+    nominal task, bitwise. Pairs may be given as tuples or lists (JSON).
     `backend` selects the implementation of the controllers and the simulation step
-    (docs/native.md): "python" (the readable reference) or "native" (the compiled module, the
-    whole env step's ticks in one call); None reads `ETSC_GYM_BACKEND`, else the default. Pairs may
-    be given as tuples or lists (JSON).
+    (docs/native.md): "native" (the compiled module: an env step's ticks in one C++ call) or
+    "python" (the readable reference); None reads `ETSC_GYM_BACKEND`, else native (Python,
+    with a warning, when the compiled module cannot be loaded).
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
     unknown argument is a `TypeError` (the former names `impact_velocity` and
     `impact_velocity_range` too, naming `touchdown_velocity` and `touchdown_velocity_range`).
