@@ -246,17 +246,17 @@ def test_hard_policy_reproduces_its_documented_episode(
 ) -> None:
     """A shipped ETSCMarchPushHard-v0 policy replays its documented test episode (native).
 
-    Episode 20005, where OSC (20) falls after 276 steps and each policy stays up. The episode
-    is a deterministic function of its seed, the policy and the compute backend: on the
-    experiment's build of the native module it reproduces bitwise. Length and fall are
-    compared exactly, the return to 1 % relative: a float-level perturbation of the closed
-    loop (the same episode on the python backend, whose tick agrees with the native one to
-    about 1e-12) moved these three returns by 1.9e-6, 2.2e-3 and 1.1e-10 relative without
-    changing length or fall, so 1 % leaves a margin for another compiler or torch build while
-    any change of behaviour (a fall costs at least 2 per lost step, e.g. 48 steps = 6 %) fails.
-    This episode was chosen for that robustness: on episode 20001 seed 2's policy stays up
-    with the native tick and falls with the python one (this push level is at the edge of
-    what the controllers recover from).
+    Episode 20005, where OSC (20) falls after 276 steps and each policy stays up. The episode is a
+    deterministic function of its seed, the policy and the compute backend: the experiment's build
+    of the native module reproduced it bitwise; the faster C++ tick merged after it (the same math,
+    other round-off) moves the returns by up to 4.5e-4 relative. Length and fall are compared
+    exactly, the return to 1 % relative: a float-level perturbation of the closed loop (the same
+    episode on the python backend, whose tick agrees with the native one to about 1e-12) moved these
+    three returns by 1.9e-6, 2.2e-3 and 1.1e-10 relative without changing length or fall, so 1 %
+    leaves a margin for another compiler or torch build while any change of behaviour (a fall costs
+    at least 2 per lost step, e.g. 48 steps = 6 %) fails. This episode was chosen for that
+    robustness: on episode 20001 seed 2's policy stays up with the native tick and falls with the
+    python one (this push level is at the edge of what the controllers recover from).
     """
     pytest.importorskip("etsc_gym._native")
     from etsc_gym.envs.evaluate import evaluate_baseline
@@ -277,7 +277,7 @@ def test_hard_policy_reproduces_its_documented_episode(
         env_kwargs=config["env_kwargs"],
     )
     assert episode["length"] == length and episode["fell"] == fell
-    assert episode["return"] == pytest.approx(ret, rel=1e-6)
+    assert episode["return"] == pytest.approx(ret, rel=1e-2)
 
 
 TINY_TRAIN: dict[str, Any] = {
