@@ -50,3 +50,22 @@ def assert_identical(a: Any, b: Any) -> None:
             assert_identical(a[k], b[k])
     else:
         assert a == b, (a, b)
+
+
+def com_residual(t: float, nv: int, window: tuple[float, float]) -> np.ndarray | None:
+    """A residual on the CoM rows of ẍ_E^ref while t [s] is in `window`, else None."""
+    if not window[0] <= t < window[1]:
+        return None
+    r = np.zeros(nv)
+    r[0:3] = 0.3 * np.sin(20.0 * t) * np.array([1.0, -0.5, 0.2])
+    return r
+
+
+def step_actions(env: Any, actions: list[np.ndarray]) -> list[Any]:
+    """``env.step`` of each action in turn, up to and including the first terminated step."""
+    out = []
+    for a in actions:
+        out.append(env.step(a))
+        if out[-1][2]:
+            break
+    return out

@@ -18,7 +18,7 @@ from etsc_gym.envs.registration import register_envs
 from etsc_gym.model.robot import load_robot
 from etsc_gym.sim.randomization import MIN_SOLE_CLEARANCE, draw_reset_state, sole_clearance
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
-from tests.conftest import assert_identical
+from tests.conftest import assert_identical, step_actions
 
 register_envs()
 SHORT = 1.4  # [s] the shortest plan
@@ -58,13 +58,6 @@ def test_reset_noise_keeps_soles_apart_and_feasible_draws_unchanged() -> None:
 
 
 # ------------------------------------------------------------------------------ pickle, copy
-def _rollout(env: Any, actions: list[np.ndarray]) -> list[Any]:
-    out = []
-    for a in actions:
-        out.append(env.step(a))
-        if out[-1][2]:
-            break
-    return out
 
 
 @pytest.mark.parametrize("env_id", ["ETSCMarch-v0", "ETSCMarchPush-v0"])
@@ -97,12 +90,12 @@ def test_copy_mid_episode_is_bitwise_the_original(how: str, action_mode: str) ->
     )
     rng = np.random.default_rng(7)
     env.reset(seed=1)  # a first episode, so the copy cannot lean on a fresh env's state
-    _rollout(env, [rng.uniform(-0.05, 0.05, env.action_space.shape) for _ in range(10)])
+    step_actions(env, [rng.uniform(-0.05, 0.05, env.action_space.shape) for _ in range(10)])
     env.reset(seed=2)
-    _rollout(env, [rng.uniform(-0.05, 0.05, env.action_space.shape) for _ in range(25)])
+    step_actions(env, [rng.uniform(-0.05, 0.05, env.action_space.shape) for _ in range(25)])
     twin = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
     actions = [rng.uniform(-0.05, 0.05, env.action_space.shape) for _ in range(45)]
-    a, b = _rollout(env, actions), _rollout(twin, actions)
+    a, b = step_actions(env, actions), step_actions(twin, actions)
     assert len(a) == len(b) >= 10
     for x, y in zip(a, b, strict=True):
         assert_identical(x, y)

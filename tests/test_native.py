@@ -28,7 +28,7 @@ from etsc_gym.control.native import (
 from etsc_gym.control.planner import MarchConfig, flat_reference
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation
-from tests.conftest import random_state
+from tests.conftest import com_residual, random_state
 
 _OK, _WHY = native_available()
 native = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")
@@ -47,14 +47,6 @@ SPACE_FIELDS = ("J_hat_T_sharp", "V_hat", "J_N", "T_E", "T_E_inv", "T_E_dot_xi",
 MARCH = MarchConfig(duration=3.0)
 PUSH = (1.7, 1.8, np.array([0.0, 40.0, 0.0]))
 RESIDUAL = (2.2, 2.5)
-
-
-def _residual(t: float, nv: int) -> np.ndarray | None:
-    if not RESIDUAL[0] <= t < RESIDUAL[1]:
-        return None
-    r = np.zeros(nv)
-    r[0:3] = 0.3 * np.sin(20.0 * t) * np.array([1.0, -0.5, 0.2])
-    return r
 
 
 def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
@@ -83,7 +75,8 @@ def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
     for _ in range(n_ticks):
         t = sim.time
         sim.data.xfrc_applied[chest, 0:3] = PUSH[2] if PUSH[0] <= t < PUSH[1] else 0.0
-        assert sim.control_step(_residual(t, sim.robot.nv)) is not None, "the march fell"
+        residual = com_residual(t, sim.robot.nv, RESIDUAL)
+        assert sim.control_step(residual) is not None, "the march fell"
 
     def field(out: ControlOutput, name: str) -> np.ndarray:
         for obj in (out, out.state, out.space):

@@ -34,7 +34,7 @@ from etsc_gym.envs.march import ACTION_MODES
 from etsc_gym.model import Robot
 from etsc_gym.sim.randomization import EpisodeDraw, Pushes
 from etsc_gym.sim.simulation import MarchSimulation
-from tests.conftest import assert_identical
+from tests.conftest import assert_identical, com_residual, step_actions
 
 _OK, _WHY = native_available()
 pytestmark = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")
@@ -57,14 +57,6 @@ CLONES: dict[str, Clone] = {
 }
 
 
-def _residual(t: float, nv: int) -> np.ndarray | None:
-    if not RESIDUAL[0] <= t < RESIDUAL[1]:
-        return None
-    r = np.zeros(nv)
-    r[0:3] = 0.3 * np.sin(20.0 * t) * np.array([1.0, -0.5, 0.2])
-    return r
-
-
 def _native_sim(kind: str) -> MarchSimulation:
     sim = MarchSimulation(ControllerConfig(kind=kind), march=MARCH, log=False, backend="native")
     sim.reset(draw=EpisodeDraw(touchdown_velocity=MARCH.touchdown_velocity, pushes=PUSH))
@@ -75,7 +67,7 @@ def _march_to_copy_point(sim: MarchSimulation) -> int:
     """Step `sim` to COPY_AT; returns the number of single-stance ticks on the way."""
     single = 0
     while sim.time < COPY_AT - 1e-9:
-        record = sim.control_step(_residual(sim.time, sim.robot.nv))
+        record = sim.control_step(com_residual(sim.time, sim.robot.nv, RESIDUAL))
         assert record is not None, "the march fell"
         single += len(record.output.contact_feet) == 1
     return single
@@ -84,7 +76,7 @@ def _march_to_copy_point(sim: MarchSimulation) -> int:
 def _run(sim: MarchSimulation, ticks: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     taus, qpos = [], []
     for _ in range(ticks):
-        record = sim.control_step(_residual(sim.time, sim.robot.nv))
+        record = sim.control_step(com_residual(sim.time, sim.robot.nv, RESIDUAL))
         assert record is not None, "the march fell"
         taus.append(np.array(record.output.tau))
         qpos.append(sim.data.qpos.copy())
@@ -173,7 +165,7 @@ def _march_inputs(kind: str) -> Iterator[Inputs]:
 
     active.compute = spy  # type: ignore[method-assign,assignment]
     while True:
-        assert sim.control_step(_residual(sim.time, sim.robot.nv)) is not None
+        assert sim.control_step(com_residual(sim.time, sim.robot.nv, RESIDUAL)) is not None
         yield seen.pop()
 
 
@@ -284,13 +276,6 @@ def test_import_state_rejects_bad_state(robot: Robot) -> None:
 
 
 # ---------------------------------------------------------------- the environments
-def _rollout(env: Any, actions: list[np.ndarray]) -> list[Any]:
-    out = []
-    for a in actions:
-        out.append(env.step(a))
-        if out[-1][2]:
-            break
-    return out
 
 
 def _actions(env: Any, rng: np.random.Generator, n: int) -> list[np.ndarray]:
@@ -317,10 +302,10 @@ def test_env_copy_mid_episode_is_bitwise(
     env = _native_env(monkeypatch, action_mode=action_mode)
     rng = np.random.default_rng(11)
     env.reset(seed=3)
-    assert len(_rollout(env, _actions(env, rng, 25))) == 25
+    assert len(step_actions(env, _actions(env, rng, 25))) == 25
     twin = CLONES[how](env)
     actions = _actions(env, rng, 30)
-    a, b = _rollout(env, actions), _rollout(twin, actions)
+    a, b = step_actions(env, actions), step_actions(twin, actions)
     assert len(a) == len(b) >= 10
     for x, y in zip(a, b, strict=True):
         assert_identical(x, y)
@@ -359,7 +344,7 @@ def test_env_unpickles_in_a_fresh_process(monkeypatch: pytest.MonkeyPatch, tmp_p
     env = _native_env(monkeypatch)
     rng = np.random.default_rng(5)
     env.reset(seed=4)
-    _rollout(env, _actions(env, rng, 20))
+    step_actions(env, _actions(env, rng, 20))
     actions = _actions(env, rng, 5)
     proc = _child(tmp_path, (env, actions))
     assert proc.returncode == 0, proc.stderr
