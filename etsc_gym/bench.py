@@ -36,9 +36,18 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from etsc_gym.control.config import CONTROLLERS
+
+if TYPE_CHECKING:  # the heavy modules are imported by the functions that use them
+    import numpy as np
+
+    from etsc_gym.control.controller import ControlOutput, WholeBodyController
+    from etsc_gym.control.planner import Reference
+
+#: What a controller's ``compute`` was called with: (q, v, reference, feet, residual).
+ComputeArgs = tuple[Any, Any, Any, tuple[int, ...], Any]
 
 #: Per-tick parts reported for each controller (the controller's stages, then MuJoCo).
 TICK_PARTS: tuple[str, ...] = ("pinocchio", "extended", "qp", "torque", "mujoco")
@@ -172,6 +181,28 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
     return result
 
 
+def _alongside(
+    controller: WholeBodyController,
+    hook: Callable[[ComputeArgs, ControlOutput, int], None],
+) -> None:
+    """Make ``controller.compute`` also call hook(its arguments, its output, its time [ns])."""
+    compute = controller.compute
+
+    def wrapped(
+        q: np.ndarray,
+        v: np.ndarray,
+        ref: Reference,
+        feet: tuple[int, ...],
+        xdd_residual: np.ndarray | None = None,
+    ) -> ControlOutput:
+        t0 = time.perf_counter_ns()
+        out = compute(q, v, ref, feet, xdd_residual)
+        hook((q, v, ref, feet, xdd_residual), out, time.perf_counter_ns() - t0)
+        return out
+
+    controller.compute = wrapped  # type: ignore[method-assign,assignment]
+
+
 def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
     """The native backend (etsc_gym._native) beside the Python one, in the same run.
 
@@ -184,9 +215,9 @@ def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
     import numpy as np
 
     from etsc_gym.control.config import ControllerConfig
-    from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
+    from etsc_gym.control.controller import TickTimer, WholeBodyController
     from etsc_gym.control.native import NativeController, native_available
-    from etsc_gym.control.planner import MarchConfig, Reference
+    from etsc_gym.control.planner import MarchConfig
     from etsc_gym.sim.simulation import MarchSimulation
 
     ok, why = native_available()
@@ -231,25 +262,14 @@ def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
     nat = NativeController(sim.robot, py.config)
     t_py: list[float] = []
     t_nat: list[float] = []
-    py_compute = py.compute
 
-    def both(
-        q: np.ndarray,
-        v: np.ndarray,
-        ref: Reference,
-        feet: tuple[int, ...],
-        xdd_residual: np.ndarray | None = None,
-    ) -> ControlOutput:
+    def native_too(args: ComputeArgs, _out: ControlOutput, python_ns: int) -> None:
         t0 = clock()
-        out = py_compute(q, v, ref, feet, xdd_residual)
-        t1 = clock()
-        nat.compute(q, v, ref, feet, xdd_residual)
-        t2 = clock()
-        t_py.append(t1 - t0)
-        t_nat.append(t2 - t1)
-        return out
+        nat.compute(*args)
+        t_nat.append(clock() - t0)
+        t_py.append(python_ns)
 
-    py.compute = both  # type: ignore[method-assign,assignment]
+    _alongside(py, native_too)
     sim.run(duration)
     result["idc_interleaved_python_tick_median_us"] = statistics.median(t_py) / 1e3
     result["idc_interleaved_native_tick_median_us"] = statistics.median(t_nat) / 1e3
@@ -269,9 +289,9 @@ def bench_native_qp(duration: float = MARCH_DURATION) -> dict[str, Any]:
     import numpy as np
 
     from etsc_gym.control.config import ControllerConfig
-    from etsc_gym.control.controller import ControlOutput, WholeBodyController
+    from etsc_gym.control.controller import WholeBodyController
     from etsc_gym.control.native import NativeController, native_available
-    from etsc_gym.control.planner import MarchConfig, Reference
+    from etsc_gym.control.planner import MarchConfig
     from etsc_gym.sim.simulation import MarchSimulation
 
     if not native_available()[0]:
@@ -286,26 +306,17 @@ def bench_native_qp(duration: float = MARCH_DURATION) -> dict[str, Any]:
     }
     times: dict[str, list[float]] = {name: [] for name in solvers}
     d_lam = dict.fromkeys(solvers, 0.0)
-    py_compute = py.compute
 
-    def lockstep(
-        q: np.ndarray,
-        v: np.ndarray,
-        ref: Reference,
-        feet: tuple[int, ...],
-        xdd_residual: np.ndarray | None = None,
-    ) -> ControlOutput:
-        out = py_compute(q, v, ref, feet, xdd_residual)
+    def lockstep(args: ComputeArgs, out: ControlOutput, _python_ns: int) -> None:
         for name, nat in solvers.items():
-            o = nat.compute(q, v, ref, feet, xdd_residual)
-            if feet:
+            o = nat.compute(*args)
+            if args[3]:  # a QP was solved (some foot in contact)
                 times[name].append(float(nat._core.qp_last_solve_ns))
                 d_lam[name] = max(
                     d_lam[name], float(np.abs(o.lambda_tilde - out.lambda_tilde).max())
                 )
-        return out
 
-    py.compute = lockstep  # type: ignore[method-assign,assignment]
+    _alongside(py, lockstep)
     sim.run(duration)
     result: dict[str, Any] = {}
     for name in solvers:
