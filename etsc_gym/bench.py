@@ -447,16 +447,7 @@ def env_probe(n_steps: int, n_timed: int, backend: str = "python") -> dict[str, 
 
 def _run_python(code: str, timeout: float = 600.0) -> dict[str, Any]:
     """Run `code` in a fresh interpreter; it prints one JSON object as its last line."""
-    proc = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
-    if proc.returncode != 0:
-        raise RuntimeError(proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed")
-    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+    return _run_python_together(code, 1, timeout)[0]
 
 
 def _run_python_together(code: str, n: int, timeout: float = 600.0) -> list[dict[str, Any]]:

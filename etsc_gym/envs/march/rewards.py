@@ -15,8 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.sim.simulation import RUN_SLICES as COLUMNS
-from etsc_gym.sim.simulation import Measured, TicksRecord
+from etsc_gym.sim.simulation import RUN_SLICES, Measured, TicksRecord
 
 __all__ = [
     "COM_ERROR_SCALE",
@@ -103,22 +102,22 @@ def summarize_ticks(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
     feet = run.foot_references.tolist()
     push_force: list[float] | None = None
     for i, row in enumerate(run.rows.tolist()):
-        c0, c1, c2 = row[COLUMNS["com_error"]]
+        c0, c1, c2 = row[RUN_SLICES["com_error"]]
         e_G = c0 * c0 + c1 * c1 + c2 * c2
         e_N = 0.0
-        for x in row[COLUMNS["null_rate"]]:
+        for x in row[RUN_SLICES["null_rate"]]:
             e_N += x * x
         com += math.exp(-e_G / COM_ERROR_SCALE**2)
         null += min(e_N / NULL_ERROR_SCALE**2, PENALTY_CAP)
         com_sq += e_G
         null_sq += e_N
-        if row[COLUMNS["push_active"]][0] > 0.5:
-            push_force = row[COLUMNS["push_force"]]
-        if row[COLUMNS["measured"]][0] < 0.5:
+        if row[RUN_SLICES["push_active"]][0] > 0.5:
+            push_force = row[RUN_SLICES["push_force"]]
+        if row[RUN_SLICES["measured"]][0] < 0.5:
             continue
-        contact = row[COLUMNS["in_contact"]]
-        positions = row[COLUMNS["sole_positions"]]
-        velocities = row[COLUMNS["sole_velocities"]]
+        contact = row[RUN_SLICES["in_contact"]]
+        positions = row[RUN_SLICES["sole_positions"]]
+        velocities = row[RUN_SLICES["sole_velocities"]]
         for k in (0, 1):
             if contact[k] < 0.5:
                 continue
