@@ -16,8 +16,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import etsc_gym  # noqa: F401
 from etsc_gym.cli import main
-from etsc_gym.control.config import PAPER_CONTROLLERS
+from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.native import resolve_backend as resolve_compute_backend
+from etsc_gym.envs.march.spaces import GAIN_NAMES
 from etsc_gym.rl.train import (
     TrainConfig,
     build_model,
@@ -307,6 +308,7 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
         "test_seed": 20_000,
         "test_episodes": 3,
         "baselines": ["idc", "osc"],
+        "references": {"osc_stiff": {**STIFF_OSC, "description": "stiffer base gains"}},
         "chunk": 2,
     }
     path = tmp_path / "experiment.json"
@@ -330,6 +332,14 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
         assert len(row["validation"]) == 4
         assert row["selected"]["path"] in {v["path"] for v in row["validation"]}
         assert (out / f"seed{row['seed']}" / row["selected"]["path"]).is_file()
+    # The reference is tested on the same episodes and judged against, not chosen as best.
+    ref = summary["references"]["osc_stiff"]
+    assert ref["test"]["falls"] == sum(e["fell"] for e in test["osc_stiff"])
+    assert set(summary["beats_references_every_seed"]) == {"osc_stiff"}
+    for row in summary["seeds"]:
+        verdict = row["vs_references"]["osc_stiff"]
+        assert verdict["paired_falls"][0] <= verdict["paired_falls"][1]
+    assert "osc_stiff" in (docs / "summary.md").read_text()
     assert (docs / "summary.md").read_text().count("|") > 30
     assert (docs / "summary_falls.png").is_file() and (docs / "validation_curve.png").is_file()
     # Chunks of 2 episodes give the per-episode numbers of one run over all 3.
@@ -370,9 +380,69 @@ def test_ray_tasks_match_serial() -> None:
     assert parallel == serial
 
 
+STIFF_OSC: dict[str, Any] = {
+    "controller": "osc",
+    "action_mode": "gains",
+    "action": [0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+}
+
+
+def test_constant_action_agents() -> None:
+    """A constant zero gains action is the baseline to the bit; another constant is other gains."""
+    from etsc_gym.rl.evaluate import Agent, evaluate_agents
+
+    kwargs = {"episode_duration": 1.4}
+    agents = {
+        "baseline": Agent("osc"),
+        "zero_gains": Agent("osc", action_mode="gains", action=(0.0,) * 10),
+        "stiff": Agent("osc", action_mode="gains", action=tuple(STIFF_OSC["action"])),
+    }
+    out = evaluate_agents(agents, 2, 20_000, "ETSCMarchPush-v0", kwargs, chunk=2)
+    assert out["zero_gains"] == out["baseline"]
+    assert [e["com_error_rms_m"] for e in out["stiff"]] != [
+        e["com_error_rms_m"] for e in out["baseline"]
+    ]
+    env = gym.make("ETSCMarchPush-v0", action_mode="gains", **kwargs)
+    env.reset(seed=20_000)
+    *_, info = env.step(np.asarray(STIFF_OSC["action"], dtype=np.float32))
+    nominal = Gains()  # the constant's gains: kp_base and kd_base doubled (4 ** 0.5), no other
+    assert info["gains"] == {
+        name: getattr(nominal, name) * (2.0 if name in ("kp_base", "kd_base") else 1.0)
+        for name in GAIN_NAMES
+    }
+
+
+def test_bad_constant_action_and_reference() -> None:
+    """A policy with an action, non-finite or mistyped actions and references are clear errors."""
+    from etsc_gym.rl.evaluate import Agent
+    from etsc_gym.rl.experiment import ExperimentConfig, reference_agent
+
+    with pytest.raises(ValueError, match="not both"):
+        Agent("osc", policy="x.zip", action=(0.0,))
+    with pytest.raises(ValueError, match="finite"):
+        Agent("osc", action_mode="gains", action=(float("nan"),) * 10)
+    with pytest.raises(ValueError, match="finite"):
+        Agent("osc", action_mode="gains", action=("a",))  # type: ignore[arg-type]
+    for name, spec, match in (
+        ("osc", STIFF_OSC, "neither a baseline"),
+        ("seed0", STIFF_OSC, "starts with 'seed'"),
+        ("r", {**STIFF_OSC, "gain": 1}, "unknown keys \\['gain'\\]"),
+        ("r", {"controller": "osc", "action": [0.0]}, "missing keys \\['action_mode'\\]"),
+        ("r", {**STIFF_OSC, "controller": "lqr"}, "controller must be one of"),
+        ("r", {**STIFF_OSC, "action_mode": "torque"}, "action_mode must be one of"),
+        ("r", {**STIFF_OSC, "action": 0.5}, "action must be a list"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            reference_agent(name, spec, ("kdc", "idc", "osc"))
+    with pytest.raises(ValueError, match="neither a baseline"):
+        ExperimentConfig(train=TINY_TRAIN, references={"idc": STIFF_OSC})
+    agent = reference_agent("stiff", {**STIFF_OSC, "description": "x"})
+    assert agent.action == tuple(STIFF_OSC["action"]) and agent.action_mode == "gains"
+
+
 def test_experiment_statistics() -> None:
     """Best baseline, paired fall interval, exact McNemar and the target verdict, by hand."""
-    from etsc_gym.rl.experiment import compare_to_baselines, mcnemar_exact, select_policy
+    from etsc_gym.rl.experiment import compare_to_baselines, mcnemar_exact, select_policy, verdict
 
     def episodes(falls: list[int], com: float) -> list[dict[str, Any]]:
         return [
@@ -402,6 +472,10 @@ def test_experiment_statistics() -> None:
     assert row["target_met"] and row["com_not_resolvably_worse"]
     worse_com = compare_to_baselines(episodes([0] * n, 0.006), base)
     assert worse_com["fewer_falls_resolved"] and not worse_com["target_met"]
+    v = verdict(policy, base["b"])  # the same test against any one agent: fewer falls, but
+    assert v["fewer_falls_resolved"] and v["mcnemar"]["baseline_only_fell"] == 20
+    assert not v["com_not_resolvably_worse"] and not v["met"]  # "b" tracks the CoM better
+    assert v["paired_falls"][0] < -0.5 < v["paired_falls"][1] < 0.0  # mean -20/40
     assert mcnemar_exact(0, 0) == 1.0 and mcnemar_exact(3, 3) == 1.0
     rows = [
         {"falls": 1, "return": 9.0, "order": 0},

@@ -82,18 +82,42 @@ def paired_differences(
 
 @dataclass(frozen=True)
 class Agent:
-    """One agent of an evaluation: a base controller, and a trained policy or none.
+    """One agent of an evaluation: a base controller with a policy, a constant action or neither.
+
+    Neither is the analytic baseline (the mode's baseline action).
 
     Attributes:
         controller: the analytic base controller (a name of `CONTROLLERS`).
-        policy: a run directory or policy file (see `checkpoint_files`), or None for the
-            analytic baseline (the zero residual).
-        action_mode: the env's action mode the policy acts in ("residual" for a baseline).
+        policy: a run directory or policy file (see `checkpoint_files`), or None.
+        action_mode: the env's action mode the policy or the action acts in ("residual" for a
+            baseline).
+        action: a constant action held at every step, e.g. fixed gain multipliers in the
+            "gains" mode (an analytic controller with other gains); None: the policy's action,
+            or the mode's baseline action when there is no policy either. Its length must be
+            the mode's action dimension (the env raises a ValueError naming it otherwise).
     """
 
     controller: str
     policy: str | None = None
     action_mode: str = "residual"
+    action: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.action is None:
+            return
+        if self.policy is not None:
+            raise ValueError("Agent: give a policy or a constant action, not both")
+        try:
+            action = tuple(float(a) for a in self.action)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"Agent.action must be a sequence of finite numbers, got {self.action!r}"
+            ) from None
+        if not action or not all(math.isfinite(a) for a in action):
+            raise ValueError(
+                f"Agent.action must be a non-empty sequence of finite numbers, got {self.action!r}"
+            )
+        object.__setattr__(self, "action", action)
 
 
 def _episodes_job(
@@ -111,6 +135,12 @@ def _episodes_job(
 
         def policy(obs: np.ndarray) -> np.ndarray:
             return policy_action(model, norm, obs)
+
+    elif agent.action is not None:
+        constant = np.asarray(agent.action, dtype=np.float32)
+
+        def policy(obs: np.ndarray) -> np.ndarray:
+            return constant
 
     from etsc_gym.control.native import resolve_backend
 

@@ -62,6 +62,13 @@ class ExperimentConfig:
         validation_seed, validation_episodes: the selection episodes' seeds.
         test_seed, test_episodes: the held-out test episodes' seeds (disjoint from validation).
         baselines: the analytic controllers compared (default: every name of `CONTROLLERS`).
+            The best of them on the test episodes is the one the issue's target is judged
+            against.
+        references: further analytic agents tested on the same episodes and compared with
+            every seed's policy, without entering the choice of the best baseline: name ->
+            ``{"controller": kind, "action_mode": mode, "action": [...], "description": text}``,
+            a constant action held at every step (e.g. hand-tuned gain multipliers in the
+            "gains" mode; see `Agent`). "description" is optional.
         chunk: episodes per evaluation job.
         cpus_per_seed: CPUs each training task requests from Ray (None: the run's n_envs).
         compute_backend: the simulations' backend, "python" or "native" (see
@@ -80,6 +87,7 @@ class ExperimentConfig:
     test_seed: int = 20_000
     test_episodes: int = 100
     baselines: tuple[str, ...] = ()
+    references: dict[str, dict[str, Any]] = field(default_factory=dict)
     chunk: int = 10
     cpus_per_seed: float | None = None
     compute_backend: str | None = None
@@ -110,6 +118,12 @@ class ExperimentConfig:
         bad = [b for b in self.baselines if b not in CONTROLLERS]
         if bad:
             raise ValueError(f"unknown baselines {bad}; valid: {CONTROLLERS}")
+        if not isinstance(self.references, dict):
+            raise ValueError(
+                f"ExperimentConfig.references must be a JSON object, got {self.references!r}"
+            )
+        for name in self.references:
+            reference_agent(name, self.references[name], self.baselines)
         if self.cpus_per_seed is not None and not (
             isinstance(self.cpus_per_seed, (int, float))
             and math.isfinite(self.cpus_per_seed)
@@ -145,6 +159,43 @@ class ExperimentConfig:
         data["seeds"] = list(self.seeds)
         data["baselines"] = list(self.baselines)
         return data
+
+
+REFERENCE_KEYS: tuple[str, ...] = ("controller", "action_mode", "action", "description")
+
+
+def reference_agent(name: str, spec: Any, baselines: tuple[str, ...] = ()) -> Agent:
+    """The `Agent` of one entry of `ExperimentConfig.references` (ValueError naming the fault)."""
+    from etsc_gym.control.config import CONTROLLERS
+    from etsc_gym.envs.march.spaces import ACTION_MODES
+
+    if not isinstance(name, str) or not name or name in baselines or name.startswith("seed"):
+        raise ValueError(
+            f"reference name {name!r} must be a non-empty string that is neither a baseline "
+            f"{baselines} nor starts with 'seed' (the policies' names)"
+        )
+    if not isinstance(spec, dict):
+        raise ValueError(f"reference {name!r} must be a JSON object, got {spec!r}")
+    unknown = sorted(set(spec) - set(REFERENCE_KEYS))
+    missing = [k for k in ("controller", "action_mode", "action") if k not in spec]
+    if unknown or missing:
+        raise ValueError(
+            f"reference {name!r}: unknown keys {unknown}, missing keys {missing}; "
+            f"valid: {list(REFERENCE_KEYS)} (description optional)"
+        )
+    if spec["controller"] not in CONTROLLERS:
+        raise ValueError(
+            f"reference {name!r}: controller must be one of {CONTROLLERS}, "
+            f"got {spec['controller']!r}"
+        )
+    if spec["action_mode"] not in ACTION_MODES:
+        raise ValueError(
+            f"reference {name!r}: action_mode must be one of {ACTION_MODES}, "
+            f"got {spec['action_mode']!r}"
+        )
+    if not isinstance(spec["action"], (list, tuple)):
+        raise ValueError(f"reference {name!r}: action must be a list, got {spec['action']!r}")
+    return Agent(spec["controller"], None, spec["action_mode"], tuple(spec["action"]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -191,39 +242,63 @@ def best_baseline(summaries: dict[str, dict[str, Any]]) -> str:
     )
 
 
+def _paired(policy: list[dict[str, Any]], others: dict[str, list[dict[str, Any]]]) -> Any:
+    """paired_differences of the policy against others, each stat with its [lo, hi]."""
+    paired: dict[str, Any] = paired_differences({"policy": policy, **others})
+    for stats in paired.values():
+        for stat in stats.values():
+            stat["interval"] = [stat["mean"] - stat["ci95"], stat["mean"] + stat["ci95"]]
+    return paired
+
+
+def verdict(policy: list[dict[str, Any]], other: list[dict[str, Any]]) -> dict[str, Any]:
+    """The target's test of the policy against one agent on the same episodes.
+
+    The paired 95 % intervals of the fall and CoM error differences (policy - other), the
+    exact McNemar test on the discordant episodes, and the verdicts: fewer falls resolved
+    (the fall interval lies below 0), CoM not resolvably worse (its interval does not lie
+    above 0), and both.
+    """
+    paired = _paired(policy, {"other": other})["other"]
+    pairs = [(bool(a["fell"]), bool(b["fell"])) for a, b in zip(policy, other, strict=True)]
+    policy_only = sum(a and not b for a, b in pairs)
+    other_only = sum(b and not a for a, b in pairs)
+    falls_iv = paired["fell"]["interval"]
+    com_iv = paired["com_error_rms_m"]["interval"]
+    fewer = bool(falls_iv[1] < 0.0)
+    com_ok = not bool(com_iv[0] > 0.0)
+    return {
+        "paired_falls": falls_iv,
+        "paired_com_error_m": com_iv,
+        "mcnemar": {
+            "policy_only_fell": int(policy_only),
+            "baseline_only_fell": int(other_only),
+            "p_value": mcnemar_exact(int(policy_only), int(other_only)),
+        },
+        "fewer_falls_resolved": fewer,
+        "com_not_resolvably_worse": com_ok,
+        "met": fewer and com_ok,
+    }
+
+
 def compare_to_baselines(
     policy: list[dict[str, Any]], baselines: dict[str, list[dict[str, Any]]]
 ) -> dict[str, Any]:
     """One seed's test comparison: summaries, paired differences, the target's verdict."""
     summaries = {k: agent_summary(v) for k, v in baselines.items()}
     best = best_baseline(summaries)
-    paired: dict[str, Any] = paired_differences({"policy": policy, **baselines})
-    for stats in paired.values():
-        for stat in stats.values():
-            stat["interval"] = [stat["mean"] - stat["ci95"], stat["mean"] + stat["ci95"]]
-    ref = baselines[best]
-    pairs = [(bool(a["fell"]), bool(b["fell"])) for a, b in zip(policy, ref, strict=True)]
-    policy_only = sum(a and not b for a, b in pairs)
-    baseline_only = sum(b and not a for a, b in pairs)
-    falls_iv = paired[best]["fell"]["interval"]
-    com_iv = paired[best]["com_error_rms_m"]["interval"]
-    fewer = bool(falls_iv[1] < 0.0)
-    com_ok = not bool(com_iv[0] > 0.0)
+    against_best = verdict(policy, baselines[best])
     return {
         "policy": agent_summary(policy),
         "baselines": summaries,
         "best_baseline": best,
-        "paired_falls_vs_best": falls_iv,
-        "paired_com_error_vs_best_m": com_iv,
-        "paired_vs_baselines": paired,
-        "mcnemar_vs_best": {
-            "policy_only_fell": int(policy_only),
-            "baseline_only_fell": int(baseline_only),
-            "p_value": mcnemar_exact(int(policy_only), int(baseline_only)),
-        },
-        "fewer_falls_resolved": fewer,
-        "com_not_resolvably_worse": com_ok,
-        "target_met": fewer and com_ok,
+        "paired_falls_vs_best": against_best["paired_falls"],
+        "paired_com_error_vs_best_m": against_best["paired_com_error_m"],
+        "paired_vs_baselines": _paired(policy, baselines),
+        "mcnemar_vs_best": against_best["mcnemar"],
+        "fewer_falls_resolved": against_best["fewer_falls_resolved"],
+        "com_not_resolvably_worse": against_best["com_not_resolvably_worse"],
+        "target_met": against_best["met"],
     }
 
 
@@ -388,6 +463,7 @@ def run_experiment(
         for seed, run in zip(config.seeds, runs, strict=True)
     }
     agents.update({kind: Agent(kind) for kind in config.baselines})
+    agents.update({name: reference_agent(name, spec) for name, spec in config.references.items()})
     test = evaluate_agents(
         agents,
         config.test_episodes,
@@ -418,7 +494,14 @@ def run_experiment(
             "validation": validation[seed],
         }
         row.update(compare_to_baselines(test[f"seed{seed}"], baselines))
+        row["vs_references"] = {
+            name: verdict(test[f"seed{seed}"], test[name]) for name in config.references
+        }
         seeds.append(row)
+    references = {
+        name: {"spec": spec, "test": agent_summary(test[name])}
+        for name, spec in config.references.items()
+    }
     summary: dict[str, Any] = {
         "env_id": train_config.env_id,
         "env_kwargs": train_config.env_kwargs,
@@ -429,6 +512,10 @@ def run_experiment(
         "baselines": list(config.baselines),
         "seeds": seeds,
         "target_met_every_seed": all(s["target_met"] for s in seeds),
+        "references": references,
+        "beats_references_every_seed": {
+            name: all(s["vs_references"][name]["met"] for s in seeds) for name in references
+        },
         "config": config.to_json(),
         "parallel": backend,
         "compute_backend": compute_backend,
@@ -506,6 +593,7 @@ def markdown_summary(summary: dict[str, Any]) -> str:
         cells = [_pm(s["policy"][key], mult) for s in summary["seeds"]]
         cells += [_pm(first["baselines"][b][key], mult) for b in base]
         lines.append(f"| {title} [{unit}] | " + " | ".join(cells) + " |")
+    lines += _markdown_references(summary)
     t = summary.get("timings_s", {})
     if t:
         lines += ["", "Wall time: " + ", ".join(f"{k[:-2]} {v / 60:.1f} min" for k, v in t.items())]
@@ -515,6 +603,48 @@ def markdown_summary(summary: dict[str, Any]) -> str:
             f"Compute backend: {summary['compute_backend']}; jobs: {summary.get('parallel', '?')}",
         ]
     return "\n".join(lines) + "\n"
+
+
+def _markdown_references(summary: dict[str, Any]) -> list[str]:
+    """The references' table (none: no lines)."""
+    references = summary.get("references", {})
+    if not references:
+        return []
+    n = summary["test_episodes"]
+    lines = [
+        "",
+        "References (not among the baselines the target is judged against), on the same test "
+        "episodes; each seed's policy against each:",
+        "",
+        "| reference | agent | falls | CoM RMS [mm] | seed | Δ falls (paired 95 %) | "
+        "McNemar p | Δ CoM RMS [mm] | fewer falls, CoM not worse |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, ref in references.items():
+        spec = ref["spec"]
+        agent = f"{spec['controller']}, {spec['action_mode']} {list(spec['action'])}"
+        for i, s in enumerate(summary["seeds"]):
+            v = s["vs_references"][name]
+            head = (
+                [
+                    name,
+                    agent,
+                    f"{ref['test']['falls']}/{n}",
+                    _pm(ref["test"]["com_error_rms_m"], 1e3),
+                ]
+                if i == 0
+                else ["", "", "", ""]
+            )
+            cells = [
+                *head,
+                _label(s),
+                _iv(v["paired_falls"], digits=3),
+                f"{v['mcnemar']['p_value']:.3f}",
+                _iv(v["paired_com_error_m"], 1000.0),
+                "yes" if v["met"] else "no",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def plot_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
@@ -528,12 +658,19 @@ def plot_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
     n = summary["test_episodes"]
     base = summary["baselines"]
     first = summary["seeds"][0]
-    names = [_label(s) for s in summary["seeds"]] + [b.upper() for b in base]
-    stats = [s["policy"]["fell"] for s in summary["seeds"]] + [
-        first["baselines"][b]["fell"] for b in base
-    ]
+    references = summary.get("references", {})
+    names = [_label(s) for s in summary["seeds"]] + [b.upper() for b in base] + list(references)
+    stats = (
+        [s["policy"]["fell"] for s in summary["seeds"]]
+        + [first["baselines"][b]["fell"] for b in base]
+        + [ref["test"]["fell"] for ref in references.values()]
+    )
     fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 3.5))
-    colors = ["tab:blue"] * len(summary["seeds"]) + ["tab:gray"] * len(base)
+    colors = (
+        ["tab:blue"] * len(summary["seeds"])
+        + ["tab:gray"] * len(base)
+        + ["tab:green"] * len(references)
+    )
     ax.bar(
         range(len(names)),
         [st["mean"] for st in stats],
