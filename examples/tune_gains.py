@@ -1,0 +1,100 @@
+"""Hand-tune an analytic controller's gains for a pushed env: a grid of constant gain actions.
+
+    python examples/tune_gains.py --env ETSCMarchPushHard-v0 --controller osc --episodes 60 \
+        --out runs/tune_gains.json
+
+Each setting is a constant action of the env's "gains" mode (gain_i = nominal_i *
+gain_range ** a_i) held for whole episodes: the analytic controller with other fixed gains, no
+learning. The grid varies the CoM stiffness (kp_com) and the base orientation gains (kp_base
+and kd_base together, keeping their damping ratio), the gains a one-at-a-time scan on
+ETSCMarchPushHard-v0 found to change OSC's falls most (docs/rl.md). Every setting meets the
+same episodes (seeds --seed ..; keep them disjoint from the experiment's validation and test
+seeds). The pick is the setting with the fewest falls (ties: the lower mean CoM error); it is
+printed as an entry for the "references" of an rl-experiment config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+from pathlib import Path
+
+from etsc_gym.envs.march.spaces import GAIN_NAMES
+from etsc_gym.rl.evaluate import Agent, evaluate_agents
+from etsc_gym.rl.experiment import agent_summary
+
+
+def gains_action(settings: dict[str, float]) -> tuple[float, ...]:
+    """The gains-mode action setting the named exponents (the others 0: nominal)."""
+    unknown = sorted(set(settings) - set(GAIN_NAMES))
+    if unknown:
+        raise ValueError(f"unknown gains {unknown}; valid: {GAIN_NAMES}")
+    return tuple(float(settings.get(name, 0.0)) for name in GAIN_NAMES)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="ETSCMarchPushHard-v0")
+    parser.add_argument("--controller", default="osc")
+    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--seed", type=int, default=0, help="first episode seed")
+    parser.add_argument("--com", type=float, nargs="+", default=[-0.5, -0.25, 0.0])
+    parser.add_argument("--base", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
+    parser.add_argument("--serial", action="store_true", help="without Ray")
+    parser.add_argument("--out", type=Path, default=None, help="write every row as JSON")
+    args = parser.parse_args()
+
+    agents = {
+        f"kp_com {c:+.2f}, base {b:+.2f}": Agent(
+            args.controller,
+            action_mode="gains",
+            action=gains_action({"kp_com": c, "kp_base": b, "kd_base": b}),
+        )
+        for c, b in itertools.product(args.com, args.base)
+    }
+    results = evaluate_agents(
+        agents,
+        args.episodes,
+        args.seed,
+        args.env,
+        chunk=10,
+        backend="serial" if args.serial else "auto",
+        label="gain settings x episode chunks",
+    )
+    rows = []
+    for name, episodes in results.items():
+        summary = agent_summary(episodes)
+        rows.append(
+            {
+                "name": name,
+                "action": list(agents[name].action or ()),
+                "falls": summary["falls"],
+                "com_error_rms_mm": 1e3 * summary["com_error_rms_m"]["mean"],
+                "return": summary["return"]["mean"],
+            }
+        )
+        print(
+            f"{name}: falls {rows[-1]['falls']}/{args.episodes}, "
+            f"CoM RMS {rows[-1]['com_error_rms_mm']:.2f} mm, return {rows[-1]['return']:.0f}"
+        )
+    pick = min(rows, key=lambda r: (r["falls"], r["com_error_rms_mm"]))
+    reference = {
+        "controller": args.controller,
+        "action_mode": "gains",
+        "action": pick["action"],
+        "description": (
+            f"{args.controller} with constant gains ({pick['name']}; gain = nominal * 4 ** a): "
+            f"the fewest falls of examples/tune_gains.py's grid on {args.env} episodes "
+            f"{args.seed}..{args.seed + args.episodes - 1} ({pick['falls']} falls)"
+        ),
+    }
+    print("pick:", json.dumps(reference))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        payload = {"env": args.env, "episodes": args.episodes, "seed": args.seed, "rows": rows}
+        args.out.write_text(json.dumps(payload | {"pick": reference}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
