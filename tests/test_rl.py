@@ -56,6 +56,34 @@ def test_initial_policy_is_the_baseline(algo: str) -> None:
     assert np.array_equal(policy_sim.sim.data.qpos, base_sim.sim.data.qpos)
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_initial_action_is_the_constant(algo: str) -> None:
+    """With initial_action the untrained policy's action is that constant for any observation."""
+    tuned = (-0.25, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    kwargs: dict[str, Any] = {**SHORT, "action_mode": "gains"}
+    config = TrainConfig(
+        env_id="ETSCMarch-v0",
+        algo=algo,
+        action_mode="gains",
+        env_kwargs=SHORT,
+        initial_action=tuned,
+    )
+    vec = VecNormalize(DummyVecEnv([lambda: gym.make("ETSCMarch-v0", **kwargs)]))
+    model = build_model(config, vec, log_dir=None)
+    rng = np.random.default_rng(0)
+    tol = 0.0 if algo == "ppo" else 1e-6  # SAC's tanh(atanh(a)) in float32
+    for _ in range(10):
+        obs = rng.normal(size=vec.observation_space.shape).astype(np.float32) * 10
+        action = policy_action(model, vec, obs)
+        np.testing.assert_allclose(action, tuned, rtol=0, atol=tol)
+    for bad, match in (((0.0,) * 3, "3 components"), ((2.0,) * 10, "in \\[-1, 1\\]")):
+        with pytest.raises(ValueError, match=match):
+            wrong = TrainConfig(
+                env_id="ETSCMarch-v0", algo=algo, action_mode="gains", initial_action=bad
+            )
+            build_model(wrong, vec, log_dir=None)
+
+
 @pytest.mark.slow
 def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     """A short PPO run on 2 envs saves a policy that reloads with the same actions and evaluates."""
@@ -391,7 +419,7 @@ def test_constant_action_agents() -> None:
     """A constant zero gains action is the baseline to the bit; another constant is other gains."""
     from etsc_gym.rl.evaluate import Agent, evaluate_agents
 
-    kwargs = {"episode_duration": 1.4}
+    kwargs: dict[str, Any] = {"episode_duration": 1.4}
     agents = {
         "baseline": Agent("osc"),
         "zero_gains": Agent("osc", action_mode="gains", action=(0.0,) * 10),

@@ -4,7 +4,9 @@ Residual policy learning (Silver et al. 2018; Johannink et al. 2019): the policy
 correction δẍ_E added to the controller's reference acceleration, and the policy starts as the
 controller itself: the output layer of the policy's mean is initialized to zero, so the initial
 mean action is zero and a deterministic rollout of the untrained policy is exactly the analytic
-baseline.
+baseline. With ``TrainConfig.initial_action`` the output layer's weights are zero and its bias
+is that action instead: the untrained policy is that constant action (e.g. hand-tuned gains in
+the "gains" mode), and training starts from it.
 
 Training uses PPO by default (SAC as an option), N parallel environments (SubprocVecEnv when
 N > 1), VecNormalize on observations and rewards, seeds, a progress bar, periodic checkpoints
@@ -75,6 +77,9 @@ class TrainConfig:
             from the rollout's policy exceeds 1.5 target_kl (None: never; SB3's rule).
         device: torch device ("cpu": no GPU is assumed).
         torch_threads: torch intra-op threads (1 leaves the cores to the simulations).
+        initial_action: the untrained policy's constant mean action, in [-1, 1] per component
+            and of the env's action dimension (checked when the model is built); None: zero,
+            the analytic baseline.
     """
 
     env_id: str = "ETSCMarchPush-v0"
@@ -100,8 +105,20 @@ class TrainConfig:
     target_kl: float | None = None
     device: str = "cpu"
     torch_threads: int = 1
+    initial_action: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.initial_action is not None:
+            try:
+                action = tuple(float(a) for a in self.initial_action)
+            except (TypeError, ValueError):
+                action = ()
+            if not action or not all(-1.0 <= a <= 1.0 for a in action):
+                raise ValueError(
+                    "TrainConfig.initial_action must be None or a non-empty sequence of numbers "
+                    f"in [-1, 1], got {self.initial_action!r}"
+                )
+            object.__setattr__(self, "initial_action", action)
         if self.algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
         for name in (
@@ -161,8 +178,12 @@ def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
     return vec
 
 
-def zero_residual_init(model: BaseAlgorithm) -> None:
-    """Zero the output layer of the policy's mean, so the initial mean action is exactly 0."""
+def zero_residual_init(model: BaseAlgorithm, action: tuple[float, ...] | None = None) -> None:
+    """Zero the output layer of the policy's mean: the initial mean action is exactly 0.
+
+    With `action` the layer's bias is set so that the initial mean action is exactly that
+    constant (PPO: the bias is the action; SAC: its atanh, SAC squashing its mean by tanh).
+    """
     with torch.no_grad():
         if isinstance(model, PPO):
             layer = model.policy.action_net
@@ -172,6 +193,19 @@ def zero_residual_init(model: BaseAlgorithm) -> None:
             raise TypeError(f"unsupported algorithm {type(model).__name__}")
         for param in layer.parameters():
             param.zero_()
+        if action is None:
+            return
+        if not isinstance(layer, torch.nn.Linear):  # pragma: no cover - SB3's layers are Linear
+            raise TypeError(f"the policy's output layer is a {type(layer).__name__}, not Linear")
+        if len(action) != layer.bias.shape[0]:
+            raise ValueError(
+                f"TrainConfig.initial_action has {len(action)} components; the env's action "
+                f"space has {layer.bias.shape[0]}"
+            )
+        bias = torch.as_tensor(action, dtype=layer.bias.dtype)
+        if isinstance(model, SAC):
+            bias = torch.atanh(bias.clamp(-1.0 + 1e-6, 1.0 - 1e-6))
+        layer.bias.copy_(bias)
 
 
 class LinearSchedule:
@@ -193,7 +227,7 @@ def learning_rate_schedule(config: TrainConfig) -> float | LinearSchedule:
 
 
 def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseAlgorithm:
-    """A fresh PPO or SAC model whose initial mean action is zero."""
+    """A fresh PPO or SAC model whose initial mean action is zero (or `initial_action`)."""
     tensorboard_log = None
     if log_dir is not None:
         try:
@@ -235,7 +269,7 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             learning_starts=1000,
             **common,
         )
-    zero_residual_init(model)
+    zero_residual_init(model, config.initial_action)
     return model
 
 
