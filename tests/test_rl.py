@@ -266,6 +266,11 @@ HARD_EPISODES: dict[str, tuple[int, float, int, bool]] = {
     "hard_ppo_osc_seed0": (20005, 1547.0330542789804, 300, False),
     "hard_ppo_osc_seed1": (20005, 1549.1567520425167, 300, False),
     "hard_ppo_osc_seed2": (20005, 1597.9670994595465, 300, False),
+    # The gains policies started from the hand-tuned gains (docs/rl/summary.json); OSC falls
+    # after 276 steps on 20005 and after 200 on 20003.
+    "hard_ppo_gains_osc_seed0": (20005, 1850.4450100127976, 300, False),
+    "hard_ppo_gains_osc_seed1": (20003, 1626.2725438796995, 300, False),
+    "hard_ppo_gains_osc_seed2": (20003, 1675.497772895424, 300, False),
 }
 
 
@@ -275,17 +280,19 @@ def test_hard_policy_reproduces_its_documented_episode(
 ) -> None:
     """A shipped ETSCMarchPushHard-v0 policy replays its documented test episode (native).
 
-    Episode 20005, where OSC (20) falls after 276 steps and each policy stays up. The episode is a
-    deterministic function of its seed, the policy and the compute backend: the experiment's build
-    of the native module reproduced it bitwise; the faster C++ tick merged after it (the same math,
-    other round-off) moves the returns by up to 4.5e-4 relative. Length and fall are compared
-    exactly, the return to 1 % relative: a float-level perturbation of the closed loop (the same
-    episode on the python backend, whose tick agrees with the native one to about 1e-12) moved these
-    three returns by 1.9e-6, 2.2e-3 and 1.1e-10 relative without changing length or fall, so 1 %
-    leaves a margin for another compiler or torch build while any change of behaviour (a fall costs
-    at least 2 per lost step, e.g. 48 steps = 6 %) fails. This episode was chosen for that
-    robustness: on episode 20001 seed 2's policy stays up with the native tick and falls with the
-    python one (this push level is at the edge of what the controllers recover from).
+    Episode 20005 (20003 for two gains policies), where OSC (20) falls and each policy stays up.
+    The episode is a deterministic function of its seed, the policy and the compute backend: each
+    experiment's build of the native module reproduced it bitwise; the faster C++ tick merged after
+    the residual policies' experiment (the same math, other round-off) moves their returns by up to
+    4.5e-4 relative. Length and fall are compared exactly, the return to 1 % relative: a
+    float-level perturbation of the closed loop (the same episode on the python backend, whose
+    tick agrees with the native one to about 1e-12) moved the residual policies' returns by
+    1.9e-6, 2.2e-3 and 1.1e-10 and the gains policies' by 2.6e-10 at most, without changing length
+    or fall, so 1 % leaves a margin for another compiler or torch build while any change of
+    behaviour (a fall costs at least 2 per lost step, e.g. 48 steps = 6 %) fails. The episodes
+    were checked for that robustness: on episode 20001 the residual seed 2's policy stays up with
+    the native tick and falls with the python one (this push level is at the edge of what the
+    controllers recover from).
     """
     pytest.importorskip("etsc_gym._native")
     from etsc_gym.envs.evaluate import evaluate_baseline
@@ -303,7 +310,7 @@ def test_hard_policy_reproduces_its_documented_episode(
         seed=seed,
         policy=lambda obs: policy_action(model, norm, obs),
         env_id=config["env_id"],
-        env_kwargs=config["env_kwargs"],
+        env_kwargs={**config["env_kwargs"], "action_mode": config["action_mode"]},
     )
     assert episode["length"] == length and episode["fell"] == fell
     assert episode["return"] == pytest.approx(ret, rel=1e-2)
