@@ -183,6 +183,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             learning_rate=args.learning_rate,
             lr_schedule=args.lr_schedule,
             target_kl=args.target_kl,
+            initial_action=None if args.initial_action is None else tuple(args.initial_action),
         )
         if args.seeds is None and (
             args.address is not None or args.serial or args.cpus_per_seed is not None
@@ -545,6 +546,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--target-kl", type=float, default=None, help="PPO: stop an update early above this KL"
+    )
+    tr.add_argument(
+        "--initial-action",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="A",
+        help="start the policy at this constant action (e.g. gain exponents) instead of zero",
     )
     tr.add_argument("--out", default="runs/residual", help="output directory")
     tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")

@@ -112,8 +112,11 @@ def random_problem(rng: np.random.Generator, feet: tuple[int, ...], hard: bool =
     return b, Q_c, offsets
 
 
-def slsqp_objective(cfg: ContactQPConfig, b, Q_c, offsets) -> float:
-    """Optimal J of (15) from scipy's SLSQP, built independently of the module."""
+def slsqp_objective(cfg: ContactQPConfig, b, Q_c, offsets, start=None) -> float:
+    """Optimal J of (15) from scipy's SLSQP, built independently of the module.
+
+    SLSQP starts from an even split of the vertical force, or from `start` (point forces [N]).
+    """
     k = len(offsets)
     n = 12 * k
     s = 100.0  # solve in hectonewtons
@@ -147,6 +150,8 @@ def slsqp_objective(cfg: ContactQPConfig, b, Q_c, offsets) -> float:
         c0 = np.r_[c0, np.full(4 * k, cfg.f_max / s)]
     x0 = np.zeros(n)
     x0[2::3] = min(max(b[2], 1.0) / (4 * k), cfg.f_max or np.inf) / s
+    if start is not None:
+        x0 = np.asarray(start, dtype=float).reshape(-1) / s
     res = minimize(
         fun,
         x0,
@@ -289,7 +294,13 @@ def test_random_problems_are_feasible_and_optimal(f_max):
         assert_feasible(res, cfg.mu, f_max)
         assert_consistent(res, b, Q_c, offsets)
         J = objective(cfg, b, Q_c, offsets, res.point_forces)
-        J_ref = slsqp_objective(cfg, b, Q_c, offsets)
+        try:
+            J_ref = slsqp_objective(cfg, b, Q_c, offsets)
+        except AssertionError:
+            # SLSQP stalls on some of these problems with some scipy builds (scipy 1.17.1:
+            # trials 20 and 21 of f_max=None stall): restart it from the module's answer. A descent
+            # method started there still finds any lower J of this convex problem.
+            J_ref = slsqp_objective(cfg, b, Q_c, offsets, start=res.point_forces)
         assert J_ref * (1 + 1e-6) >= J, (trial, J, J_ref)
         assert abs(J - J_ref) <= 1e-6 * J_ref, (trial, J, J_ref)
         # KKT: ∇J = A_actᵀ ν with ν >= 0 for the active rows of A f >= 0 (upper bounds as -f).

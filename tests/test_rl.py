@@ -78,10 +78,11 @@ def test_initial_action_is_the_constant(algo: str) -> None:
         np.testing.assert_allclose(action, tuned, rtol=0, atol=tol)
     for bad, match in (((0.0,) * 3, "3 components"), ((2.0,) * 10, "in \\[-1, 1\\]")):
         with pytest.raises(ValueError, match=match):
-            wrong = TrainConfig(
-                env_id="ETSCMarch-v0", algo=algo, action_mode="gains", initial_action=bad
-            )
-            build_model(wrong, vec, log_dir=None)
+            TrainConfig(env_id="ETSCMarch-v0", algo=algo, action_mode="gains", initial_action=bad)
+    # The model checks it against the env it is built on, too (here: residual, 28 actions).
+    residual = VecNormalize(DummyVecEnv([lambda: gym.make("ETSCMarch-v0", **SHORT)]))
+    with pytest.raises(ValueError, match="10 components; the env's action space has 28"):
+        build_model(config, residual, log_dir=None)
 
 
 @pytest.mark.slow

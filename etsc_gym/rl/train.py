@@ -119,6 +119,13 @@ class TrainConfig:
                     f"in [-1, 1], got {self.initial_action!r}"
                 )
             object.__setattr__(self, "initial_action", action)
+            from etsc_gym.envs.march.spaces import ACTION_MODES, action_dim
+
+            if self.action_mode in ACTION_MODES and len(action) != action_dim(self.action_mode):
+                raise ValueError(
+                    f"TrainConfig.initial_action has {len(action)} components; the action mode "
+                    f"{self.action_mode!r} has {action_dim(self.action_mode)}"
+                )
         if self.algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
         for name in (
