@@ -41,6 +41,7 @@ from stable_baselines3.common.callbacks import (
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
+from etsc_gym.envs.march.spaces import ACTION_MODES, action_dim
 from etsc_gym.envs.registration import register_envs
 
 ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
@@ -78,8 +79,8 @@ class TrainConfig:
         device: torch device ("cpu": no GPU is assumed).
         torch_threads: torch intra-op threads (1 leaves the cores to the simulations).
         initial_action: the untrained policy's constant mean action, in [-1, 1] per component
-            and of the env's action dimension (checked when the model is built); None: zero,
-            the analytic baseline.
+            and of the action mode's dimension (checked on construction, and against the env's
+            action space when the model is built); None: zero, the analytic baseline.
     """
 
     env_id: str = "ETSCMarchPush-v0"
@@ -119,8 +120,6 @@ class TrainConfig:
                     f"in [-1, 1], got {self.initial_action!r}"
                 )
             object.__setattr__(self, "initial_action", action)
-            from etsc_gym.envs.march.spaces import ACTION_MODES, action_dim
-
             if self.action_mode in ACTION_MODES and len(action) != action_dim(self.action_mode):
                 raise ValueError(
                     f"TrainConfig.initial_action has {len(action)} components; the action mode "
