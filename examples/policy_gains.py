@@ -1,4 +1,4 @@
-"""Does a gains policy use the state? It against its own average gains held constant.
+r"""Does a gains policy use the state? It against its own average gains held constant.
 
     python examples/policy_gains.py examples/policies/hard_ppo_gains_osc_seed0 \
         --episodes 100 --seed 20000 --out runs/policy_gains.json

@@ -1,4 +1,4 @@
-"""Ship each seed's selected policy of an rl-experiment under examples/policies/.
+r"""Ship each seed's selected policy of an rl-experiment under examples/policies/.
 
     python examples/ship_policies.py runs/rl_hard --summary docs/rl/summary.json \
         --prefix hard_ppo_osc --episode 20005

@@ -1,4 +1,4 @@
-"""Hand-tune an analytic controller's gains for a pushed env: a grid of constant gain actions.
+r"""Hand-tune an analytic controller's gains for a pushed env: a grid of constant gain actions.
 
     python examples/tune_gains.py --env ETSCMarchPushHard-v0 --controller osc --episodes 60 \
         --out runs/tune_gains.json
@@ -92,12 +92,17 @@ def main() -> None:
                 "falls": summary["falls"],
                 "com_error_rms_mm": 1e3 * summary["com_error_rms_m"]["mean"],
                 "paired_com_error_vs_nominal_mm": [1e3 * v for v in versus["paired_com_error_m"]],
+                "paired_falls_vs_nominal": versus["paired_falls"],
+                "mcnemar_vs_nominal": versus["mcnemar"],
                 "return": summary["return"]["mean"],
+                "fell": [bool(e["fell"]) for e in episodes],
+                "com_error_rms_mm_per_episode": [1e3 * e["com_error_rms_m"] for e in episodes],
             }
         )
         lo, hi = rows[-1]["paired_com_error_vs_nominal_mm"]
         print(
-            f"{name}: falls {rows[-1]['falls']}/{args.episodes}, "
+            f"{name}: falls {rows[-1]['falls']}/{args.episodes} "
+            f"(McNemar p vs nominal {versus['mcnemar']['p_value']:.3g}), "
             f"CoM RMS {rows[-1]['com_error_rms_mm']:.2f} mm (vs nominal [{lo:+.2f}, {hi:+.2f}]), "
             f"return {rows[-1]['return']:.0f}"
         )
