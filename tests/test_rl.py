@@ -542,6 +542,21 @@ def test_bad_experiment_config() -> None:
         resolve_backend("dask")
 
 
+@pytest.mark.parametrize(
+    "path", sorted(POLICIES.parent.glob("rl_experiment*.json")), ids=lambda p: p.name
+)
+def test_shipped_experiment_config_is_valid(path: Path) -> None:
+    """Each shipped experiment config constructs, its references' actions fit their modes."""
+    from etsc_gym.rl.experiment import ExperimentConfig, reference_agent
+
+    config = ExperimentConfig.from_json(path)
+    for name, spec in config.references.items():
+        agent = reference_agent(name, spec, config.baselines)
+        if agent.action_mode == "gains":
+            assert agent.action is not None and len(agent.action) == len(GAIN_NAMES)
+    assert ExperimentConfig(**config.to_json()) == config  # the JSON form round-trips
+
+
 def test_cli_job_flags(capsys: pytest.CaptureFixture[str]) -> None:
     """train / rl-experiment take --serial / --address; the removed --backend is a clear error."""
     for argv in (
