@@ -18,7 +18,7 @@ import etsc_gym  # noqa: F401
 from etsc_gym.cli import main
 from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.native import resolve_backend as resolve_compute_backend
-from etsc_gym.envs.march.spaces import GAIN_NAMES
+from etsc_gym.envs.march.spaces import GAIN_NAMES, action_dim
 from etsc_gym.rl.train import (
     TrainConfig,
     build_model,
@@ -552,8 +552,7 @@ def test_shipped_experiment_config_is_valid(path: Path) -> None:
     config = ExperimentConfig.from_json(path)
     for name, spec in config.references.items():
         agent = reference_agent(name, spec, config.baselines)
-        if agent.action_mode == "gains":
-            assert agent.action is not None and len(agent.action) == len(GAIN_NAMES)
+        assert agent.action is not None and len(agent.action) == action_dim(agent.action_mode)
     assert ExperimentConfig(**config.to_json()) == config  # the JSON form round-trips
 
 
