@@ -18,7 +18,7 @@ import etsc_gym  # noqa: F401
 from etsc_gym.cli import main
 from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.native import resolve_backend as resolve_compute_backend
-from etsc_gym.envs.march.spaces import GAIN_NAMES, action_dim
+from etsc_gym.envs.march.spaces import GAIN_NAMES, OBS_DIM, action_dim
 from etsc_gym.rl.train import (
     TrainConfig,
     build_model,
@@ -83,6 +83,27 @@ def test_initial_action_is_the_constant(algo: str) -> None:
     residual = VecNormalize(DummyVecEnv([lambda: gym.make("ETSCMarch-v0", **SHORT)]))
     with pytest.raises(ValueError, match="10 components; the env's action space has 28"):
         build_model(config, residual, log_dir=None)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_initial_exploration_is_log_std_init(algo: str) -> None:
+    """The untrained policy's log std (SAC: before tanh) is log_std_init for any observation."""
+    import torch
+
+    config = TrainConfig(
+        env_id="ETSCMarch-v0", algo=algo, action_mode="gains", env_kwargs=SHORT, log_std_init=-1.6
+    )
+    kwargs: dict[str, Any] = {**SHORT, "action_mode": "gains"}
+    vec = VecNormalize(DummyVecEnv([lambda: gym.make("ETSCMarch-v0", **kwargs)]))
+    model: Any = build_model(config, vec, log_dir=None)
+    rng = np.random.default_rng(1)
+    obs = torch.as_tensor(rng.normal(size=(8, OBS_DIM)) * 10).float()
+    with torch.no_grad():
+        if algo == "ppo":
+            log_std = model.policy.get_distribution(obs).distribution.stddev.log()
+        else:
+            _, log_std, _ = model.actor.get_action_dist_params(obs)
+    np.testing.assert_allclose(log_std.numpy(), -1.6, rtol=0, atol=1e-6)
 
 
 @pytest.mark.slow
@@ -459,6 +480,10 @@ def test_bad_constant_action_and_reference() -> None:
         Agent("osc", action_mode="gains", action=(float("nan"),) * 10)
     with pytest.raises(ValueError, match="finite"):
         Agent("osc", action_mode="gains", action=("a",))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="in \\[-1, 1\\]"):
+        Agent("osc", action_mode="gains", action=(1.5,) * 10)
+    with pytest.raises(ValueError, match="3 components; the action mode 'gains' has 10"):
+        Agent("osc", action_mode="gains", action=(0.0,) * 3)
     for name, spec, match in (
         ("osc", STIFF_OSC, "neither a baseline"),
         ("seed0", STIFF_OSC, "starts with 'seed'"),

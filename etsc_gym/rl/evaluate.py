@@ -22,6 +22,7 @@ import numpy as np
 
 from etsc_gym.control.config import PAPER_CONTROLLERS
 from etsc_gym.envs.evaluate import evaluate_baseline
+from etsc_gym.envs.march.spaces import constant_action
 
 #: (metric key, title, multiplier for display, unit).
 METRICS: tuple[tuple[str, str, float, str], ...] = (
@@ -93,8 +94,8 @@ class Agent:
             baseline).
         action: a constant action held at every step, e.g. fixed gain multipliers in the
             "gains" mode (an analytic controller with other gains); None: the policy's action,
-            or the mode's baseline action when there is no policy either. Its length must be
-            the mode's action dimension (the env raises a ValueError naming it otherwise).
+            or the mode's baseline action when there is no policy either: numbers in [-1, 1],
+            as many as the mode's action dimension (checked on construction).
     """
 
     controller: str
@@ -107,16 +108,7 @@ class Agent:
             return
         if self.policy is not None:
             raise ValueError("Agent: give a policy or a constant action, not both")
-        try:
-            action = tuple(float(a) for a in self.action)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"Agent.action must be a sequence of finite numbers, got {self.action!r}"
-            ) from None
-        if not action or not all(math.isfinite(a) for a in action):
-            raise ValueError(
-                f"Agent.action must be a non-empty sequence of finite numbers, got {self.action!r}"
-            )
+        action = constant_action(self.action, self.action_mode, "Agent.action")
         object.__setattr__(self, "action", action)
 
 

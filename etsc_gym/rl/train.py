@@ -41,7 +41,7 @@ from stable_baselines3.common.callbacks import (
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from etsc_gym.envs.march.spaces import ACTION_MODES, action_dim
+from etsc_gym.envs.march.spaces import constant_action
 from etsc_gym.envs.registration import register_envs
 
 ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
@@ -71,7 +71,10 @@ class TrainConfig:
         eval_every: steps between evaluations of the deterministic policy.
         eval_episodes: episodes per evaluation.
         learning_rate, n_steps, batch_size, gamma, gae_lambda, n_epochs, log_std_init,
-        net_arch: PPO/SAC hyperparameters (n_steps, gae_lambda, n_epochs are PPO only).
+        net_arch: PPO/SAC hyperparameters (n_steps, gae_lambda, n_epochs are PPO only;
+            log_std_init is the initial log std of both, see `sac_log_std_init`).
+        train_freq, gradient_steps: SAC only: gradient_steps updates every train_freq env
+            steps (SB3's; the update-to-data ratio is their quotient; 1 and 1 by default).
         lr_schedule: "constant", or "linear" (from learning_rate at the start to 0 at the end
             of `timesteps`; SB3's progress_remaining schedule).
         target_kl: PPO only: stop an update's epochs early when the approximate KL divergence
@@ -107,24 +110,15 @@ class TrainConfig:
     device: str = "cpu"
     torch_threads: int = 1
     initial_action: tuple[float, ...] | None = None
+    train_freq: int = 1
+    gradient_steps: int = 1
 
     def __post_init__(self) -> None:
         if self.initial_action is not None:
-            try:
-                action = tuple(float(a) for a in self.initial_action)
-            except (TypeError, ValueError):
-                action = ()
-            if not action or not all(-1.0 <= a <= 1.0 for a in action):
-                raise ValueError(
-                    "TrainConfig.initial_action must be None or a non-empty sequence of numbers "
-                    f"in [-1, 1], got {self.initial_action!r}"
-                )
+            action = constant_action(
+                self.initial_action, self.action_mode, "TrainConfig.initial_action"
+            )
             object.__setattr__(self, "initial_action", action)
-            if self.action_mode in ACTION_MODES and len(action) != action_dim(self.action_mode):
-                raise ValueError(
-                    f"TrainConfig.initial_action has {len(action)} components; the action mode "
-                    f"{self.action_mode!r} has {action_dim(self.action_mode)}"
-                )
         if self.algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
         for name in (
@@ -137,6 +131,8 @@ class TrainConfig:
             "batch_size",
             "n_epochs",
             "torch_threads",
+            "train_freq",
+            "gradient_steps",
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -214,6 +210,22 @@ def zero_residual_init(model: BaseAlgorithm, action: tuple[float, ...] | None = 
         layer.bias.copy_(bias)
 
 
+def sac_log_std_init(model: SAC, log_std_init: float) -> None:
+    """Start SAC's exploration at std exp(log_std_init) (before tanh) for every observation.
+
+    SB3's SAC (without gSDE) predicts log std with a Linear layer of random weights and ignores
+    `log_std_init`; its initial std is then about 1 before tanh, which explores the whole
+    action range. Zero weights and a bias of `log_std_init` make the initial exploration the
+    narrow one PPO starts with, around the initial mean action.
+    """
+    layer = model.actor.log_std
+    if not isinstance(layer, torch.nn.Linear):  # pragma: no cover - gSDE is not used here
+        raise TypeError(f"SAC's log std is a {type(layer).__name__}, not Linear")
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.fill_(log_std_init)
+
+
 class LinearSchedule:
     """learning_rate * progress_remaining: from learning_rate at the start to 0 at the end."""
 
@@ -266,16 +278,19 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             **common,
         )
     else:
-        policy_kwargs["log_std_init"] = config.log_std_init
         model = SAC(
             "MlpPolicy",
             env,
             batch_size=config.batch_size,
             policy_kwargs=policy_kwargs,
             learning_starts=1000,
+            train_freq=config.train_freq,
+            gradient_steps=config.gradient_steps,
             **common,
         )
     zero_residual_init(model, config.initial_action)
+    if isinstance(model, SAC):
+        sac_log_std_init(model, config.log_std_init)
     return model
 
 

@@ -72,6 +72,29 @@ def action_dim(action_mode: str) -> int:
     return {"residual": X_E.size, "gains": len(GAIN_NAMES)}.get(action_mode, 1 + len(GAIN_NAMES))
 
 
+def constant_action(value: Any, action_mode: str, owner: str) -> tuple[float, ...]:
+    """A constant action given in a config, as floats in [-1, 1] of `action_mode`'s size.
+
+    ValueError naming `owner` (e.g. "Agent.action") for anything else: not a sequence of
+    numbers, empty, a value outside [-1, 1] or NaN, or the wrong number of components (checked
+    when `action_mode` is one of ACTION_MODES; an unknown mode is its owner's error).
+    """
+    try:
+        action = tuple(float(a) for a in value)
+    except (TypeError, ValueError):
+        action = ()
+    if not action or not all(-1.0 <= a <= 1.0 for a in action):  # NaN fails the comparison
+        raise ValueError(
+            f"{owner} must be a non-empty sequence of finite numbers in [-1, 1], got {value!r}"
+        )
+    if action_mode in ACTION_MODES and len(action) != action_dim(action_mode):
+        raise ValueError(
+            f"{owner} has {len(action)} components; the action mode {action_mode!r} has "
+            f"{action_dim(action_mode)}"
+        )
+    return action
+
+
 def check_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray:
     """The action as float64, clipped to [-1, 1]; ValueError for a bad shape, dtype or value.
 
