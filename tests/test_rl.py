@@ -356,6 +356,7 @@ TINY_TRAIN: dict[str, Any] = {
 def test_experiment_end_to_end(tmp_path: Path) -> None:
     """rl-experiment trains 2 seeds, selects on validation, tests on held-out seeds, writes all."""
     from etsc_gym.rl.evaluate import Agent, evaluate_agents
+    from etsc_gym.rl.experiment import select_policy
 
     config = {
         "train": TINY_TRAIN,
@@ -366,6 +367,7 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
         "test_episodes": 3,
         "baselines": ["idc", "osc"],
         "references": {"osc_stiff": {**STIFF_OSC, "description": "stiffer base gains"}},
+        "selection": "falls_com_held",
         "chunk": 2,
     }
     path = tmp_path / "experiment.json"
@@ -389,6 +391,13 @@ def test_experiment_end_to_end(tmp_path: Path) -> None:
         assert len(row["validation"]) == 4
         assert row["selected"]["path"] in {v["path"] for v in row["validation"]}
         assert (out / f"seed{row['seed']}" / row["selected"]["path"]).is_file()
+        # Selected among the checkpoints holding the validation CoM error of the best baseline.
+        limit = summary["selection"]["com_limit_m"]
+        assert row["selected"] == select_policy(row["validation"], limit)
+        assert row["com_held_on_validation"] == (row["selected"]["com_error_rms_m"] <= limit)
+    best_val = summary["selection"]["baseline"]
+    assert best_val in {"idc", "osc"}
+    assert summary["selection"]["baselines"][best_val]["com_error_rms_m"] == limit
     # The reference is tested on the same episodes and judged against, not chosen as best.
     ref = summary["references"]["osc_stiff"]
     assert ref["test"]["falls"] == sum(e["fell"] for e in test["osc_stiff"])
@@ -547,6 +556,32 @@ def test_experiment_statistics() -> None:
     assert select_policy(rows)["order"] == 1  # fewest falls, higher return, earlier
 
 
+def test_selection_holding_the_com() -> None:
+    """With a CoM limit: the fewest falls among rows within it, else the lowest CoM error."""
+    from etsc_gym.rl.experiment import select_policy
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        rows = [
+            {
+                "falls": int(rng.integers(0, 5)),
+                "return": float(rng.integers(0, 3)),
+                "com_error_rms_m": float(rng.uniform(0.005, 0.010)),
+                "order": i,
+            }
+            for i in range(int(rng.integers(1, 7)))
+        ]
+        limit = float(rng.uniform(0.004, 0.011))
+        chosen = select_policy(rows, limit)
+        held = [r for r in rows if r["com_error_rms_m"] <= limit]
+        if held:
+            assert chosen in held and chosen == select_policy(held)
+            assert chosen["falls"] == min(r["falls"] for r in held)
+        else:
+            assert chosen["com_error_rms_m"] == min(r["com_error_rms_m"] for r in rows)
+        assert select_policy(rows, 1.0) == select_policy(rows)  # a limit nobody exceeds
+
+
 def test_bad_experiment_config() -> None:
     """Overlapping validation/test seeds, unknown baselines and keys are clear errors."""
     from etsc_gym.rl.experiment import ExperimentConfig
@@ -555,6 +590,10 @@ def test_bad_experiment_config() -> None:
         ExperimentConfig(train=TINY_TRAIN, validation_seed=100, test_seed=110)
     with pytest.raises(ValueError, match="baselines"):
         ExperimentConfig(train=TINY_TRAIN, baselines=("lqr",))
+    with pytest.raises(
+        ValueError, match="selection must be one of \\('falls', 'falls_com_held'\\)"
+    ):
+        ExperimentConfig(train=TINY_TRAIN, selection="com")
     with pytest.raises(TypeError, match="unknown TrainConfig keys"):
         ExperimentConfig(train={**TINY_TRAIN, "lr": 1e-3})
     with pytest.raises(ValueError, match="lr_schedule"):

@@ -7,7 +7,9 @@ One command reproduces it (``etsc-gym rl-experiment --config CONFIG.json``):
 2. **select** each seed's policy among all its policy files (every checkpoint, the training's
    best model, the final model) on the validation episodes (seeds ``validation_seed`` ..
    ``validation_seed + validation_episodes - 1``, disjoint from the test seeds): fewest falls,
-   ties broken by the higher mean return, then by the earlier checkpoint;
+   ties broken by the higher mean return, then by the earlier checkpoint (``selection``
+   "falls"); or the same among the candidates whose mean validation CoM error is at most the
+   best baseline's on the same episodes ("falls_com_held", the target's two halves);
 3. **test** every seed's selected policy and every analytic baseline (zero residual) on the
    same held-out test episodes (seeds ``test_seed`` ..), as parallel Ray tasks over episode
    chunks (per-episode results are the same as a serial run);
@@ -41,6 +43,8 @@ import numpy as np
 from etsc_gym.rl.evaluate import METRICS, Agent, evaluate_agents, mean_ci, paired_differences
 
 SUMMARY_FILE = "summary.json"
+#: How each seed's policy is chosen on the validation episodes (`select_policy`).
+SELECTION_RULES: tuple[str, ...] = ("falls", "falls_com_held")
 VALIDATION_FILE = "validation.json"
 TEST_FILE = "test_episodes.json"
 
@@ -69,6 +73,11 @@ class ExperimentConfig:
             ``{"controller": kind, "action_mode": mode, "action": [...], "description": text}``,
             a constant action held at every step (e.g. hand-tuned gain multipliers in the
             "gains" mode; see `Agent`). "description" is optional.
+        selection: how each seed's policy is chosen on the validation episodes, one of
+            `SELECTION_RULES`: "falls", the fewest falls; "falls_com_held", the fewest falls
+            among the candidates whose mean CoM error is at most that of the best baseline
+            (fewest falls) on the same validation episodes, which are then run for every
+            baseline too (see `select_policy`).
         chunk: episodes per evaluation job.
         cpus_per_seed: CPUs each training task requests from Ray (None: the run's n_envs).
         compute_backend: the simulations' backend, "python" or "native" (see
@@ -88,6 +97,7 @@ class ExperimentConfig:
     test_episodes: int = 100
     baselines: tuple[str, ...] = ()
     references: dict[str, dict[str, Any]] = field(default_factory=dict)
+    selection: str = "falls"
     chunk: int = 10
     cpus_per_seed: float | None = None
     compute_backend: str | None = None
@@ -108,6 +118,11 @@ class ExperimentConfig:
         _int_at_least("validation_episodes", self.validation_episodes, 1)
         _int_at_least("test_episodes", self.test_episodes, 2)
         _int_at_least("chunk", self.chunk, 1)
+        if self.selection not in SELECTION_RULES:
+            raise ValueError(
+                f"ExperimentConfig.selection must be one of {SELECTION_RULES}, "
+                f"got {self.selection!r}"
+            )
         val = range(self.validation_seed, self.validation_seed + self.validation_episodes)
         test = range(self.test_seed, self.test_seed + self.test_episodes)
         if val.start < test.stop and test.start < val.stop:
@@ -309,12 +324,41 @@ def _candidate_key(run: Path, path: Path) -> str:
     return str(path.relative_to(run))
 
 
-def select_policy(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def select_policy(rows: list[dict[str, Any]], com_limit_m: float | None = None) -> dict[str, Any]:
     """The validation row with the fewest falls, then the highest mean return, then earliest.
 
-    Each row has "falls", "return" (mean) and "order" (its position by training progress).
+    Each row has "falls", "return" (mean), "com_error_rms_m" (mean, m) and "order" (its
+    position by training progress). With `com_limit_m` only the rows whose CoM error is at most
+    that compete; if none is, the row with the lowest CoM error (then earliest) is chosen.
     """
+    if com_limit_m is not None:
+        held = [r for r in rows if r["com_error_rms_m"] <= com_limit_m]
+        if not held:
+            return min(rows, key=lambda r: (r["com_error_rms_m"], r["order"]))
+        rows = held
     return min(rows, key=lambda r: (r["falls"], -r["return"], r["order"]))
+
+
+def validate_baselines(
+    config: ExperimentConfig,
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    backend: str,
+    address: str | None,
+) -> dict[str, dict[str, Any]]:
+    """Every baseline's `agent_summary` on the validation episodes (for "falls_com_held")."""
+    results = evaluate_agents(
+        {kind: Agent(kind) for kind in config.baselines},
+        config.validation_episodes,
+        config.validation_seed,
+        env_id,
+        env_kwargs,
+        chunk=config.chunk,
+        backend=backend,
+        address=address,
+        label="validation baseline chunks",
+    )
+    return {kind: agent_summary(episodes) for kind, episodes in results.items()}
 
 
 def _load_cache(run: Path, settings: dict[str, int]) -> dict[str, Any]:
@@ -452,7 +496,23 @@ def run_experiment(
 
     t0 = time.perf_counter()
     validation = dict(zip(config.seeds, validate_runs(runs, config, backend, address), strict=True))
-    selected = {seed: select_policy(rows) for seed, rows in validation.items()}
+    selection: dict[str, Any] = {"rule": config.selection}
+    com_limit = None
+    if config.selection == "falls_com_held":
+        val_baselines = validate_baselines(
+            config, train_config.env_id, train_config.env_kwargs, backend, address
+        )
+        best_val = best_baseline(val_baselines)
+        com_limit = float(val_baselines[best_val]["com_error_rms_m"]["mean"])
+        selection.update(
+            baseline=best_val,
+            com_limit_m=com_limit,
+            baselines={
+                kind: {"falls": v["falls"], "com_error_rms_m": v["com_error_rms_m"]["mean"]}
+                for kind, v in val_baselines.items()
+            },
+        )
+    selected = {seed: select_policy(rows, com_limit) for seed, rows in validation.items()}
     timings["validation_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -491,6 +551,8 @@ def run_experiment(
             "seed": seed,
             "run": str(run),
             "selected": selected[seed],
+            "com_held_on_validation": com_limit is None
+            or selected[seed]["com_error_rms_m"] <= com_limit,
             "validation": validation[seed],
         }
         row.update(compare_to_baselines(test[f"seed{seed}"], baselines))
@@ -510,6 +572,7 @@ def run_experiment(
         "validation_episodes": config.validation_episodes,
         "validation_seed": config.validation_seed,
         "baselines": list(config.baselines),
+        "selection": selection,
         "seeds": seeds,
         "target_met_every_seed": all(s["target_met"] for s in seeds),
         "references": references,
@@ -557,17 +620,19 @@ def markdown_summary(summary: dict[str, Any]) -> str:
         f"held-out test episodes (seeds {s0}..{s0 + n - 1}). Falls are counts out of {n}; "
         "intervals are paired 95 % Student-t intervals of policy minus the best baseline "
         "(fewest test falls).",
+        *_markdown_selection(summary),
         "",
-        "| seed | selected | val falls | policy falls | "
+        "| seed | selected | val falls | val CoM RMS [mm] | policy falls | "
         + " | ".join(f"{b.upper()} falls" for b in base)
         + " | best | Δ falls vs best | McNemar p | Δ CoM RMS vs best [mm] | target |",
-        "|---|---|---|---|" + "---|" * len(base) + "---|---|---|---|---|",
+        "|---|---|---|---|---|" + "---|" * len(base) + "---|---|---|---|---|",
     ]
     for s in summary["seeds"]:
         cells = [
             _label(s),
             f"`{s['selected']['path']}`",
             str(s["selected"]["falls"]),
+            f"{1e3 * s['selected']['com_error_rms_m']:.2f}",
             str(s["policy"]["falls"]),
             *(str(s["baselines"][b]["falls"]) for b in base),
             s["best_baseline"].upper(),
@@ -603,6 +668,22 @@ def markdown_summary(summary: dict[str, Any]) -> str:
             f"Compute backend: {summary['compute_backend']}; jobs: {summary.get('parallel', '?')}",
         ]
     return "\n".join(lines) + "\n"
+
+
+def _markdown_selection(summary: dict[str, Any]) -> list[str]:
+    """The selection rule in a sentence (none for the plain "falls" rule)."""
+    selection = summary.get("selection", {})
+    if selection.get("rule") != "falls_com_held":
+        return []
+    held = sum(bool(s["com_held_on_validation"]) for s in summary["seeds"])
+    return [
+        "",
+        "Each seed's policy is the one with the fewest validation falls among its checkpoints "
+        f"whose mean validation CoM error is at most {1e3 * selection['com_limit_m']:.2f} mm, "
+        f"{selection['baseline'].upper()}'s (the best baseline on the validation episodes); "
+        f"{held} of {len(summary['seeds'])} seeds had such a checkpoint (a seed without one "
+        "takes its lowest CoM error).",
+    ]
 
 
 def _markdown_references(summary: dict[str, Any]) -> list[str]:
