@@ -216,7 +216,9 @@ def sac_log_std_init(model: SAC, log_std_init: float) -> None:
     SB3's SAC (without gSDE) predicts log std with a Linear layer of random weights and ignores
     `log_std_init`; its initial std is then about 1 before tanh, which explores the whole
     action range. Zero weights and a bias of `log_std_init` make the initial exploration the
-    narrow one PPO starts with, around the initial mean action.
+    narrow one PPO starts with, around the initial mean action. (SB3's warm-up still takes
+    uniformly random actions for the first `learning_starts` = 1000 steps, to fill the replay
+    buffer.)
     """
     layer = model.actor.log_std
     if not isinstance(layer, torch.nn.Linear):  # pragma: no cover - gSDE is not used here
