@@ -71,6 +71,7 @@ def main() -> None:
     args = parser.parse_args()
 
     plain = episodes(args.policy, 0.0, args.episodes, args.seed)
+    plain_falls = agent_summary(plain)["falls"]
     rows = []
     for alpha in args.alpha:
         filtered = episodes(args.policy, alpha, args.episodes, args.seed)
@@ -90,7 +91,7 @@ def main() -> None:
         f_lo, f_hi = versus["paired_falls"]
         print(
             f"alpha {alpha:g}: falls {summary['falls']}/{args.episodes} (unfiltered "
-            f"{agent_summary(plain)['falls']}; Δ [{f_lo:+.3f}, {f_hi:+.3f}]), CoM RMS "
+            f"{plain_falls}; Δ [{f_lo:+.3f}, {f_hi:+.3f}]), CoM RMS "
             f"{rows[-1]['com_error_rms_mm']:.2f} mm (Δ [{lo:+.2f}, {hi:+.2f}] mm)"
         )
     if args.out is not None:

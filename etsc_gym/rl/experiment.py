@@ -324,6 +324,11 @@ def _candidate_key(run: Path, path: Path) -> str:
     return str(path.relative_to(run))
 
 
+def com_held(row: dict[str, Any], com_limit_m: float | None) -> bool:
+    """Whether a validation row's mean CoM error is within the limit (always, without one)."""
+    return com_limit_m is None or row["com_error_rms_m"] <= com_limit_m
+
+
 def select_policy(rows: list[dict[str, Any]], com_limit_m: float | None = None) -> dict[str, Any]:
     """The validation row with the fewest falls, then the highest mean return, then earliest.
 
@@ -332,7 +337,7 @@ def select_policy(rows: list[dict[str, Any]], com_limit_m: float | None = None) 
     that compete; if none is, the row with the lowest CoM error (then earliest) is chosen.
     """
     if com_limit_m is not None:
-        held = [r for r in rows if r["com_error_rms_m"] <= com_limit_m]
+        held = [r for r in rows if com_held(r, com_limit_m)]
         if not held:
             return min(rows, key=lambda r: (r["com_error_rms_m"], r["order"]))
         rows = held
@@ -551,8 +556,7 @@ def run_experiment(
             "seed": seed,
             "run": str(run),
             "selected": selected[seed],
-            "com_held_on_validation": com_limit is None
-            or selected[seed]["com_error_rms_m"] <= com_limit,
+            "com_held_on_validation": com_held(selected[seed], com_limit),
             "validation": validation[seed],
         }
         row.update(compare_to_baselines(test[f"seed{seed}"], baselines))
