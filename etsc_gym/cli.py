@@ -12,14 +12,108 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+#: How each optional extra is installed (torch first: a CPU build, not SB3's CUDA default).
+EXTRA_INSTALL: dict[str, str] = {
+    "rl": "pip install torch==2.13.0 && pip install -e '.[rl]'",
+    "sweep": "pip install -e '.[sweep]'",
+    "video": "pip install -e '.[video]'",
+    "plots": "pip install -e '.[plots]'",
+}
 
-def _missing_rl_extra(command: str, exc: ImportError) -> int:
-    """Say that `command` needs the rl extra (torch, stable-baselines3); the exit code 2."""
+#: The modules each extra brings, checked before a command that needs them starts working.
+EXTRA_MODULES: dict[str, tuple[str, ...]] = {
+    "rl": ("torch", "stable_baselines3"),
+    "sweep": ("ray",),
+    "video": ("imageio",),
+    "plots": ("matplotlib",),
+}
+
+
+def missing_extra(extra: str) -> str | None:
+    """The first module of `extra` that cannot be imported, or None when all of them can."""
+    import importlib.util
+
+    for module in EXTRA_MODULES[extra]:
+        if importlib.util.find_spec(module) is None:
+            return module
+    return None
+
+
+def _extra_error(command: str, extra: str, module: str) -> int:
+    """One line saying that `command` needs `extra` and how to install it; the exit code 2."""
     print(
-        f"etsc-gym {command} needs the rl extra (pip install 'etsc-gym[rl]'): {exc}",
+        f"etsc-gym {command}: error: needs the {extra} extra (no module {module!r}): "
+        f"{EXTRA_INSTALL[extra]}",
         file=sys.stderr,
     )
     return 2
+
+
+def _missing_rl_extra(command: str, exc: ImportError) -> int:
+    """Say that `command` needs the rl extra (torch, stable-baselines3); the exit code 2."""
+    return _extra_error(command, "rl", exc.name or str(exc))
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows "(default: ...)" after every option's help unless it says its default itself.
+
+    Flags (default False), options without a default (None) and help texts that already name
+    their default are left as written.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if (
+            "default" in text
+            or action.default is None
+            or action.default is False
+            or action.default is argparse.SUPPRESS
+        ):
+            return text
+        return super()._get_help_string(action)
+
+
+def _number_type(
+    kind: type, low: float | None, high: float | None, low_open: bool, high_open: bool
+) -> Any:
+    """An argparse type: a finite int/float within the bounds, else a message naming them."""
+    if low is not None and high is not None:
+        valid = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    elif low is not None:
+        valid = f"{'>' if low_open else '>='} {low:g}"
+    elif high is not None:
+        valid = f"{'<' if high_open else '<='} {high:g}"
+    else:
+        valid = "finite"
+    name = "an int" if kind is int else "a number"
+
+    def parse(text: str) -> int | float:
+        import math
+
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {name} {valid}, got {text!r}") from None
+        ok = math.isfinite(value)
+        if ok and low is not None:
+            ok = value > low if low_open else value >= low
+        if ok and high is not None:
+            ok = value < high if high_open else value <= high
+        if not ok:
+            raise argparse.ArgumentTypeError(f"expected {name} {valid}, got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in "invalid <type> value"
+    return parse
+
+
+#: Argument types of the numeric options (every numeric option is checked when parsed).
+_positive_int = _number_type(int, 1, None, False, False)
+_nonnegative_int = _number_type(int, 0, None, False, False)
+_positive_float = _number_type(float, 0.0, None, True, False)
+_nonnegative_float = _number_type(float, 0.0, None, False, False)
+_negative_float = _number_type(float, None, 0.0, False, True)
+_unit_float = _number_type(float, -1.0, 1.0, False, False)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -52,13 +146,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from etsc_gym.study.compare import StudyConfig, run_study
     from etsc_gym.study.report import claim_verdicts
 
-    config = StudyConfig(
-        controllers=tuple(args.controllers),
-        duration=args.duration,
-        touchdown_velocity=args.touchdown_velocity,
-        log_coupling=not args.no_coupling,
-        jobs=args.jobs,
-    )
+    try:
+        config = StudyConfig(
+            controllers=tuple(args.controllers),
+            duration=args.duration,
+            touchdown_velocity=args.touchdown_velocity,
+            log_coupling=not args.no_coupling,
+            jobs=args.jobs,
+        )
+    except ValueError as exc:
+        print(f"etsc-gym compare: error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     summary = run_study(config, out, show_progress=not args.quiet)
     for kind, m in summary["controllers"].items():
@@ -224,6 +322,36 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    prefix = "etsc-gym evaluate: error:"
+    if args.policy is not None:
+        # The policy acts on the controller it was trained with; every baseline runs beside it.
+        given = [
+            flag
+            for flag, value in (
+                ("--controller", args.controller),
+                ("--video", args.video),
+                ("--json", args.json),
+            )
+            if value is not None
+        ]
+        if given:
+            print(
+                f"{prefix} {', '.join(given)} cannot be combined with --policy: the policy runs "
+                "on the controller it was trained with, beside every analytic baseline, and "
+                "the report goes to --out (evaluation.json, .md, .png)",
+                file=sys.stderr,
+            )
+            return 2
+        module = missing_extra("rl")
+        if module is not None:
+            return _extra_error("evaluate --policy", "rl", module)
+    elif args.out is not None:
+        print(f"{prefix} --out is for --policy reports; for a baseline use --json", file=sys.stderr)
+        return 2
+    if args.video is not None:
+        module = missing_extra("video")
+        if module is not None:  # checked before any episode runs
+            return _extra_error("evaluate --video", "video", module)
 
     # Only the options given on the command line override the registered spec's kwargs.
     env_kwargs: dict[str, Any] = {
@@ -240,29 +368,33 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             from etsc_gym.rl.evaluate import cmd_evaluate_policy
         except ImportError as exc:  # the rl extra is missing
             return _missing_rl_extra("evaluate --policy", exc)
-        return cmd_evaluate_policy(args, env_kwargs)
+        try:
+            return cmd_evaluate_policy(args, env_kwargs)
+        except ValueError as exc:  # a bad env argument: the message names it and its range
+            print(f"{prefix} {exc}", file=sys.stderr)
+            return 2
     from pathlib import Path
 
     from etsc_gym.envs.evaluate import evaluate_baseline, format_table, summarize
 
+    controller = args.controller or DEFAULT_EVALUATE_CONTROLLER
+    env_id = args.env or DEFAULT_EVALUATE_ENV
     if args.video is not None:
         env_kwargs.update(width=args.width, height=args.height)
     try:
         results = evaluate_baseline(
-            controller=args.controller,
+            controller=controller,
             episodes=args.episodes,
             seed=args.seed,
             env_kwargs=env_kwargs,
             video_path=args.video,
-            env_id=args.env or "ETSCMarch-v0",
+            env_id=env_id,
+            progress=not args.quiet,
         )
     except ValueError as exc:  # a bad env argument: the message names it and its range
-        print(f"etsc-gym evaluate: error: {exc}", file=sys.stderr)
+        print(f"{prefix} {exc}", file=sys.stderr)
         return 2
-    print(
-        f"{args.env or 'ETSCMarch-v0'}, {args.controller.upper()} baseline (zero residual), "
-        f"{args.episodes} episode(s)"
-    )
+    print(f"{env_id}, {controller.upper()} baseline (zero residual), {args.episodes} episode(s)")
     print(format_table(results))
     if args.video is not None:
         print(f"wrote video {results[0]['video']}")
@@ -270,7 +402,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         payload = {
-            "controller": args.controller,
+            "env_id": env_id,
+            "controller": controller,
             "env_kwargs": env_kwargs,
             "seed": args.seed,
             "episodes": results,
@@ -279,6 +412,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         path.write_text(json.dumps(payload, indent=2))
         print(f"wrote {path}")
     return 0
+
+
+#: What ``evaluate`` runs without --env / --controller (and without --policy).
+DEFAULT_EVALUATE_ENV = "ETSCMarch-v0"
+DEFAULT_EVALUATE_CONTROLLER = "idc"
 
 
 def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -291,53 +429,71 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="run an analytic baseline (or a trained policy) through the env, print metrics",
         description=(
             "Run the analytic baseline (zero residual) through an etsc-gym environment, or, "
-            "with --policy, a trained policy and all three baselines on the same seeds."
+            "with --policy, a trained policy and every analytic baseline on the same seeds."
         ),
+        formatter_class=_HelpFormatter,
     )
     p.add_argument(
         "--env",
         default=None,
-        help="registered environment id (default ETSCMarch-v0, or the policy's training env)",
+        help=f"registered environment id (default: {DEFAULT_EVALUATE_ENV}; with --policy the "
+        "policy's training env)",
     )
     from etsc_gym.control.config import CONTROLLERS
 
-    p.add_argument("--controller", choices=CONTROLLERS, default="idc")
     p.add_argument(
-        "--policy", default=None, help="a trained run directory or checkpoint (rl extra)"
+        "--controller",
+        choices=CONTROLLERS,
+        default=None,
+        help=f"the analytic baseline to run (default: {DEFAULT_EVALUATE_CONTROLLER}); not with "
+        "--policy, which runs on its training controller beside every baseline",
     )
     p.add_argument(
-        "--out", default=None, help="with --policy: directory for the JSON, Markdown and plot"
+        "--policy",
+        default=None,
+        help="a trained run directory or policy file (model.zip, best/best_model.zip, a "
+        "checkpoint); needs the rl extra",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="with --policy: directory for evaluation.json, .md and .png (default: "
+        "RUN_DIR/eval for a run directory, FILE_eval beside a policy file)",
     )
     p.add_argument("--episodes", type=_positive_int, default=1, help="number of episodes")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument(
-        "--episode-duration", type=float, default=None, help="length of the march plan [s]"
+        "--seed", type=_nonnegative_int, default=0, help="seed of the first episode (then +1)"
     )
     p.add_argument(
-        "--touchdown-velocity", type=float, default=None, help="swing-foot touchdown speed [m/s]"
+        "--episode-duration",
+        type=_positive_float,
+        default=None,
+        help="length of the march plan [s] (default: the env's)",
+    )
+    p.add_argument(
+        "--touchdown-velocity",
+        type=_negative_float,
+        default=None,
+        help="swing-foot touchdown speed [m/s], < 0 (default: the env's)",
     )
     p.add_argument(
         "--reset-noise-scale",
-        type=float,
+        type=_nonnegative_float,
         default=None,
-        help="joint angle/velocity noise at reset [rad, rad/s] (0: every episode identical)",
+        help="joint angle/velocity noise at reset [rad, rad/s] (default: the env's; 0: every "
+        "episode identical)",
     )
-    p.add_argument("--video", default=None, help="write a video of the episodes (.mp4 or .gif)")
+    p.add_argument(
+        "--video",
+        default=None,
+        help="write a video of the episodes (.mp4 or .gif; needs the video extra)",
+    )
     p.add_argument("--width", type=_positive_int, default=640, help="video width [px]")
     p.add_argument("--height", type=_positive_int, default=480, help="video height [px]")
     p.add_argument("--json", default=None, help="write the metrics as JSON to this path")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_evaluate)
     return p
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {text!r}") from exc
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {text!r}")
-    return value
 
 
 class _RemovedBackendFlag(argparse.Action):
@@ -415,30 +571,57 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="etsc-gym",
         description="Humanoid balance control in the extended task space (KDC, IDC, OSC).",
+        formatter_class=_HelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    info = sub.add_parser("info", help="print the robot model summary")
+    info = sub.add_parser(
+        "info", help="print the robot model summary", formatter_class=_HelpFormatter
+    )
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=_cmd_info)
 
-    cmp_ = sub.add_parser("compare", help="run the paper's comparison study (KDC, IDC, OSC)")
-    cmp_.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
-    cmp_.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
+    cmp_ = sub.add_parser(
+        "compare",
+        help="run the paper's comparison study (KDC, IDC, OSC)",
+        formatter_class=_HelpFormatter,
+    )
     cmp_.add_argument(
-        "--touchdown-velocity", type=float, default=-0.5, help="swing-foot impact speed [m/s]"
+        "--controllers",
+        nargs="+",
+        default=list(CONTROLLERS),
+        choices=CONTROLLERS,
+        help="controllers to simulate",
+    )
+    cmp_.add_argument(
+        "--duration", type=_positive_float, default=10.0, help="simulated seconds [s], >= 2"
+    )
+    cmp_.add_argument(
+        "--touchdown-velocity",
+        type=_negative_float,
+        default=-0.5,
+        help="swing-foot impact speed [m/s], < 0",
     )
     cmp_.add_argument("--out", default="results", help="output directory")
-    cmp_.add_argument("--jobs", type=int, default=2, help="parallel processes")
+    cmp_.add_argument("--jobs", type=_positive_int, default=2, help="parallel processes")
     cmp_.add_argument("--no-coupling", action="store_true", help="skip logging ‖Λ̃_N‖, ‖Γ̃_N‖")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bar")
     cmp_.set_defaults(func=_cmd_compare)
 
     from etsc_gym.study.sweep import DEFAULT_PUSHES, DEFAULT_TOUCHDOWN_VELOCITIES
 
+    # The grid's own checks (SweepGrid) name the flag and the valid range of its axes.
     sw = sub.add_parser(
-        "sweep", help="robustness map: controllers x touchdown speed x push x seeds (Ray)"
+        "sweep",
+        help="robustness map: controllers x touchdown speed x push x seeds (Ray)",
+        formatter_class=_HelpFormatter,
     )
-    sw.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    sw.add_argument(
+        "--controllers",
+        nargs="+",
+        default=list(CONTROLLERS),
+        choices=CONTROLLERS,
+        help="controllers to simulate",
+    )
     sw.add_argument(
         "--touchdown-velocity",
         type=float,
@@ -455,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="largest push force of a cell [N] (each push: N x U(0.5, 1)); 0: no pushes",
     )
-    sw.add_argument("--seeds", type=int, default=10, help="seeds per cell")
+    sw.add_argument("--seeds", type=_positive_int, default=10, help="seeds per cell")
     sw.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run [s]")
     sw.add_argument(
         "--mass-randomization",
@@ -479,7 +662,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="join this Ray cluster ('auto': a `ray start` one here; default: a new local Ray)",
     )
     sw.add_argument(
-        "--workers", type=int, default=None, help="CPUs of the local Ray instance (default: all)"
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="CPUs of the local Ray instance (default: all)",
     )
     sw.add_argument("--serial", action="store_true", help="run in this process, without Ray")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -491,15 +677,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_bench_parser(sub)
 
-    tr = sub.add_parser("train", help="train a residual policy with stable-baselines3 (rl extra)")
+    tr = sub.add_parser(
+        "train",
+        help="train a residual policy with stable-baselines3 (rl extra)",
+        description="Train a policy on an analytic controller (a residual, its gains, or the "
+        "controller choice) with stable-baselines3: SubprocVecEnv, VecNormalize, checkpoints, "
+        "an evaluation callback keeping the best model. Needs the rl extra.",
+        formatter_class=_HelpFormatter,
+    )
     tr.add_argument("--env", default="ETSCMarchPush-v0", help="registered environment id")
-    tr.add_argument("--algo", choices=["ppo", "sac"], default="ppo")
-    tr.add_argument("--timesteps", type=int, default=200_000, help="environment steps")
-    tr.add_argument("--n-envs", type=int, default=2, help="parallel envs (SubprocVecEnv)")
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument(
+        "--algo", choices=["ppo", "sac"], default="ppo", help="stable-baselines3 algorithm"
+    )
+    tr.add_argument(
+        "--timesteps", type=_positive_int, default=200_000, help="environment steps in all"
+    )
+    tr.add_argument("--n-envs", type=_positive_int, default=2, help="parallel envs (SubprocVecEnv)")
+    tr.add_argument(
+        "--seed",
+        type=_nonnegative_int,
+        default=0,
+        help="seed of the policy, the envs and their episodes",
+    )
     tr.add_argument(
         "--seeds",
-        type=int,
+        type=_nonnegative_int,
         nargs="+",
         default=None,
         help="train one run per seed into OUT/seed<k>/, in parallel on Ray (sweep extra)",
@@ -518,16 +720,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_removed_backend_flag(tr)
     tr.add_argument(
         "--cpus-per-seed",
-        type=float,
+        type=_positive_float,
         default=None,
         help="with --seeds: CPUs each Ray task requests (default --n-envs)",
     )
-    tr.add_argument("--action-mode", choices=["residual", "gains", "select"], default="residual")
+    tr.add_argument(
+        "--action-mode",
+        choices=["residual", "gains", "select"],
+        default="residual",
+        help="what the policy acts on: a residual on the reference acceleration, the "
+        "controller's gains, or the controller choice and gains",
+    )
     tr.add_argument(
         "--controller",
         choices=CONTROLLERS,
         default="idc",
-        help="the analytic base controller",
+        help="the analytic base controller the policy acts on",
     )
     tr.add_argument(
         "--env-kwarg",
@@ -537,7 +745,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="extra env argument (repeatable; JSON value)",
     )
-    tr.add_argument("--learning-rate", type=float, default=3e-4)
+    tr.add_argument(
+        "--learning-rate",
+        type=_positive_float,
+        default=3e-4,
+        help="the optimizer's (initial) learning rate",
+    )
     tr.add_argument(
         "--lr-schedule",
         choices=["constant", "linear"],
@@ -545,11 +758,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="linear: from --learning-rate down to 0 at the end of --timesteps",
     )
     tr.add_argument(
-        "--target-kl", type=float, default=None, help="PPO: stop an update early above this KL"
+        "--target-kl",
+        type=_positive_float,
+        default=None,
+        help="PPO: stop an update early above this KL (default: never)",
     )
     tr.add_argument(
         "--initial-action",
-        type=float,
+        type=_unit_float,
         nargs="+",
         default=None,
         metavar="A",
@@ -557,14 +773,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("--out", default="runs/residual", help="output directory")
     tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")
-    tr.add_argument("--checkpoint-every", type=int, default=25_000, help="steps per checkpoint")
-    tr.add_argument("--eval-every", type=int, default=25_000, help="steps per evaluation")
-    tr.add_argument("--eval-episodes", type=int, default=4)
+    tr.add_argument(
+        "--checkpoint-every", type=_positive_int, default=25_000, help="steps per checkpoint"
+    )
+    tr.add_argument("--eval-every", type=_positive_int, default=25_000, help="steps per evaluation")
+    tr.add_argument(
+        "--eval-episodes",
+        type=_positive_int,
+        default=4,
+        help="episodes of each evaluation that picks the best model",
+    )
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=_cmd_train)
 
     ex = sub.add_parser(
         "rl-experiment",
+        formatter_class=_HelpFormatter,
         help="train seeds, select on validation, test against every baseline (rl extra)",
         description=(
             "The residual-RL experiment of docs/rl.md in one command: train every seed (Ray "
@@ -589,6 +813,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_removed_backend_flag(ex)
     ex.add_argument("--train-only", action="store_true", help="stop after training")
     ex.set_defaults(func=_cmd_rl_experiment)
+    for command in sub.choices.values():  # every sub-command shows its defaults
+        command.formatter_class = _HelpFormatter
     return parser
 
 

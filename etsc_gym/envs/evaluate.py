@@ -115,6 +115,7 @@ def evaluate_baseline(
     video_path: str | Path | None = None,
     policy: Policy | None = None,
     env_id: str = "ETSCMarch-v0",
+    progress: bool = False,
 ) -> list[dict[str, Any]]:
     """Run `episodes` episodes of an environment and return their metrics.
 
@@ -130,17 +131,24 @@ def evaluate_baseline(
         policy: ``policy(obs) -> action``; None is the analytic baseline
             (``env.unwrapped.baseline_action()``: the zero residual / nominal gains).
         env_id: a registered environment, e.g. "ETSCMarch-v0" or "ETSCMarchPush-v0".
+        progress: show a tqdm progress bar over the episodes on stderr.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
     env = _make_env(env_id, controller, env_kwargs, render=video_path is not None)
     frames: list[np.ndarray] | None = [] if video_path is not None else None
     results = []
+    from tqdm import tqdm
+
+    bar = tqdm(total=episodes, desc=f"{env_id} {controller}", unit="episode", disable=not progress)
     try:
         for i in range(episodes):
             results.append(run_episode(env, policy, None if seed is None else seed + i, frames))
+            bar.set_postfix(falls=sum(r["fell"] for r in results), refresh=False)
+            bar.update(1)
         fps = env.metadata["render_fps"]
     finally:
+        bar.close()
         env.close()
     if video_path is not None and frames:
         written = write_video(video_path, frames, fps)

@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -158,13 +159,15 @@ def evaluate_agents(
     backend: str = "serial",
     address: str | None = None,
     label: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, list[dict[str, Any]]]:
     """Every agent on the episodes with seeds seed .. seed + episodes - 1, in chunks.
 
     The (agent, chunk of at most `chunk` episodes) pairs run as parallel jobs (Ray tasks with
     `backend` "ray" / "auto", see `etsc_gym.rl.parallel`). Each episode is reset with its own
     seed, so the per-episode results are the same for any chunking and backend (tested).
-    Returns agent name -> per-episode metrics in seed order.
+    `progress(done, total)` is called after each job (default: with `label`, a "label: k/n"
+    line on stderr). Returns agent name -> per-episode metrics in seed order.
     """
     from etsc_gym.rl.parallel import print_progress, run_jobs
 
@@ -185,7 +188,7 @@ def evaluate_agents(
         jobs,
         backend=backend,
         address=address,
-        progress=print_progress(label) if label else None,
+        progress=progress if progress is not None else print_progress(label) if label else None,
     )
     out: dict[str, list[dict[str, Any]]] = {name: [] for name in agents}
     for name, chunk_result in zip(keys, results, strict=True):
@@ -203,11 +206,13 @@ def compare_policy(
     chunk: int = 10,
     backend: str = "serial",
     address: str | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a trained policy and the baselines on seeds seed, ..., seed + episodes - 1.
 
     The environment, action mode and base controller default to the policy's training run.
-    `chunk`, `backend` and `address` run the episodes in parallel (see `evaluate_agents`).
+    `chunk`, `backend` and `address` run the episodes in parallel (see `evaluate_agents`);
+    `progress` shows a tqdm bar over the (agent, chunk) jobs on stderr.
     """
     from etsc_gym.rl.train import checkpoint_files, run_config
 
@@ -219,9 +224,28 @@ def compare_policy(
     base = train_cfg.get("controller", "idc")
     agents = {"policy": Agent(base, str(policy_path), mode)}
     agents.update({kind: Agent(kind) for kind in baselines})
-    results = evaluate_agents(
-        agents, episodes, seed, env_id, kwargs, chunk=chunk, backend=backend, address=address
-    )
+    from tqdm import tqdm
+
+    bar = tqdm(desc=f"{env_id} policy and baselines", unit="job", disable=not progress)
+
+    def advance(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    try:
+        results = evaluate_agents(
+            agents,
+            episodes,
+            seed,
+            env_id,
+            kwargs,
+            chunk=chunk,
+            backend=backend,
+            address=address,
+            progress=advance,
+        )
+    finally:
+        bar.close()
     return {
         "env_id": env_id,
         "env_kwargs": kwargs,
@@ -236,6 +260,28 @@ def compare_policy(
     }
 
 
+def policy_label(report: dict[str, Any]) -> str:
+    """What the policy acts on, by its action mode: "OSC + residual", "OSC gains", ..."""
+    base = str(report["policy_base_controller"]).upper()
+    mode = report.get("action_mode", "residual")
+    if mode == "gains":
+        return f"{base} gains"
+    if mode == "select":
+        return "controller choice and gains"
+    return f"{base} + residual"
+
+
+def default_report_dir(policy_path: Path) -> Path:
+    """Where ``evaluate --policy`` writes without --out: RUN_DIR/eval, or FILE_eval beside a file.
+
+    A policy file (``model.zip``, ``best/best_model.zip``, a checkpoint) gets a directory of its
+    own next to it, so the reports of two files of one run do not overwrite each other.
+    """
+    if policy_path.is_dir():
+        return policy_path / "eval"
+    return policy_path.with_name(f"{policy_path.stem}_eval")
+
+
 def _cell(stat: dict[str, float], mult: float) -> str:
     mean, half = stat["mean"] * mult, stat["ci95"] * mult
     return f"{mean:.3f} ± {half:.3f}" if math.isfinite(half) else f"{mean:.3f}"
@@ -245,7 +291,7 @@ def markdown_table(report: dict[str, Any]) -> str:
     """The comparison as a Markdown table (mean ± 95% CI half-width over episodes)."""
     summary = report["summary"]
     agents = list(summary)
-    names = {"policy": f"policy ({report['policy_base_controller'].upper()} + residual)"}
+    names = {"policy": f"policy ({policy_label(report)})"}
     lines = [
         f"Environment `{report['env_id']}`, {report['episodes']} episodes, seeds "
         f"{report['seeds'][0]}..{report['seeds'][-1]} (the same for every agent). "
@@ -305,7 +351,7 @@ def plot(report: dict[str, Any], path: Path) -> Path:
             range(len(agents)), [a.upper() if a != "policy" else "policy" for a in agents]
         )
         ax.set_title(f"{title} [{unit}]", fontsize=10)
-    fig.suptitle(f"{report['env_id']}: residual policy vs analytic baselines (95% CI)")
+    fig.suptitle(f"{report['env_id']}: policy ({policy_label(report)}) vs baselines (95% CI)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -330,10 +376,15 @@ def cmd_evaluate_policy(args: argparse.Namespace, env_kwargs: dict[str, Any]) ->
     """``etsc-gym evaluate --policy PATH``: the policy and the baselines, table and files."""
     policy_path = Path(args.policy)
     report = compare_policy(
-        policy_path, episodes=args.episodes, seed=args.seed, env_id=args.env, env_kwargs=env_kwargs
+        policy_path,
+        episodes=args.episodes,
+        seed=args.seed,
+        env_id=args.env,
+        env_kwargs=env_kwargs,
+        progress=not getattr(args, "quiet", False),
     )
     print(markdown_table(report))
-    out = Path(args.out) if args.out else policy_path / "eval"
+    out = Path(args.out) if args.out else default_report_dir(policy_path)
     for path in write_report(report, out):
         print(f"wrote {path}")
     return 0
