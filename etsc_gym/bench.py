@@ -52,7 +52,7 @@ ComputeArgs = tuple[Any, Any, Any, tuple[int, ...], Any]
 #: Per-tick parts reported for each controller (the controller's stages, then MuJoCo).
 TICK_PARTS: tuple[str, ...] = ("pinocchio", "extended", "qp", "torque", "mujoco")
 
-#: Targets of the issue on a 2-core machine: (key, comparison, value, unit, label).
+#: Speed targets on a 2-core machine: (key, comparison, value, unit, label).
 TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("idc_tick_median_us", "<=", 150.0, "µs", "IDC tick median (QP incl., MuJoCo excl.)"),
     ("sim_rtf_idc", ">=", 10.0, "x", "simulation loop with IDC, real-time factor"),
@@ -65,7 +65,7 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("env_sps_1_native", ">=", 1000.0, "steps/s", "ETSCMarch-v0 native, 1 env"),
     ("env_vs_humanoid_native", ">=", 0.2, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
     ("env_sps_ratio_native", ">=", 1.7, "x", "native: 2 envs in SubprocVecEnv / 1 env"),
-    ("import_time_s", "<", 0.5, "s", "import etsc_gym (median), issue 9"),
+    ("import_time_s", "<", 0.5, "s", "import etsc_gym (median), tight target"),
 )
 
 

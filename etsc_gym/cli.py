@@ -324,7 +324,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     prefix = "etsc-gym evaluate: error:"
     if args.policy is not None:
-        # The policy acts on the controller it was trained with; every baseline runs beside it.
+        # The policy acts on its training controller; the paper's baselines run beside it.
         given = [
             flag
             for flag, value in (
@@ -337,8 +337,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         if given:
             print(
                 f"{prefix} {', '.join(given)} cannot be combined with --policy: the policy runs "
-                "on the controller it was trained with, beside every analytic baseline, and "
-                "the report goes to --out (evaluation.json, .md, .png)",
+                "on the controller it was trained with, beside the paper's baselines (KDC, IDC, "
+                "OSC), and the report goes to --out (evaluation.json, .md, .png)",
                 file=sys.stderr,
             )
             return 2
@@ -429,7 +429,8 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="run an analytic baseline (or a trained policy) through the env, print metrics",
         description=(
             "Run the analytic baseline (zero residual) through an etsc-gym environment, or, "
-            "with --policy, a trained policy and every analytic baseline on the same seeds."
+            "with --policy, a trained policy and the paper's baselines (KDC, IDC, OSC) on the "
+            "same seeds."
         ),
         formatter_class=_HelpFormatter,
     )
@@ -446,7 +447,7 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         choices=CONTROLLERS,
         default=None,
         help=f"the analytic baseline to run (default: {DEFAULT_EVALUATE_CONTROLLER}); not with "
-        "--policy, which runs on its training controller beside every baseline",
+        "--policy, which runs on its training controller beside the paper's baselines",
     )
     p.add_argument(
         "--policy",
