@@ -521,6 +521,11 @@ def bench_env(
             vec.close()
         out[f"env_sps_subproc_2{tag}"] = 2 * n_vec_steps / wall
         out[f"env_sps_ratio{tag}"] = out[f"env_sps_subproc_2{tag}"] / out[f"env_sps_1{tag}"]
+    except ImportError as exc:  # SubprocVecEnv is stable-baselines3's: the rl extra
+        out[f"env_sps_subproc_2{tag}"] = out[f"env_sps_ratio{tag}"] = (
+            f"unavailable: needs the rl extra (no module {exc.name!r}): "
+            "pip install torch==2.13.0 && pip install -e '.[rl]'"
+        )
     except Exception as exc:
         out[f"env_sps_subproc_2{tag}"] = out[f"env_sps_ratio{tag}"] = f"unavailable: {exc}"
     return out
