@@ -60,8 +60,9 @@ def _exit_code(argv: list[str]) -> int:
         return int(exc.code or 0)
 
 
-def test_every_option_has_help_and_shows_its_default() -> None:
+def test_every_option_has_help_and_shows_its_default(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every option of every sub-command has help text, and --help names each real default."""
+    monkeypatch.setenv("COLUMNS", "2000")  # one line per option: no wrapping inside a default
     for name, sub in _subparsers().items():
         text = " ".join(sub.format_help().split())
         for action in _options(sub):
@@ -73,8 +74,11 @@ def test_every_option_has_help_and_shows_its_default() -> None:
             assert " ".join(shown.replace("%(default)s", str(action.default)).split()) in text
 
 
-def test_train_help_names_its_silent_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+def test_train_help_names_its_silent_defaults(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """`train --help` shows the env, the step count and the output directory it falls back to."""
+    monkeypatch.setenv("COLUMNS", "2000")
     assert _exit_code(["train", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     for default in ("ETSCMarchPush-v0", "200000", "runs/residual", "ppo"):
