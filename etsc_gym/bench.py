@@ -130,7 +130,7 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
     from etsc_gym.control.config import ControllerConfig
     from etsc_gym.control.controller import TickTimer
     from etsc_gym.control.planner import MarchConfig
-    from etsc_gym.sim import simulation
+    from etsc_gym.sim import simulation, stepping
 
     sim = simulation.MarchSimulation(
         ControllerConfig(kind=kind),
@@ -140,13 +140,13 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
     )
     timer = TickTimer()
     sim.controller.timer = timer
-    real_mujoco = simulation.mujoco
+    real_mujoco = stepping.mujoco
     step_ns = [0]
     mujoco_ns: list[float] = []
     loop_ns: list[float] = []
     n_ticks = round(duration / sim.dt)
     clock = time.perf_counter_ns
-    simulation.mujoco = _timed_mujoco(real_mujoco, step_ns)
+    stepping.mujoco = _timed_mujoco(real_mujoco, step_ns)
     try:
         wall0 = clock()
         for _ in range(n_ticks):
@@ -159,7 +159,7 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
             mujoco_ns.append(step_ns[0])
         wall = (clock() - wall0) * 1e-9
     finally:
-        simulation.mujoco = real_mujoco
+        stepping.mujoco = real_mujoco
     samples: dict[str, list[float]] = {k: [float(x) for x in v] for k, v in timer.samples.items()}
     samples["mujoco"] = mujoco_ns
     result: dict[str, float] = {}

@@ -19,7 +19,8 @@ from etsc_gym.control.config import CONTROLLERS, ControllerConfig
 from etsc_gym.control.native import native_available, native_module
 from etsc_gym.control.planner import MarchConfig, flat_reference
 from etsc_gym.sim.randomization import Pushes, Randomization
-from etsc_gym.sim.simulation import RUN_COLUMNS, MarchSimulation
+from etsc_gym.sim.records import RUN_COLUMNS
+from etsc_gym.sim.simulation import MarchSimulation
 
 _OK, _WHY = native_available()
 native = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")

@@ -18,8 +18,7 @@ A simulation failure (non-finite state, MuJoCo's divergence warning) ends the ru
 from __future__ import annotations
 
 import math
-import weakref
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import mujoco
@@ -27,14 +26,7 @@ import numpy as np
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.control.native import (
-    MODE_FEET,
-    Controller,
-    NativeController,
-    make_controller,
-    native_module,
-    resolve_backend,
-)
+from etsc_gym.control.native import Controller, NativeController, resolve_backend
 from etsc_gym.control.planner import (
     InitialPoses,
     MarchConfig,
@@ -42,12 +34,25 @@ from etsc_gym.control.planner import (
     Reference,
     contact_mode,
 )
-from etsc_gym.dynamics.coordinates import mj_to_pin, pin_to_mj
+from etsc_gym.dynamics.coordinates import pin_to_mj
 from etsc_gym.dynamics.coupling import coupling
 from etsc_gym.dynamics.state import compute_state
 from etsc_gym.model.paths import mjcf_path
-from etsc_gym.model.robot import FOOT_FRAMES, Robot, load_robot
+from etsc_gym.model.robot import Robot, load_robot
+from etsc_gym.sim.contacts import ContactSensor
+from etsc_gym.sim.controllers import ControllerSet
+from etsc_gym.sim.model_draw import NominalModel
 from etsc_gym.sim.randomization import EpisodeDraw, Pushes
+from etsc_gym.sim.records import (
+    Measured,
+    TickLog,
+    TickRecord,
+    TicksRecord,
+    ticks_record,
+)
+from etsc_gym.sim.rendering import OffscreenRenderer, launch_viewer
+from etsc_gym.sim.stepping import NativeStepper, PythonStepper, StepBackend
+from etsc_gym.sim.tick_plan import TickPlan, tick_plan
 
 
 @dataclass(frozen=True)
@@ -77,232 +82,6 @@ class SimConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"SimConfig.{name} must be > 0, got {value!r}")
-
-
-@dataclass(frozen=True)
-class Measured:
-    """Contacts measured in MuJoCo for each foot (left, right); ``wrenches`` is read-only."""
-
-    in_contact: tuple[bool, bool]
-    wrenches: np.ndarray  # (2, 6) world axes, about each sole frame origin [N, N m]
-
-
-@dataclass
-class TickLog:
-    """Per-control-tick records, appended by :meth:`MarchSimulation.control_step`."""
-
-    records: dict[str, list[np.ndarray | float | str]] = field(default_factory=dict)
-
-    def append(self, **values: np.ndarray | float | str) -> None:
-        """Append one value to each named record."""
-        for key, value in values.items():
-            self.records.setdefault(key, []).append(value)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Each record stacked over ticks."""
-        return {key: np.asarray(values) for key, values in self.records.items()}
-
-    def __len__(self) -> int:
-        return len(next(iter(self.records.values()), []))
-
-
-@dataclass(frozen=True)
-class TickRecord:
-    """One control tick of :meth:`MarchSimulation.control_step` (all arrays read-only).
-
-    Attributes:
-        t: simulated time at the start of the tick [s].
-        output: the controller's output of the tick (torques, errors, QP result).
-        reference: the reference the controller tracked.
-        measured_before: the contacts measured before the tick (the controller's).
-        measured: the contacts measured after the tick; None when the tick diverged. Like the
-            sole positions and velocities, MuJoCo's derived quantities after ``mj_step``: those
-            of the forward pass of the tick's last MuJoCo step (1 ms before its end time).
-        sole_positions: (2, 3) sole origins (left, right) after the tick [m], world; None when
-            the tick diverged.
-        sole_velocities: (2, 3) linear velocities of the sole origins after the tick [m/s],
-            world axes; None when the tick diverged.
-        push_force: (3,) external force on the pushed body during the tick [N], world; None
-            when no push acted.
-        fell, diverged: the simulation's state after the tick.
-    """
-
-    t: float
-    output: ControlOutput
-    reference: Reference
-    measured_before: Measured
-    measured: Measured | None
-    sole_positions: np.ndarray | None
-    sole_velocities: np.ndarray | None
-    push_force: np.ndarray | None
-    fell: bool
-    diverged: bool
-
-
-#: The per-tick row of :class:`TicksRecord` (and of ``etsc_gym._native.run_ticks``, which is
-#: checked to agree): (name, width) in order.
-RUN_COLUMNS: tuple[tuple[str, int], ...] = (
-    ("t", 1),  # start time of the tick [s]
-    ("com_error", 3),  # e_G = x_G,d - x_G [m]
-    ("null_rate", 4),  # ė_N [1/s]
-    ("tau", 22),  # the applied torque [N m]
-    ("measured", 1),  # 1: the tick did not diverge (the columns after the tick are valid)
-    ("in_contact", 2),  # feet touching after the tick (left, right), 0/1
-    ("sole_positions", 6),  # (2, 3) sole origins after the tick [m], world
-    ("sole_velocities", 6),  # (2, 3) their linear velocities [m/s], world axes
-    ("push_active", 1),  # 1: a push acted during the tick
-    ("push_force", 3),  # its force [N], world (zeros if none)
-)
-RUN_WIDTH = sum(width for _, width in RUN_COLUMNS)
-#: Column name -> its slice of a row.
-RUN_SLICES: dict[str, slice] = {}
-for _i, (_name, _width) in enumerate(RUN_COLUMNS):
-    _start = sum(w for _, w in RUN_COLUMNS[:_i])
-    RUN_SLICES[_name] = slice(_start, _start + _width)
-
-
-@dataclass(frozen=True, eq=False)
-class TicksRecord:
-    """The control ticks of one :meth:`MarchSimulation.run_ticks` call.
-
-    ``rows`` holds one :data:`RUN_COLUMNS` row per tick run (k rows, read-only); the properties
-    are views of its columns. The plan's side of each tick is in ``planned_contact`` (k, 2)
-    and ``foot_references`` (k, 2, 3) [m].
-
-    Attributes:
-        rows: (k, RUN_WIDTH).
-        planned_contact: (k, 2) bool, the feet planned in contact during each tick.
-        foot_references: (k, 2, 3) the planned sole origins of each tick [m].
-        last_output: the controller output of the last tick that completed (None if none).
-        last_measured: the contacts measured after the last tick that did not diverge.
-        fell, diverged: the simulation's state after the last tick.
-    """
-
-    rows: np.ndarray
-    planned_contact: np.ndarray
-    foot_references: np.ndarray
-    last_output: ControlOutput | None
-    last_measured: Measured | None
-    fell: bool
-    diverged: bool
-
-    def _column(self, name: str) -> np.ndarray:
-        return self.rows[:, RUN_SLICES[name]]
-
-    @property
-    def ticks(self) -> int:
-        """Ticks run."""
-        return int(self.rows.shape[0])
-
-    @property
-    def t(self) -> np.ndarray:
-        """(k,) start time of each tick [s]."""
-        return self.rows[:, 0]
-
-    @property
-    def com_error(self) -> np.ndarray:
-        """(k, 3) e_G [m]."""
-        return self._column("com_error")
-
-    @property
-    def null_rate(self) -> np.ndarray:
-        """(k, r) ė_N [1/s]."""
-        return self._column("null_rate")
-
-    @property
-    def tau(self) -> np.ndarray:
-        """(k, n) the applied torques [N m]."""
-        return self._column("tau")
-
-    @property
-    def measured(self) -> np.ndarray:
-        """(k,) bool: the tick did not diverge (contacts and soles after it are valid)."""
-        return self._column("measured")[:, 0] > 0.5
-
-    @property
-    def in_contact(self) -> np.ndarray:
-        """(k, 2) bool: the feet touching after each tick."""
-        return self._column("in_contact") > 0.5
-
-    @property
-    def sole_positions(self) -> np.ndarray:
-        """(k, 2, 3) sole origins after each tick [m]."""
-        return self._column("sole_positions").reshape(-1, 2, 3)
-
-    @property
-    def sole_velocities(self) -> np.ndarray:
-        """(k, 2, 3) linear velocities of the sole origins after each tick [m/s]."""
-        return self._column("sole_velocities").reshape(-1, 2, 3)
-
-    @property
-    def push_active(self) -> np.ndarray:
-        """(k,) bool: a push acted during the tick."""
-        return self._column("push_active")[:, 0] > 0.5
-
-    @property
-    def push_force(self) -> np.ndarray:
-        """(k, 3) the push force of each tick [N] (zeros if none)."""
-        return self._column("push_force")
-
-    @staticmethod
-    def row_of(record: TickRecord) -> np.ndarray:
-        """The :data:`RUN_COLUMNS` row of one :meth:`MarchSimulation.control_step` record."""
-        row = np.zeros(RUN_WIDTH)
-        out = record.output
-        row[0] = record.t
-        row[RUN_SLICES["com_error"]] = out.e[0:3]
-        row[RUN_SLICES["null_rate"]] = out.e_N_dot
-        row[RUN_SLICES["tau"]] = out.tau
-        if record.measured is not None:
-            assert record.sole_positions is not None and record.sole_velocities is not None
-            row[RUN_SLICES["measured"]] = 1.0
-            row[RUN_SLICES["in_contact"]] = record.measured.in_contact
-            row[RUN_SLICES["sole_positions"]] = record.sole_positions.ravel()
-            row[RUN_SLICES["sole_velocities"]] = record.sole_velocities.ravel()
-        if record.push_force is not None:
-            row[RUN_SLICES["push_active"]] = 1.0
-            row[RUN_SLICES["push_force"]] = record.push_force
-        return row
-
-
-_RUN_MODULE: Any = None
-
-
-def _joined(arrays: list[np.ndarray], empty: np.ndarray) -> np.ndarray:
-    """The arrays stacked along axis 0 (the one array itself, `empty` for none)."""
-    if len(arrays) == 1:
-        return arrays[0]
-    return np.concatenate(arrays) if arrays else empty
-
-
-def _run_module() -> Any:
-    """``etsc_gym._native``, checked once to write the rows of :data:`RUN_COLUMNS`."""
-    global _RUN_MODULE
-    if _RUN_MODULE is None:
-        mod = native_module()
-        if tuple(tuple(c) for c in mod.RUN_COLUMNS) != RUN_COLUMNS:
-            raise ImportError(
-                "etsc_gym._native writes another run_ticks row layout than etsc_gym.sim reads; "
-                "rebuild it (`pip install -e . --no-build-isolation`)"
-            )
-        _RUN_MODULE = mod
-    return _RUN_MODULE
-
-
-@dataclass(frozen=True, eq=False)
-class _TickPlan:
-    """The references and pushes of the ticks ahead, for ``_native.run_ticks``.
-
-    Row 0 is tick ``tick0``; the times are those MuJoCo reaches, bit for bit.
-    """
-
-    tick0: int
-    times: np.ndarray
-    flat: np.ndarray
-    planned: np.ndarray  # (rows, 2) uint8
-    foot_positions: np.ndarray  # (rows, 2, 3)
-    push: np.ndarray
-    push_on: np.ndarray  # (rows,) uint8
 
 
 @dataclass(frozen=True)
@@ -374,68 +153,72 @@ class MarchSimulation:
         self.data = mujoco.MjData(self.model)
         config = controller if controller is not None else ControllerConfig()
         self._check_tick(config)
-        self._controller_config = config
-        self._controllers: dict[str, Controller] = {
-            config.kind: make_controller(self.robot, config, self.backend)
-        }
-        self._active = self._controllers[config.kind]
-        self._probes: dict[str, Controller] = {}
-        self._qp_failures_at_reset: dict[str, int] = {}
+        self._controllers = ControllerSet(self.robot, config, self.backend)
         self._log_enabled = log
         self._log_coupling = log_coupling
-        self._geom_foot = self._contact_geoms()
-        self._sole_sites = np.array([self.model.site(name).id for name in FOOT_FRAMES])
-        self._sole_site_ids = tuple(int(i) for i in self._sole_sites)
-        self._site_vel = np.zeros(6)  # mj_objectVelocity's output
+        self._sensor = ContactSensor(self.model)
         self._pelvis = self.model.body("pelvis").id
-        self._f6 = np.zeros(6)  # one contact's force in its contact frame (mj_contactForce)
         self._measured: Measured | None = None  # measure_contacts() of the current state ...
         self._measured_key: tuple[int, float] | None = None  # ... and its (tick, time)
         self._pin_data = self.robot.model.createData()
-        self._stepper: Any = self._make_stepper()
-        self._renderer: mujoco.Renderer | None = None
-        self._renderer_size: tuple[int, int] = (0, 0)
-        self._renderer_finalizer: weakref.finalize[Any, Any] | None = None
+        self._backend: StepBackend = self._make_backend()
+        self._view = OffscreenRenderer()
         self._init_randomization()
         self.reset()
 
-    def _make_stepper(self) -> Any:
-        """The C++ step (``etsc_gym._native.Stepper``) on this object's MjModel/MjData, or None.
+    def _make_backend(self) -> StepBackend:
+        """The step backend on this object's MjModel/MjData (:mod:`etsc_gym.sim.stepping`).
 
-        None with ``backend="python"``. The Stepper holds the two by address, so a copy of the
-        simulation makes its own (:meth:`__setstate__`).
+        The native one holds the two by address, so a copy of the simulation makes its own
+        (:meth:`__setstate__`).
         """
-        if self.backend != "native":
-            return None
-        return native_module().Stepper(
+        kind = NativeStepper if self.backend == "native" else PythonStepper
+        return kind(
             self.model,
             self.data,
-            self._geom_foot,
-            self._sole_site_ids,
+            self._sensor,
             self._pelvis,
             self.sim_config.control_decimation,
             self.sim_config.fall_com_height,
             self.sim_config.fall_tilt,
         )
 
+    @property
+    def _stepper(self) -> Any:
+        """The native backend's ``etsc_gym._native.Stepper``; None with ``backend="python"``."""
+        backend = self._backend
+        return backend._stepper if isinstance(backend, NativeStepper) else None
+
+    @property
+    def _geom_foot(self) -> np.ndarray:
+        return self._sensor.geom_foot
+
+    @property
+    def _sole_sites(self) -> np.ndarray:
+        return self._sensor.sole_sites
+
+    @property
+    def _sole_site_ids(self) -> tuple[int, ...]:
+        return self._sensor.sole_site_ids
+
     def __getstate__(self) -> dict[str, Any]:
-        """All but the renderer (a GL context), scratch data and the native Stepper.
+        """All but the renderer (a GL context), scratch data and the step backend.
 
         A copy continues bitwise, on either backend: the native controllers pickle their C++
-        core's state (:meth:`NativeController.__getstate__`), and the Stepper, bound to the
-        MjModel/MjData by address, is rebuilt on the copy's own ones.
+        core's state (:meth:`NativeController.__getstate__`), and the backend, the native one
+        bound to the MjModel/MjData by address, is rebuilt on the copy's own ones.
         """
         state = self.__dict__.copy()
-        state.update(_renderer=None, _renderer_size=(0, 0), _renderer_finalizer=None)
+        state["_view"] = OffscreenRenderer()
         state["_pin_data"] = None  # scratch, recomputed wherever it is used
-        state["_stepper"] = None  # rebuilt by __setstate__
+        state["_backend"] = None  # rebuilt by __setstate__
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         """Restore `state`; a native simulation builds its Stepper (ImportError without it)."""
         self.__dict__.update(state)
         self._pin_data = self.robot.model.createData()
-        self._stepper = self._make_stepper()
+        self._backend = self._make_backend()
 
     # ------------------------------------------------------------------ set-up
     def _check_tick(self, config: ControllerConfig) -> None:
@@ -451,32 +234,10 @@ class MarchSimulation:
 
     def _init_randomization(self) -> None:
         """Remember the nominal MuJoCo model arrays that an :class:`EpisodeDraw` overwrites."""
-        model = self.model
-        # Friction: every colliding geom, i.e. the floor and the 8 sole contact points (MuJoCo
-        # takes the larger coefficient of a contact pair's two geoms).
-        self._friction_geoms = np.flatnonzero(
-            (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-        )
-        self._nominal_friction = model.geom_friction[self._friction_geoms, 0].copy()
-        self._nominal_mass = model.body_mass.copy()
-        self._nominal_inertia = model.body_inertia.copy()
-        self._mass_modified = False
-        self._const_data = mujoco.MjData(model)  # scratch data of mj_setConst
+        self._nominal = NominalModel(self.model)
         self._pushes = Pushes.none()
         self._push_body = -1
         self.draw: EpisodeDraw | None = None
-
-    def _contact_geoms(self) -> np.ndarray:
-        """Per MuJoCo geom, the foot (0 left, 1 right) of a sole contact point, else -1."""
-        geom_foot = np.full(self.model.ngeom, -1, dtype=np.intp)
-        for k, side in enumerate(("left", "right")):
-            body = self.model.body(f"{side}_foot").id
-            for g in range(self.model.ngeom):
-                if self.model.geom_bodyid[g] == body and self.model.geom_contype[g]:
-                    geom_foot[g] = k
-        if np.count_nonzero(geom_foot >= 0) != 8:
-            raise ValueError(f"expected 4 contact geoms per foot, found {np.sum(geom_foot >= 0)}")
-        return geom_foot
 
     # ------------------------------------------------------------------ read-only state
     @property
@@ -492,11 +253,11 @@ class MarchSimulation:
     @property
     def controller(self) -> Controller:
         """The active controller (read it; switch with :meth:`set_controller`)."""
-        return self._active
+        return self._controllers.active
 
     def controller_by_kind(self, kind: str) -> Controller:
         """The held controller of this kind (KeyError if none was made)."""
-        return self._controllers[kind]
+        return self._controllers.by_kind(kind)
 
     @property
     def n_bodies(self) -> int:
@@ -506,25 +267,22 @@ class MarchSimulation:
     @property
     def controller_kind(self) -> str:
         """The active controller's kind."""
-        return self._active.kind
+        return self._controllers.active.kind
 
     @property
     def controller_kinds(self) -> tuple[str, ...]:
         """The kinds of the controllers held (the active one and those switched to)."""
-        return tuple(self._controllers)
+        return self._controllers.kinds
 
     @property
     def gains(self) -> Gains:
         """The active controller's gains."""
-        return self._active.gains
+        return self._controllers.active.gains
 
     @property
     def qp_failures(self) -> int:
         """Contact-QP failures since the last :meth:`reset`, all held controllers."""
-        return sum(
-            c.qp.failures - self._qp_failures_at_reset.get(k, 0)
-            for k, c in self._controllers.items()
-        )
+        return self._controllers.qp_failures
 
     @property
     def pushes(self) -> Pushes:
@@ -550,7 +308,7 @@ class MarchSimulation:
             joint_velocities=_frozen_copy(d.qvel[6:]),
             base_rotation=_frozen_copy(d.xmat[self._pelvis].reshape(3, 3)),
             base_angular_velocity=_frozen_copy(d.qvel[3:6]),
-            null_error_integral=_frozen_copy(self._active.e_N_int),
+            null_error_integral=_frozen_copy(self._controllers.active.e_N_int),
             reference=self.planner.reference(t) if math.isfinite(t) else None,
         )
 
@@ -563,24 +321,11 @@ class MarchSimulation:
         before its first tick: its null-space integrator ∫ė_N, its ẍ_N,d history and its QP
         warm starts are forgotten. Switching to the active kind does nothing.
         """
-        if kind == self._active.kind:
-            return
-        controller = self._controllers.get(kind)
-        if controller is None:
-            config = replace(self._controller_config, kind=kind)  # ValueError for a bad kind
-            controller = make_controller(self.robot, config, self.backend)
-            self._controllers[kind] = controller
-        self._active = controller
-        controller.reset()
+        self._controllers.activate(kind)
 
     def set_gains(self, gains: Gains, kind: str | None = None) -> None:
         """Use these gains from the next tick on, in the active controller (or in ``kind``'s)."""
-        if kind is None:
-            self._active.set_gains(gains)
-            return
-        if kind not in self._controllers:
-            raise ValueError(f"no controller of kind {kind!r}; held: {self.controller_kinds}")
-        self._controllers[kind].set_gains(gains)
+        self._controllers.set_gains(gains, kind)
 
     def probe(self) -> ControlOutput | None:
         """The active controller's law at the current state, evaluated by a separate controller.
@@ -588,13 +333,7 @@ class MarchSimulation:
         The probe has the active controller's configuration and gains and a fresh integrator;
         the active controller and the simulation are untouched. None when the evaluation fails.
         """
-        active = self._active
-        probe = self._probes.get(active.kind)
-        if probe is None:
-            probe = make_controller(self.robot, active.config, self.backend)
-            self._probes[active.kind] = probe
-        probe.reset()
-        probe.set_gains(active.gains)
+        probe = self._controllers.probe()
         q, v = self.pin_state()
         ref = self.planner.reference(self.time)
         mode = contact_mode(ref.planned_contact, self.measure_contacts().in_contact)
@@ -644,38 +383,19 @@ class MarchSimulation:
         )
         self.initial = initial
         self.planner = MarchPlanner(self.march_config, initial)
-        for c in self._controllers.values():
-            c.reset()
-        self._qp_failures_at_reset = {k: c.qp.failures for k, c in self._controllers.items()}
+        self._controllers.reset()
         self.log = TickLog()
         self.fell = False
         self.diverged = False
         self.last_output: ControlOutput | None = None
         self._tick = 0
         self._measured = None
-        self._plan: _TickPlan | None = None  # the native run_ticks' plan, made on first use
+        self._plan: TickPlan | None = None  # the native run_ticks' plan, made on first use
         self._set_push(self.time)
 
     def _apply_draw(self, draw: EpisodeDraw | None) -> None:
         model = self.model
-        scale = None if draw is None else draw.mass_scale
-        if scale is not None and scale.shape != (model.nbody,):
-            raise ValueError(
-                f"EpisodeDraw.mass_scale has shape {scale.shape}, expected ({model.nbody},) "
-                "(one factor per MuJoCo body, the world body included)"
-            )
-        if scale is not None or self._mass_modified:
-            model.body_mass[:] = self._nominal_mass
-            model.body_inertia[:] = self._nominal_inertia
-            if scale is not None:
-                model.body_mass[:] = self._nominal_mass * scale
-                model.body_inertia[:] = self._nominal_inertia * scale[:, None]
-            # Body sub-tree masses, inverse weights (constraint softness), mean inertia.
-            mujoco.mj_setConst(model, self._const_data)
-            self._mass_modified = scale is not None
-        model.geom_friction[self._friction_geoms, 0] = self._nominal_friction
-        if draw is not None and draw.friction is not None:
-            model.geom_friction[self._friction_geoms, 0] = draw.friction
+        self._nominal.apply(model, draw)
         self._pushes = Pushes.none() if draw is None else draw.pushes
         self._push_body = model.body(self._pushes.body).id if len(self._pushes) else -1
         if draw is not None and draw.touchdown_velocity != self.march_config.touchdown_velocity:
@@ -687,7 +407,7 @@ class MarchSimulation:
     @property
     def nominal_friction(self) -> float:
         """The floor's friction coefficient when no draw changes it."""
-        return float(self._nominal_friction[0])
+        return float(self._nominal.friction[0])
 
     @property
     def total_mass(self) -> float:
@@ -701,52 +421,28 @@ class MarchSimulation:
         The offscreen renderer is made on first use (and again for another size) and kept
         until :meth:`close`.
         """
-        renderer = self._renderer
-        if renderer is None or self._renderer_size != (width, height):
-            self.close()
-            vis = self.model.vis.global_
-            vis.offwidth = max(int(vis.offwidth), width)
-            vis.offheight = max(int(vis.offheight), height)
-            renderer = mujoco.Renderer(self.model, height=height, width=width)
-            self._renderer, self._renderer_size = renderer, (width, height)
-            # Free the GL context before interpreter shutdown if close() is never called
-            # (the renderer's own __del__ fails then under OSMesa).
-            self._renderer_finalizer = weakref.finalize(self, renderer.close)
-        renderer.update_scene(self.data, camera=camera)
-        return np.asarray(renderer.render(), dtype=np.uint8)
+        return self._view.render(self.model, self.data, width, height, camera)
 
     def launch_viewer(self, camera: str = "track") -> Any:
         """A passive ``mujoco.viewer`` on this simulation, looking through an MJCF camera.
 
         Needs a display; call the handle's ``sync()`` after steps and ``close()`` at the end.
         """
-        import mujoco.viewer
-
-        viewer = mujoco.viewer.launch_passive(
-            self.model, self.data, show_left_ui=False, show_right_ui=False
-        )
-        viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        viewer.cam.fixedcamid = self.model.camera(camera).id
-        return viewer
+        return launch_viewer(self.model, self.data, camera)
 
     @property
     def renderer_open(self) -> bool:
         """True while an offscreen renderer is held (after :meth:`render`, until :meth:`close`)."""
-        return self._renderer is not None
+        return self._view.is_open
 
     def close(self) -> None:
         """Release the offscreen renderer (if one was made)."""
-        if self._renderer_finalizer is not None:
-            self._renderer_finalizer()
-        self._renderer = None
-        self._renderer_finalizer = None
+        self._view.close()
 
     # ------------------------------------------------------------------ sensing
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The estimator: pinocchio (q, v) of the simulated robot."""
-        if self._stepper is not None:
-            return self._stepper.pin_state()
-        return mj_to_pin(self.data.qpos, self.data.qvel)
+        return self._backend.pin_state()
 
     def measure_contacts(self) -> Measured:
         """Which feet touch the floor, and each foot's contact wrench about its sole origin.
@@ -761,64 +457,9 @@ class MarchSimulation:
         key = (self._tick, float(d.time))
         if self._measured is not None and self._measured_key == key:
             return self._measured
-        if self._stepper is not None:  # the same loop in C++
-            left, right, native_wrenches = self._stepper.measure()
-            native_wrenches.flags.writeable = False
-            measured = Measured(in_contact=(left, right), wrenches=native_wrenches)
-            self._measured, self._measured_key = measured, key
-            return measured
-        sums = [[0.0] * 6, [0.0] * 6]
-        touching = [False, False]
-        if d.ncon:
-            # A handful of contacts: Python floats beat numpy's per-call overhead here.
-            con = d.contact
-            geoms = con.geom
-            foot1, foot2 = self._geom_foot[geoms[:, 0]], self._geom_foot[geoms[:, 1]]
-            idx = np.flatnonzero((foot1 >= 0) | (foot2 >= 0)).tolist()
-            if idx:
-                frames = con.frame[idx].tolist()
-                positions = con.pos[idx].tolist()
-                soles = d.site_xpos[self._sole_sites].tolist()
-                feet1, feet2 = foot1[idx].tolist(), foot2[idx].tolist()
-                f6 = self._f6
-                for j, i in enumerate(idx):
-                    k, sign = (feet1[j], -1.0) if feet1[j] >= 0 else (feet2[j], 1.0)
-                    mujoco.mj_contactForce(self.model, d, i, f6)
-                    c0, c1, c2 = f6[0:3].tolist()
-                    a = frames[j]  # rows: the contact normal and the two tangents
-                    fx = sign * (a[0] * c0 + a[3] * c1 + a[6] * c2)
-                    fy = sign * (a[1] * c0 + a[4] * c1 + a[7] * c2)
-                    fz = sign * (a[2] * c0 + a[5] * c1 + a[8] * c2)
-                    if fz <= 0.0:
-                        continue
-                    touching[k] = True
-                    p, o = positions[j], soles[k]
-                    rx, ry, rz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
-                    w = sums[k]
-                    w[0] += fx
-                    w[1] += fy
-                    w[2] += fz
-                    w[3] += ry * fz - rz * fy
-                    w[4] += rz * fx - rx * fz
-                    w[5] += rx * fy - ry * fx
-        wrenches = np.array(sums)
-        wrenches.flags.writeable = False
-        measured = Measured(in_contact=(touching[0], touching[1]), wrenches=wrenches)
+        measured = self._backend.measure()
         self._measured, self._measured_key = measured, key
         return measured
-
-    def _check_failure(self) -> None:
-        d = self.data
-        bad_warning = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-        if bad_warning or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            self.diverged = True
-            self.fell = True
-            return
-        com_z = float(d.subtree_com[1, 2])
-        up_z = float(d.xmat[self._pelvis, 8])  # z component of the pelvis z axis
-        tilt = math.acos(max(-1.0, min(1.0, up_z)))
-        if com_z < self.sim_config.fall_com_height or tilt > self.sim_config.fall_tilt:
-            self.fell = True
 
     def _set_push(self, t: float) -> np.ndarray | None:
         """Set the pushed body's applied force to the push acting at time t (zero if none)."""
@@ -833,15 +474,7 @@ class MarchSimulation:
 
     def _soles(self) -> tuple[np.ndarray, np.ndarray]:
         """Sole origins (2, 3) [m] and their linear velocities (2, 3) [m/s], world axes."""
-        d, vel = self.data, self._site_vel
-        velocities = np.empty((2, 3))
-        for k, site in enumerate(self._sole_site_ids):
-            mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
-            velocities[k] = vel[3:6]
-        positions = d.site_xpos[self._sole_sites]  # fancy indexing: a copy
-        positions.flags.writeable = False
-        velocities.flags.writeable = False
-        return positions, velocities
+        return self._sensor.soles(self.model, self.data)
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -875,7 +508,7 @@ class MarchSimulation:
         mode = contact_mode(ref.planned_contact, measured.in_contact)
         feet = tuple(k for k in (0, 1) if mode[k])
         try:
-            out = self._active.compute(q, v, ref, feet, xdd_residual)
+            out = self._controllers.active.compute(q, v, ref, feet, xdd_residual)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             self.diverged = True
             self.fell = True
@@ -884,15 +517,9 @@ class MarchSimulation:
             self.diverged = True
             self.fell = True
             return None
-        if self._stepper is not None:  # ctrl, the MuJoCo steps and the failure check in C++
-            fell, diverged = self._stepper.step(out.tau)
-            self.fell = self.fell or fell or diverged
-            self.diverged = self.diverged or diverged
-        else:
-            self.data.ctrl[:] = out.tau
-            for _ in range(self.sim_config.control_decimation):
-                mujoco.mj_step(self.model, self.data)
-            self._check_failure()
+        fell, diverged = self._backend.step(out.tau)  # ctrl, MuJoCo steps, failure check
+        self.fell = self.fell or fell or diverged
+        self.diverged = self.diverged or diverged
         self.last_output = out
         self._tick += 1
         self._set_push(self.time)
@@ -935,7 +562,7 @@ class MarchSimulation:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n must be an int >= 0 (ticks), got {n!r}")
         n = int(n)
-        if self._stepper is not None and not self._log_enabled and not self.done:
+        if self.backend == "native" and not self._log_enabled and not self.done:
             return self._run_ticks_native(n, xdd_residual)
         return self._ticks_record(self._control_steps(n, xdd_residual))
 
@@ -951,76 +578,35 @@ class MarchSimulation:
                 break
         return records
 
-    def _ticks_record(
-        self,
-        records: list[TickRecord],
-        rows: np.ndarray | None = None,
-        planned: np.ndarray | None = None,
-        feet: np.ndarray | None = None,
-        last_measured: Measured | None = None,
-        last_output: ControlOutput | None = None,
-    ) -> TicksRecord:
-        """A :class:`TicksRecord` of native rows (optional) followed by control_step records."""
-        parts = [] if rows is None else [rows]
-        plan_parts = [] if planned is None else [planned]
-        feet_parts = [] if feet is None else [feet]
-        for record in records:
-            parts.append(TicksRecord.row_of(record)[None])
-            plan_parts.append(np.array([record.reference.planned_contact], dtype=bool))
-            feet_parts.append(np.stack(record.reference.foot_positions)[None])
-            if record.measured is not None:
-                last_measured = record.measured
-        all_rows = _joined(parts, np.zeros((0, RUN_WIDTH)))
-        all_planned = _joined(plan_parts, np.zeros((0, 2), dtype=bool))
-        all_feet = _joined(feet_parts, np.zeros((0, 2, 3)))
-        for a in (all_rows, all_planned, all_feet):
-            a.flags.writeable = False
-        if records:
-            last_output = records[-1].output
-        return TicksRecord(
-            rows=all_rows,
-            planned_contact=all_planned,
-            foot_references=all_feet,
-            last_output=last_output,
-            last_measured=last_measured,
-            fell=self.fell,
-            diverged=self.diverged,
-        )
+    def _ticks_record(self, records: list[TickRecord]) -> TicksRecord:
+        """A :class:`TicksRecord` of control_step records."""
+        return ticks_record(records, self.fell, self.diverged)
 
-    def _tick_plan(self, n: int) -> _TickPlan:
+    def _tick_plan(self, n: int) -> TickPlan:
         """The plan of the ticks from now on (rows for the rest of the episode and n more)."""
         plan = self._plan
-        if plan is not None and self._tick - plan.tick0 + n < len(plan.times):
+        if plan is not None and plan.covers(self._tick, n):
             return plan
-        dec = self.sim_config.control_decimation
         remaining = max(math.ceil((self.planner.duration - self.time) / self.dt), 0)
-        rows = remaining + n + 2
-        # The times MuJoCo will reach: mj_step adds the timestep to data.time (a sequential
-        # sum, as cumsum's), so the table's times equal the simulation's bit for bit.
-        t0 = float(self.data.time)
-        steps = np.full(rows * dec + 1, float(self.model.opt.timestep))
-        steps[0] = t0
-        times = np.cumsum(steps)[::dec][:rows]
-        table = self.planner.reference_table(times)
-        push, push_on = self._pushes.force_table(times)
-        plan = _TickPlan(
-            tick0=self._tick,
-            times=np.ascontiguousarray(times),
-            flat=np.ascontiguousarray(table.flat),
-            planned=table.planned_contact.astype(np.uint8),
-            foot_positions=table.foot_positions,
-            push=np.ascontiguousarray(push),
-            push_on=push_on.astype(np.uint8),
+        plan = tick_plan(
+            self.planner,
+            self._pushes,
+            self._tick,
+            float(self.data.time),
+            float(self.model.opt.timestep),
+            self.sim_config.control_decimation,
+            remaining + n + 2,
         )
         self._plan = plan
         return plan
 
     def _run_ticks_native(self, n: int, xdd_residual: np.ndarray | None) -> TicksRecord:
         """:meth:`run_ticks` in one call of ``etsc_gym._native.run_ticks``."""
-        mod = _run_module()
-        controller = self._active
-        if not isinstance(controller, NativeController):  # pragma: no cover - made by backend
-            raise TypeError("the native run needs the native controller")
+        controller, backend = self._controllers.active, self._backend
+        if not isinstance(controller, NativeController) or not isinstance(
+            backend, NativeStepper
+        ):  # pragma: no cover - made by the backend
+            raise TypeError("the native run needs the native controller and stepper")
         res = None
         if xdd_residual is not None:
             res = np.ascontiguousarray(xdd_residual, dtype=float)
@@ -1030,81 +616,35 @@ class MarchSimulation:
                 )
         plan = self._tick_plan(n)
         row0 = self._tick - plan.tick0
-        out = np.empty((n, RUN_WIDTH))
-        ticks, fell, diverged, has_output, mode, stop, contact, wrenches = mod.run_ticks(
-            controller._core,
-            self._stepper,
-            plan.times,
-            plan.flat,
-            plan.planned,
-            plan.push,
-            plan.push_on,
-            self._push_body if len(self._pushes) else -1,
-            row0,
-            n,
-            res,
-            out,
-        )
-        self._tick += ticks
-        self.fell = self.fell or fell
-        self.diverged = self.diverged or diverged
-        rows = out[:ticks]
-        planned = plan.planned[row0 : row0 + ticks].astype(bool)
-        feet = plan.foot_positions[row0 : row0 + ticks]
-        last_output: ControlOutput | None = None
-        if has_output and ticks:
-            last_output = controller.last_tick_output(MODE_FEET[mode])
-            self.last_output = last_output
-        measured: Measured | None = None
-        if ticks and rows[:, RUN_SLICES["measured"]].any():
-            w = np.array(wrenches).reshape(2, 6)
-            w.flags.writeable = False
-            measured = Measured(in_contact=(bool(contact[0]), bool(contact[1])), wrenches=w)
-            if not self.diverged:
-                self._measured, self._measured_key = measured, (self._tick, self.time)
+        push_body = self._push_body if len(self._pushes) else -1
+        run = backend.run_ticks(controller, plan, push_body, row0, n, res)
+        self._tick += run.ticks
+        self.fell = self.fell or run.fell
+        self.diverged = self.diverged or run.diverged
+        if run.last_output is not None:
+            self.last_output = run.last_output
+        if run.measured is not None and not self.diverged:
+            self._measured, self._measured_key = run.measured, (self._tick, self.time)
         records: list[TickRecord] = []
-        if stop == "time mismatch":  # not expected: finish with control_step, plan anew
+        if run.time_mismatch:  # not expected: finish with control_step, plan anew
             self._plan = None
-            records = self._control_steps(n - ticks, xdd_residual)
-        return self._ticks_record(records, rows, planned, feet, measured, last_output)
+            records = self._control_steps(n - run.ticks, xdd_residual)
+        return ticks_record(
+            records,
+            self.fell,
+            self.diverged,
+            run.rows,
+            run.planned,
+            run.feet,
+            run.measured,
+            run.last_output,
+        )
 
     def _record(self, t: float, ref: Reference, measured: Measured, out: ControlOutput) -> None:
-        s = out.state
-        planned_w = out.lambda_tilde[:12].reshape(2, 6)
-        measured_w = measured.wrenches
-        self.log.append(
-            t=t,
-            e=out.e,
-            e_dot=out.e_dot,
-            com_error=out.e[0:3],
-            com=s.p_G,
-            com_ref=ref.com,
-            zmp_ref=ref.zmp,
-            xdot_N=out.xdot_N,
-            xdot_N_d=out.xdot_N_d,
-            e_N_dot=out.e_N_dot,
-            e_N_int=out.e_N_int,
-            null_velocity_error_joint=out.null_velocity_error_joint,
-            e_N_dot_idc=out.e_N_dot_idc,
-            posture_error=np.asarray(self._active.config.q_d)[
-                list(self.robot.posture_joint_indices())
-            ]
-            - s.q[7:][list(self.robot.posture_joint_indices())],
-            foot_pos=np.stack([s.foot_poses[0].translation, s.foot_poses[1].translation]),
-            foot_ref=np.stack(ref.foot_positions),
-            planned_wrench=planned_w,
-            measured_wrench=measured_w,
-            delta_C=planned_w - measured_w,
-            delta_G=out.delta_G,
-            tau=out.tau,
-            qp_status=out.qp_status,
-            qp_solved=float(out.qp_solved),
-            planned_contact=np.asarray(ref.planned_contact, dtype=float),
-            measured_contact=np.asarray(measured.in_contact, dtype=float),
-            qp_feet=np.asarray([k in out.contact_feet for k in (0, 1)], dtype=float),
-        )
+        posture = list(self.robot.posture_joint_indices())
+        self.log.append_tick(t, ref, measured, out, posture, self._controllers.active.config.q_d)
         if self._log_coupling:
-            c = coupling(self.robot, self._pin_data, s, out.space)
+            c = coupling(self.robot, self._pin_data, out.state, out.space)
             self.log.append(Lambda_N_norm=c.Lambda_norm, Gamma_N_norm=c.Gamma_norm)
 
     def run(self, duration: float | None = None, progress: object = None) -> TickLog:

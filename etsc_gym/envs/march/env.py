@@ -41,7 +41,8 @@ from etsc_gym.envs.march.spaces import (
 )
 from etsc_gym.model.robot import load_robot
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
-from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig
+from etsc_gym.sim.records import Measured
+from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 from etsc_gym.validation import finite_pair, finite_real
 
 __all__ = ["RENDER_MODES", "ETSCMarchEnv"]

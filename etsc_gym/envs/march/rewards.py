@@ -1,6 +1,6 @@
 """The rewards of ``ETSCMarch-v0`` as pure functions of the step's tick records.
 
-:func:`summarize_ticks` reduces the :class:`~etsc_gym.sim.simulation.TicksRecord` of one env
+:func:`summarize_ticks` reduces the :class:`~etsc_gym.sim.records.TicksRecord` of one env
 step to per-tick sums; :func:`get_reward` turns them into the reward and its ``reward_*``
 terms (like Gymnasium's Humanoid-v5 ``_get_rew``). The class docs' Rewards section is the
 specification.
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.sim.simulation import RUN_SLICES, Measured, TicksRecord
+from etsc_gym.sim.records import RUN_SLICES, Measured, TicksRecord
 
 __all__ = [
     "COM_ERROR_SCALE",

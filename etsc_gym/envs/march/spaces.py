@@ -16,7 +16,8 @@ import numpy as np
 from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.dynamics.layout import TASK_ROWS, X_E
-from etsc_gym.sim.simulation import Measured, SimObservation
+from etsc_gym.sim.records import Measured
+from etsc_gym.sim.simulation import SimObservation
 
 __all__ = [
     "ACTION_MODES",
