@@ -14,7 +14,8 @@ import pytest
 
 from etsc_gym.cli import main
 from etsc_gym.study import sweep
-from etsc_gym.study.sweep import RunKey, SweepGrid, run_rng, run_sweep
+from etsc_gym.study.sweep import run_sweep
+from etsc_gym.study.sweep_grid import RunKey, SweepGrid, run_rng
 from etsc_gym.study.sweep_report import (
     claims_across_map,
     group_cells,

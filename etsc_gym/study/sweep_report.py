@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from etsc_gym.study.report import CLAIMS
+from etsc_gym.study.sweep_grid import ONSET_WINDOW, PUSH_WINDOW
 
 #: Survival a cell needs to count as survived in the limits [-].
 LIMIT_SURVIVAL: float = 0.9
@@ -392,14 +393,10 @@ def markdown(data: dict[str, Any]) -> str:
 
 
 def _final_window() -> str:
-    from etsc_gym.study.sweep import ONSET_WINDOW
-
     return f"{ONSET_WINDOW:g}"
 
 
 def _push_window() -> str:
-    from etsc_gym.study.sweep import PUSH_WINDOW
-
     return f"{PUSH_WINDOW:g}"
 
 
