@@ -92,7 +92,8 @@ _SWEEP_FLAGS = {
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from etsc_gym.study.sweep import SweepGrid, run_sweep
+    from etsc_gym.study.sweep import run_sweep
+    from etsc_gym.study.sweep_grid import SweepGrid
     from etsc_gym.study.sweep_report import cell_summary, group_cells
 
     prefix = "etsc-gym sweep: error:"
@@ -382,7 +383,9 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     try:
-        from etsc_gym.rl.experiment import ExperimentConfig, markdown_summary, run_experiment
+        from etsc_gym.rl.experiment import run_experiment
+        from etsc_gym.rl.experiment_config import ExperimentConfig
+        from etsc_gym.rl.experiment_summary import markdown_summary
     except ImportError as exc:  # the rl extra is missing
         return _missing_rl_extra("rl-experiment", exc)
     try:
@@ -433,7 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--quiet", action="store_true", help="no progress bar")
     cmp_.set_defaults(func=_cmd_compare)
 
-    from etsc_gym.study.sweep import DEFAULT_PUSHES, DEFAULT_TOUCHDOWN_VELOCITIES
+    from etsc_gym.study.sweep_grid import DEFAULT_PUSHES, DEFAULT_TOUCHDOWN_VELOCITIES
 
     sw = sub.add_parser(
         "sweep", help="robustness map: controllers x touchdown speed x push x seeds (Ray)"

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from etsc_gym.envs.evaluate import evaluate_baseline
-from etsc_gym.rl.experiment import agent_summary, verdict
+from etsc_gym.rl.comparison import agent_summary, verdict
 from etsc_gym.rl.train import load_policy, policy_action, run_config
 
 

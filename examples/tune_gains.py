@@ -30,7 +30,7 @@ from pathlib import Path
 
 from etsc_gym.envs.march.spaces import GAIN_NAMES
 from etsc_gym.rl.evaluate import Agent, evaluate_agents
-from etsc_gym.rl.experiment import agent_summary, verdict
+from etsc_gym.rl.comparison import agent_summary, verdict
 
 NOMINAL = "nominal"
 

@@ -356,7 +356,7 @@ TINY_TRAIN: dict[str, Any] = {
 def test_experiment_end_to_end(tmp_path: Path) -> None:
     """rl-experiment trains 2 seeds, selects on validation, tests on held-out seeds, writes all."""
     from etsc_gym.rl.evaluate import Agent, evaluate_agents
-    from etsc_gym.rl.experiment import select_policy
+    from etsc_gym.rl.selection import select_policy
 
     config = {
         "train": TINY_TRAIN,
@@ -481,7 +481,7 @@ def test_constant_action_agents() -> None:
 def test_bad_constant_action_and_reference() -> None:
     """A policy with an action, non-finite or mistyped actions and references are clear errors."""
     from etsc_gym.rl.evaluate import Agent
-    from etsc_gym.rl.experiment import ExperimentConfig, reference_agent
+    from etsc_gym.rl.experiment_config import ExperimentConfig, reference_agent
 
     with pytest.raises(ValueError, match="not both"):
         Agent("osc", policy="x.zip", action=(0.0,))
@@ -512,7 +512,8 @@ def test_bad_constant_action_and_reference() -> None:
 
 def test_experiment_statistics() -> None:
     """Best baseline, paired fall interval, exact McNemar and the target verdict, by hand."""
-    from etsc_gym.rl.experiment import compare_to_baselines, mcnemar_exact, select_policy, verdict
+    from etsc_gym.rl.comparison import compare_to_baselines, mcnemar_exact, verdict
+    from etsc_gym.rl.selection import select_policy
 
     def episodes(falls: list[int], com: float) -> list[dict[str, Any]]:
         return [
@@ -558,7 +559,7 @@ def test_experiment_statistics() -> None:
 
 def test_selection_holding_the_com() -> None:
     """With a CoM limit: the fewest falls among rows within it, else the lowest CoM error."""
-    from etsc_gym.rl.experiment import select_policy
+    from etsc_gym.rl.selection import select_policy
 
     rng = np.random.default_rng(4)
     for _ in range(200):
@@ -584,7 +585,7 @@ def test_selection_holding_the_com() -> None:
 
 def test_bad_experiment_config() -> None:
     """Overlapping validation/test seeds, unknown baselines and keys are clear errors."""
-    from etsc_gym.rl.experiment import ExperimentConfig
+    from etsc_gym.rl.experiment_config import ExperimentConfig
 
     with pytest.raises(ValueError, match="overlap"):
         ExperimentConfig(train=TINY_TRAIN, validation_seed=100, test_seed=110)
@@ -611,7 +612,7 @@ def test_bad_experiment_config() -> None:
 )
 def test_shipped_experiment_config_is_valid(path: Path) -> None:
     """Each shipped experiment config constructs, its references' actions fit their modes."""
-    from etsc_gym.rl.experiment import ExperimentConfig, reference_agent
+    from etsc_gym.rl.experiment_config import ExperimentConfig, reference_agent
 
     config = ExperimentConfig.from_json(path)
     for name, spec in config.references.items():
