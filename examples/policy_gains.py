@@ -23,8 +23,8 @@ import numpy as np
 
 from etsc_gym.envs.evaluate import evaluate_baseline
 from etsc_gym.envs.march.spaces import GAIN_NAMES
-from etsc_gym.rl.evaluate import Agent, evaluate_agents
 from etsc_gym.rl.comparison import agent_summary, verdict
+from etsc_gym.rl.evaluate import Agent, evaluate_agents
 from etsc_gym.rl.train import load_policy, policy_action, run_config
 
 

@@ -29,8 +29,8 @@ import math
 from pathlib import Path
 
 from etsc_gym.envs.march.spaces import GAIN_NAMES
-from etsc_gym.rl.evaluate import Agent, evaluate_agents
 from etsc_gym.rl.comparison import agent_summary, verdict
+from etsc_gym.rl.evaluate import Agent, evaluate_agents
 
 NOMINAL = "nominal"
 
