@@ -44,7 +44,7 @@ if TYPE_CHECKING:  # the heavy modules are imported by the functions that use th
     import numpy as np
 
     from etsc_gym.control.controller import ControlOutput, WholeBodyController
-    from etsc_gym.control.planner import Reference
+    from etsc_gym.control.reference import Reference
 
 #: What a controller's ``compute`` was called with: (q, v, reference, feet, residual).
 ComputeArgs = tuple[Any, Any, Any, tuple[int, ...], Any]

@@ -25,7 +25,8 @@ from etsc_gym.control.native import (
     native_available,
     resolve_backend,
 )
-from etsc_gym.control.planner import MarchConfig, flat_reference
+from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.reference import flat_reference
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation
 from tests.conftest import com_residual, random_state

@@ -9,15 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from etsc_gym.control.planner import (
-    FOOT_NAMES,
-    InitialPoses,
-    MarchConfig,
-    MarchPlanner,
-    Reference,
-    contact_mode,
-    swing_polynomial,
-)
+from etsc_gym.control.planner import InitialPoses, MarchConfig, MarchPlanner
+from etsc_gym.control.reference import FOOT_NAMES, Reference, contact_mode
+from etsc_gym.control.swing import swing_polynomial
 
 FOOT_HALF_WIDTH = 0.04  # [m] (foot width 0.08)
 FOOT_HALF_LENGTH = 0.08  # [m] (foot length 0.16)

@@ -40,8 +40,8 @@ from scipy.linalg.lapack import dposv
 
 from etsc_gym.control import laws
 from etsc_gym.control.config import OSC_KINDS, ControllerConfig, Gains
-from etsc_gym.control.planner import Reference
 from etsc_gym.control.qp import ContactQP
+from etsc_gym.control.reference import Reference
 from etsc_gym.control.tasks import N_TASK_ROWS, task_errors
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.dynamics.coupling import coriolis_matrix_xi

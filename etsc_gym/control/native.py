@@ -36,7 +36,7 @@ import pinocchio as pin
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
-from etsc_gym.control.planner import Reference, flat_reference
+from etsc_gym.control.reference import Reference, flat_reference
 from etsc_gym.dynamics.extended import ExtendedSpace
 from etsc_gym.dynamics.state import M_TASK, DynamicsState
 from etsc_gym.frozen import fast_frozen

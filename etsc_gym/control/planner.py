@@ -83,141 +83,25 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
-from numbers import Integral, Real
-from typing import Any
+from numbers import Integral
 
 import numpy as np
 
-__all__ = [
-    "FLAT_REFERENCE_FIELDS",
-    "FLAT_REFERENCE_SIZE",
-    "FOOT_NAMES",
-    "PHASES",
-    "InitialPoses",
-    "MarchConfig",
-    "MarchPlanner",
-    "Reference",
-    "ReferenceTable",
-    "contact_mode",
-    "flat_reference",
-    "swing_polynomial",
-]
-
-FOOT_NAMES: tuple[str, str] = ("left", "right")
-"""Foot order used in every ``(left, right)`` pair of this module."""
-
-PHASES: tuple[str, ...] = ("settle", "double", "single_left_swing", "single_right_swing", "final")
-"""Phase names reported by :attr:`Reference.phase`."""
+from etsc_gym.control.checks import finite_float, float_array, left_right, rotation_matrix
+from etsc_gym.control.lipm import lipm_segments
+from etsc_gym.control.reference import (
+    FLAT_AT,
+    FLAT_REFERENCE_SIZE,
+    FOOT_NAMES,
+    Reference,
+    ReferenceTable,
+    read_only,
+)
+from etsc_gym.control.swing import quartic_peak, swing_polynomial
 
 _T_EPS = 1e-9  # [s] tolerance on time bookkeeping (fitting steps into the duration)
-_ROT_TOL = 1e-6  # tolerance on R^T R = I and det R = 1 of the initial rotations
 
 
-# --------------------------------------------------------------------------------------------
-# Validation helpers
-# --------------------------------------------------------------------------------------------
-def _real(owner: str, name: str, value: Any) -> float:
-    """``value`` as a finite float, or ValueError naming ``owner.name``."""
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(float(value)):
-        raise ValueError(f"{owner}.{name} must be a finite real number, got {value!r}")
-    return float(value)
-
-
-def _vector(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``value`` as a read-only finite float array of ``shape``, or ValueError."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"{owner}.{name} must be a finite float array of shape {shape}, got {value!r}"
-        ) from exc
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise ValueError(
-            f"{owner}.{name} must be a finite float array of shape {shape}, got {value!r}"
-        )
-    arr.flags.writeable = False
-    return arr
-
-
-def _rotation(owner: str, name: str, value: Any) -> np.ndarray:
-    """``value`` as a read-only rotation matrix (orthonormal, det +1), or ValueError."""
-    R = _vector(owner, name, value, (3, 3))
-    if not np.allclose(R.T @ R, np.eye(3), atol=_ROT_TOL) or abs(np.linalg.det(R) - 1.0) > _ROT_TOL:
-        raise ValueError(
-            f"{owner}.{name} must be a rotation matrix (R^T R = I, det R = +1 within "
-            f"{_ROT_TOL}), got {value!r}"
-        )
-    return R
-
-
-def _pair(owner: str, name: str, value: Any) -> tuple[Any, Any]:
-    """``value`` as a 2-tuple (left, right), or ValueError."""
-    if not isinstance(value, (tuple, list)) or len(value) != 2:
-        raise ValueError(f"{owner}.{name} must be a (left, right) pair, got {value!r}")
-    return value[0], value[1]
-
-
-# --------------------------------------------------------------------------------------------
-# Swing profile
-# --------------------------------------------------------------------------------------------
-def _quartic_peak(c0: float, gamma: float) -> float:
-    """Max over s in [0, 1] of ``c0 s² (1 - s) + γ s² (1 - s)²`` (normalized swing height)."""
-    # f'(s) = s (a2 s² + a1 s + a0); the discriminant 9 c0² + 4 c0 γ + 4 γ² is always > 0.
-    a2, a1, a0 = 4.0 * gamma, -(3.0 * c0 + 6.0 * gamma), 2.0 * c0 + 2.0 * gamma
-    if abs(a2) < 1e-14 * c0:
-        roots = [-a0 / a1]
-    else:
-        sq = math.sqrt(a1 * a1 - 4.0 * a2 * a0)
-        roots = [(-a1 - sq) / (2.0 * a2), (-a1 + sq) / (2.0 * a2)]
-    peak = 0.0
-    for s in roots:
-        if 0.0 < s < 1.0:
-            peak = max(peak, s * s * (1.0 - s) * (c0 + gamma * (1.0 - s)))
-    return peak
-
-
-def swing_polynomial(
-    T_S: float, touchdown_velocity: float, lift_height: float | None = None
-) -> tuple[float, float, float]:
-    """Coefficients ``(c2, c3, c4)`` of the swing height ``z(τ) = c2 τ² + c3 τ³ + c4 τ⁴`` [m].
-
-    ``z(0) = ż(0) = 0``, ``z(T_S) = 0``, ``ż(T_S) = touchdown_velocity`` [m/s] (< 0). Without
-    ``lift_height`` [m] the cubic (``c4 = 0``); with it the quartic whose peak equals it, which
-    needs ``lift_height >= -27 touchdown_velocity T_S / 256`` for ``z >= 0`` (ValueError else).
-    """
-    T, v = float(T_S), float(touchdown_velocity)
-    if not (T > 0.0 and v < 0.0):
-        raise ValueError(f"swing_polynomial needs T_S > 0 and touchdown_velocity < 0, got {T}, {v}")
-    c0 = -v * T  # > 0 [m]
-    gamma = 0.0
-    if lift_height is not None:
-        h = float(lift_height)
-        h_min = 27.0 * c0 / 256.0
-        if not (math.isfinite(h) and h >= h_min * (1.0 - 1e-12)):
-            raise ValueError(
-                f"lift_height must be a finite height >= {h_min:.6g} m (= -27 v T_S / 256, the "
-                f"lowest peak with z >= 0), got {lift_height!r}"
-            )
-        lo, hi = -c0, 16.0 * max(h, c0)  # peak(lo) = h_min <= h <= z(1/2) at hi <= peak(hi)
-        for _ in range(200):  # the peak is strictly increasing in γ
-            mid = 0.5 * (lo + hi)
-            if _quartic_peak(c0, mid) < h:
-                lo = mid
-            else:
-                hi = mid
-            if hi - lo <= 1e-15 * max(1.0, abs(hi)):
-                break
-        gamma = 0.5 * (lo + hi)
-    # z = c0 (s² - s³) + γ (s² - 2 s³ + s⁴), s = τ / T
-    c2 = (c0 + gamma) / T**2
-    c3 = -(c0 + 2.0 * gamma) / T**3
-    c4 = gamma / T**4
-    return c2, c3, c4
-
-
-# --------------------------------------------------------------------------------------------
-# Data classes
-# --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MarchConfig:
     """Timing and shape of the marching-in-place plan (paper Sec. 4.1).
@@ -255,24 +139,24 @@ class MarchConfig:
     def __post_init__(self) -> None:
         o = "MarchConfig"
         for name in ("T_D", "T_S", "g"):
-            if _real(o, name, getattr(self, name)) <= 0.0:
+            if finite_float(o, name, getattr(self, name)) <= 0.0:
                 raise ValueError(f"{o}.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("t_settle", "t_final"):
-            if _real(o, name, getattr(self, name)) < 0.0:
+            if finite_float(o, name, getattr(self, name)) < 0.0:
                 raise ValueError(f"{o}.{name} must be >= 0 [s], got {getattr(self, name)!r}")
-        if _real(o, "touchdown_velocity", self.touchdown_velocity) >= 0.0:
+        if finite_float(o, "touchdown_velocity", self.touchdown_velocity) >= 0.0:
             raise ValueError(
                 f"{o}.touchdown_velocity must be < 0 [m/s] (downward at touchdown), "
                 f"got {self.touchdown_velocity!r}"
             )
-        if not 0.0 <= _real(o, "zmp_fraction", self.zmp_fraction) <= 1.0:
+        if not 0.0 <= finite_float(o, "zmp_fraction", self.zmp_fraction) <= 1.0:
             raise ValueError(f"{o}.zmp_fraction must be in [0, 1], got {self.zmp_fraction!r}")
         if self.first_swing not in FOOT_NAMES:
             raise ValueError(
                 f"{o}.first_swing must be one of {FOOT_NAMES}, got {self.first_swing!r}"
             )
         t_min = self.t_settle + self.T_D + self.t_final
-        if _real(o, "duration", self.duration) < t_min - _T_EPS:
+        if finite_float(o, "duration", self.duration) < t_min - _T_EPS:
             raise ValueError(
                 f"{o}.duration must be >= t_settle + T_D + t_final = {t_min:.6g} s, "
                 f"got {self.duration!r}"
@@ -287,7 +171,7 @@ class MarchConfig:
                     f"duration={self.duration!r} s), got {self.n_steps!r}"
                 )
         if self.lift_height is not None:
-            h = _real(o, "lift_height", self.lift_height)
+            h = finite_float(o, "lift_height", self.lift_height)
             if h < self.min_lift_height * (1.0 - 1e-12):
                 raise ValueError(
                     f"{o}.lift_height must be None or >= {self.min_lift_height:.6g} m "
@@ -348,14 +232,22 @@ class InitialPoses:
 
     def __post_init__(self) -> None:
         o = "InitialPoses"
-        object.__setattr__(self, "com", _vector(o, "com", self.com, (3,)))
-        object.__setattr__(self, "base_rotation", _rotation(o, "base_rotation", self.base_rotation))
+        object.__setattr__(self, "com", float_array(o, "com", self.com, (3,)))
+        object.__setattr__(
+            self, "base_rotation", rotation_matrix(o, "base_rotation", self.base_rotation)
+        )
         for name in ("foot_positions", "hand_positions"):
-            left, right = _pair(o, name, getattr(self, name))
-            value = (_vector(o, f"{name}[0]", left, (3,)), _vector(o, f"{name}[1]", right, (3,)))
+            left, right = left_right(o, name, getattr(self, name))
+            value = (
+                float_array(o, f"{name}[0]", left, (3,)),
+                float_array(o, f"{name}[1]", right, (3,)),
+            )
             object.__setattr__(self, name, value)
-        left, right = _pair(o, "foot_rotations", self.foot_rotations)
-        rots = (_rotation(o, "foot_rotations[0]", left), _rotation(o, "foot_rotations[1]", right))
+        left, right = left_right(o, "foot_rotations", self.foot_rotations)
+        rots = (
+            rotation_matrix(o, "foot_rotations[0]", left),
+            rotation_matrix(o, "foot_rotations[1]", right),
+        )
         object.__setattr__(self, "foot_rotations", rots)
         fl, fr = self.foot_positions
         if not fl[1] > fr[1]:
@@ -369,159 +261,6 @@ class InitialPoses:
                 f"{o}.com: the CoM must be above the ground (mean foot z = {ground!r} m), "
                 f"got z = {self.com[2]!r}"
             )
-
-
-@dataclass(frozen=True, eq=False)
-class Reference:
-    """The plan at one time ``t`` [s], world frame. All arrays are read-only.
-
-    Attributes:
-        t: time [s].
-        com, com_vel, com_acc: CoM position [m], velocity [m/s], acceleration [m/s²], (3,).
-        base_rotation: (3, 3); base_ang_vel [rad/s], base_ang_acc [rad/s²]: (3,), zero.
-        foot_positions, foot_velocities, foot_accelerations: (left, right) sole origins,
-            (3,) each [m], [m/s], [m/s²].
-        foot_rotations: (left, right) (3, 3).
-        hand_positions, hand_velocities, hand_accelerations: (left, right) (3,) each; the
-            velocities and accelerations are zero.
-        zmp: (2,) x, y [m].
-        planned_contact: (left, right) feet planned in contact.
-        phase: one of :data:`PHASES`.
-        gait_phase: in [0, 1), position within the current ``2 (T_D + T_S)`` cycle counted
-            from the end of the settle phase; 0 during settle and final standing.
-    """
-
-    t: float
-    com: np.ndarray
-    com_vel: np.ndarray
-    com_acc: np.ndarray
-    base_rotation: np.ndarray
-    base_ang_vel: np.ndarray
-    base_ang_acc: np.ndarray
-    foot_positions: tuple[np.ndarray, np.ndarray]
-    foot_velocities: tuple[np.ndarray, np.ndarray]
-    foot_accelerations: tuple[np.ndarray, np.ndarray]
-    foot_rotations: tuple[np.ndarray, np.ndarray]
-    hand_positions: tuple[np.ndarray, np.ndarray]
-    hand_velocities: tuple[np.ndarray, np.ndarray]
-    hand_accelerations: tuple[np.ndarray, np.ndarray]
-    zmp: np.ndarray
-    planned_contact: tuple[bool, bool]
-    phase: str
-    gait_phase: float
-
-    def __post_init__(self) -> None:
-        # Cheap checks only: a Reference is built at 500 Hz.
-        if self.phase not in PHASES:
-            raise ValueError(f"Reference.phase must be one of {PHASES}, got {self.phase!r}")
-        if not 0.0 <= self.gait_phase < 1.0:
-            raise ValueError(f"Reference.gait_phase must be in [0, 1), got {self.gait_phase!r}")
-        if len(self.planned_contact) != 2:
-            raise ValueError(
-                f"Reference.planned_contact must be a (left, right) pair, "
-                f"got {self.planned_contact!r}"
-            )
-
-
-def contact_mode(planned: tuple[bool, bool], measured: tuple[bool, bool]) -> tuple[bool, bool]:
-    """The feet ``(left, right)`` the controller's QP treats as in contact.
-
-    Rule: a foot is in the QP when it is planned in contact AND measured in contact (a foot
-    landing late stays out until it touches; a foot landing early is NOT added before its
-    planned touchdown). If that leaves no foot at all (e.g. the stance foot bounces), fall back
-    to the planned set; if the planned set is empty too, the result is empty.
-    """
-    pl, pr = _pair("contact_mode", "planned", planned)
-    ml, mr = _pair("contact_mode", "measured", measured)
-    pl, pr = bool(pl), bool(pr)
-    active = (pl and bool(ml), pr and bool(mr))
-    if active[0] or active[1]:
-        return active
-    return (pl, pr)
-
-
-#: The reference as one flat vector (the compiled tick's input): (Reference field, size) in
-#: order, (left, right) pairs one after the other, rotations row-major.
-FLAT_REFERENCE_FIELDS: tuple[tuple[str, int], ...] = (
-    ("com", 3),
-    ("com_vel", 3),
-    ("com_acc", 3),
-    ("base_rotation", 9),
-    ("base_ang_vel", 3),
-    ("base_ang_acc", 3),
-    ("foot_positions", 6),
-    ("foot_velocities", 6),
-    ("foot_accelerations", 6),
-    ("foot_rotations", 18),
-    ("hand_positions", 6),
-    ("hand_velocities", 6),
-    ("hand_accelerations", 6),
-)
-#: Length of :func:`flat_reference` (78).
-FLAT_REFERENCE_SIZE: int = sum(size for _, size in FLAT_REFERENCE_FIELDS)
-#: Where each field starts in the flat vector.
-_FLAT_AT: dict[str, int] = {
-    name: sum(size for _, size in FLAT_REFERENCE_FIELDS[:i])
-    for i, (name, _) in enumerate(FLAT_REFERENCE_FIELDS)
-}
-_FLAT_FEET = slice(_FLAT_AT["foot_positions"], _FLAT_AT["foot_positions"] + 6)
-
-
-def flat_reference(ref: Reference) -> np.ndarray:
-    """``ref`` as the flat vector of :data:`FLAT_REFERENCE_FIELDS` (78,)."""
-    return np.concatenate(
-        (
-            ref.com,
-            ref.com_vel,
-            ref.com_acc,
-            ref.base_rotation.ravel(),
-            ref.base_ang_vel,
-            ref.base_ang_acc,
-            *ref.foot_positions,
-            *ref.foot_velocities,
-            *ref.foot_accelerations,
-            ref.foot_rotations[0].ravel(),
-            ref.foot_rotations[1].ravel(),
-            *ref.hand_positions,
-            *ref.hand_velocities,
-            *ref.hand_accelerations,
-        )
-    )
-
-
-@dataclass(frozen=True, eq=False)
-class ReferenceTable:
-    """The plan at many times at once (:meth:`MarchPlanner.reference_table`), read-only arrays.
-
-    Row i is :meth:`MarchPlanner.reference` at ``times[i]``, bit for bit.
-
-    Attributes:
-        times: (k,) [s].
-        flat: (k, 78) :func:`flat_reference` of each row.
-        planned_contact: (k, 2) bool, (left, right).
-        gait_phase: (k,) in [0, 1).
-    """
-
-    times: np.ndarray
-    flat: np.ndarray
-    planned_contact: np.ndarray
-    gait_phase: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.times.shape[0])
-
-    @property
-    def foot_positions(self) -> np.ndarray:
-        """(k, 2, 3) planned sole origins [m]."""
-        return self.flat[:, _FLAT_FEET].reshape(-1, 2, 3)
-
-
-# --------------------------------------------------------------------------------------------
-# Planner
-# --------------------------------------------------------------------------------------------
-def _ro(a: np.ndarray) -> np.ndarray:
-    a.flags.writeable = False
-    return a
 
 
 class MarchPlanner:
@@ -580,42 +319,16 @@ class MarchPlanner:
         self._T_end = segs[-1][1]
 
         # ---- LIPM two-point BVP, exact, via the divergent/convergent split (module doc)
-        w = self._omega
+        t0, t1 = [s[0] for s in segs], [s[1] for s in segs]
+        p0, p1 = [s[2] for s in segs], [s[3] for s in segs]
+        slope, decay, self._P, self._W = lipm_segments(t0, t1, p0, p1, self._omega)
         n = len(segs)
-        t0 = [s[0] for s in segs]
-        p0 = [s[2] for s in segs]
-        p1 = [s[3] for s in segs]
-        dt = [s[1] - s[0] for s in segs]
-        slope = [(p1[k] - p0[k]) / dt[k] for k in range(n)]
-        decay = [math.exp(-w * dt[k]) for k in range(n)]
-        # ξ(t_k) = xi0[k] + E[k] ξ(T_end);  ζ(t_k) = ze0[k] + F[k] ζ(0); k = 0..n (n = T_end)
-        xi0, E = [0.0] * (n + 1), [1.0] * (n + 1)
-        for k in range(n - 1, -1, -1):
-            off = slope[k] / w
-            xi0[k] = p0[k] + off + (xi0[k + 1] - p1[k] - off) * decay[k]
-            E[k] = E[k + 1] * decay[k]
-        ze0, F = [0.0] * (n + 1), [1.0] * (n + 1)
-        for k in range(n):
-            off = slope[k] / w
-            ze0[k + 1] = p1[k] - off + (ze0[k] - p0[k] + off) * decay[k]
-            F[k + 1] = F[k] * decay[k]
-        # y(0) = p(0): xi(0) + ze(0) = 2 p(0); y(T) = p(T): xi(T) + ze(T) = 2 p(T)
-        e = E[0]  # = F[n] = exp(-ω T_end)
-        r1 = 2.0 * p0[0] - xi0[0]
-        r2 = 2.0 * p1[-1] - ze0[n]
-        xi_T = (r2 - e * r1) / (1.0 - e * e)
-        ze_0 = (r1 - e * r2) / (1.0 - e * e)
-        xi = [xi0[k] + E[k] * xi_T for k in range(n + 1)]
-        ze = [ze0[k] + F[k] * ze_0 for k in range(n + 1)]
-        # y - zmp = P_k exp(-ω (t_{k+1} - t)) + W_k exp(-ω (t - t_k))
-        self._P = [0.5 * (xi[k + 1] - p1[k] - slope[k] / w) for k in range(n)]
-        self._W = [0.5 * (ze[k] - p0[k] + slope[k] / w) for k in range(n)]
         self._segments = []
         for k in range(n):
             u = self._P[k] * decay[k]
             self._segments.append((t0[k], segs[k][1], p0[k], p1[k], u + self._W[k], u - self._W[k]))
         self._t0 = t0
-        self._t1 = [s[1] for s in segs]
+        self._t1 = t1
         self._p0 = p0
         self._slope = slope
         self._phase = [s[4] for s in segs]
@@ -624,7 +337,7 @@ class MarchPlanner:
         self._cycle = cfg.cycle_period
 
         # ---- constant, read-only output arrays shared by every Reference
-        self._zero3 = _ro(np.zeros(3))
+        self._zero3 = read_only(np.zeros(3))
         self._zero_pair = (self._zero3, self._zero3)
         self._feet = initial.foot_positions
         self._foot_rot = initial.foot_rotations
@@ -685,7 +398,7 @@ class MarchPlanner:
     def swing_peak_height(self) -> float:
         """Peak height of the swing foot above its initial height [m]."""
         gamma = self._swing_coeffs[2] * float(self.config.T_S) ** 4
-        return _quartic_peak(-self.config.touchdown_velocity * self.config.T_S, gamma)
+        return quartic_peak(-self.config.touchdown_velocity * self.config.T_S, gamma)
 
     # ---------------------------------------------------------------- evaluation
     def _segment(self, t: float) -> int:
@@ -758,9 +471,9 @@ class MarchPlanner:
         if swing >= 0:
             z, zd, zdd = self.swing_profile(t - self._t0[k])
             f0 = self._feet[swing]
-            pos = _ro(np.array((f0[0], f0[1], f0[2] + z)))
-            vel = _ro(np.array((0.0, 0.0, zd)))
-            acc = _ro(np.array((0.0, 0.0, zdd)))
+            pos = read_only(np.array((f0[0], f0[1], f0[2] + z)))
+            vel = read_only(np.array((0.0, 0.0, zd)))
+            acc = read_only(np.array((0.0, 0.0, zdd)))
             z3 = self._zero3
             if swing == 0:
                 feet_p, feet_v, feet_a = (pos, self._feet[1]), (vel, z3), (acc, z3)
@@ -768,9 +481,9 @@ class MarchPlanner:
                 feet_p, feet_v, feet_a = (self._feet[0], pos), (z3, vel), (z3, acc)
         return Reference(
             t=t_in,
-            com=_ro(np.array((self._x0, y, self._z0))),
-            com_vel=_ro(np.array((0.0, yd, 0.0))),
-            com_acc=_ro(np.array((0.0, ydd, 0.0))),
+            com=read_only(np.array((self._x0, y, self._z0))),
+            com_vel=read_only(np.array((0.0, yd, 0.0))),
+            com_acc=read_only(np.array((0.0, ydd, 0.0))),
             base_rotation=self._base_rot,
             base_ang_vel=self._zero3,
             base_ang_acc=self._zero3,
@@ -781,7 +494,7 @@ class MarchPlanner:
             hand_positions=self._hands,
             hand_velocities=self._zero_pair,
             hand_accelerations=self._zero_pair,
-            zmp=_ro(np.array((self._x0, p))),
+            zmp=read_only(np.array((self._x0, p))),
             planned_contact=self._contact[swing],
             phase=phase,
             gait_phase=gait,
@@ -834,7 +547,7 @@ class MarchPlanner:
         g[~((g >= 0.0) & (g < 1.0))] = 0.0
         gait[walking] = g
 
-        at = _FLAT_AT
+        at = FLAT_AT
         flat = np.zeros((n, FLAT_REFERENCE_SIZE))
         flat[:, at["com"]] = self._x0
         flat[:, at["com"] + 1] = y

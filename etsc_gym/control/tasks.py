@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from etsc_gym.control.planner import Reference
+from etsc_gym.control.reference import Reference
 from etsc_gym.dynamics.layout import N_TASK_ROWS
 from etsc_gym.dynamics.state import DynamicsState
 from etsc_gym.frozen import fast_frozen

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.control.planner import Reference
+from etsc_gym.control.reference import Reference
 
 
 @dataclass(frozen=True)
