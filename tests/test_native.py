@@ -314,7 +314,8 @@ def test_default_backend_falls_back_with_a_warning(monkeypatch: pytest.MonkeyPat
 @native
 def test_bench_reports_both_backends() -> None:
     """`bench`'s native rows name both backends and have every controller's figures."""
-    from etsc_gym.bench import CONTROLLERS, bench_native
+    from etsc_gym.bench.control import bench_native
+    from etsc_gym.control.config import CONTROLLERS
 
     results = bench_native(0.1)
     assert results["backends"] == "python,native" and results["backend_native"] is True

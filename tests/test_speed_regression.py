@@ -20,8 +20,9 @@ import pytest
 from etsc_gym.control import laws
 from etsc_gym.control.config import CONTROLLERS, OSC_KINDS, ControllerConfig
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
-from etsc_gym.control.planner import MarchConfig, Reference
+from etsc_gym.control.planner import MarchConfig
 from etsc_gym.control.qp import ContactQP
+from etsc_gym.control.reference import Reference
 from etsc_gym.control.tasks import N_TASK_ROWS, TaskErrors, orientation_error
 from etsc_gym.dynamics import coupling as cp
 from etsc_gym.dynamics import extended as ext
@@ -313,7 +314,9 @@ def test_timer_splits_each_tick(robot: Robot) -> None:
 
 def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> None:
     """`bench --quick --json`, through its own argparse parser, prints every documented key."""
-    from etsc_gym.bench import CONTROLLERS, TICK_PARTS, add_bench_parser
+    from etsc_gym.bench import add_bench_parser
+    from etsc_gym.bench.control import TICK_PARTS
+    from etsc_gym.control.config import CONTROLLERS
 
     parser = argparse.ArgumentParser(prog="etsc-gym")
     add_bench_parser(parser.add_subparsers(dest="command", required=True))

@@ -1,0 +1,85 @@
+"""``etsc-gym bench``: how fast the controllers, the simulation and the environment run.
+
+:func:`run_bench` runs every section of the package in one run; :func:`add_bench_parser`
+registers the ``bench`` sub-command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from etsc_gym.bench.control import (
+    MARCH_DURATION,
+    bench_controller,
+    bench_native,
+    bench_native_qp,
+    bench_qp_backends,
+)
+from etsc_gym.bench.environment import bench_env, bench_humanoid_v5, bench_import, bench_mujoco_raw
+from etsc_gym.bench.report import format_report
+from etsc_gym.bench.timing import machine_info, number
+from etsc_gym.control.config import CONTROLLERS
+
+
+def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Measure everything listed in the module docstring in one run; one flat key per figure.
+
+    Args:
+        quick: a short version (a few hundred ticks, tens of env steps) for tests.
+        progress: optional callable receiving the name of each stage as it starts.
+    """
+    say = progress if progress is not None else (lambda _msg: None)
+    duration = 0.4 if quick else MARCH_DURATION
+    results: dict[str, Any] = {"quick": quick}
+    results.update(machine_info())
+    for kind in CONTROLLERS:
+        say(f"{kind} march")
+        results.update(bench_controller(kind, duration))
+    say("native backend")
+    results.update(bench_native(duration))
+    results.update(bench_native_qp(0.2 if quick else 10.0))
+    say("QP backends in lockstep")
+    results.update(bench_qp_backends(0.2 if quick else 10.0))
+    say("ETSCMarch-v0")
+    for backend in ("python", "native") if results["backend_native"] else ("python",):
+        if quick:
+            results.update(bench_env(n_steps=30, n_timed=20, n_vec_steps=10, backend=backend))
+        else:
+            results.update(bench_env(1000, 600, 600, backend=backend))
+    say("references")
+    results.update(bench_mujoco_raw(1000 if quick else 20000))
+    results.update(bench_humanoid_v5(100 if quick else 3000))
+    native_sps = number(results.get("env_sps_1_native"))
+    humanoid_sps = number(results.get("humanoid_v5_sps"))
+    if native_sps is not None and humanoid_sps:
+        results["env_vs_humanoid_native"] = native_sps / humanoid_sps
+    say("import etsc_gym")
+    results.update(bench_import(2 if quick else 5))
+    return results
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr))
+    results = run_bench(quick=args.quick, progress=progress)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print(format_report(results))
+    return 0
+
+
+def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``bench [--json] [--quick]`` on an ``argparse`` sub-parser collection."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "bench",
+        help="measure controller tick, simulation and env speed against the targets",
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    parser.add_argument("--json", action="store_true", help="print one flat JSON object")
+    parser.add_argument("--quick", action="store_true", help="short runs (for tests)")
+    parser.set_defaults(func=_cmd_bench)
+    return parser
