@@ -546,9 +546,10 @@ class MarchSimulation:
 
         With the native backend and the log off the ticks run in one call of
         ``etsc_gym._native.run_ticks`` (the twin of this loop, reading the plan's references
-        and the pushes from a table made once per episode: :meth:`MarchPlanner.reference_table`,
-        :meth:`Pushes.force_table`); otherwise :meth:`control_step` is called n times. Both
-        give the same record (tests/test_native_run.py).
+        and the pushes from a table of the ticks ahead made in chunks of a fixed length:
+        :meth:`MarchPlanner.reference_table`, :meth:`Pushes.force_table`); otherwise
+        :meth:`control_step` is called n times. Both give the same record
+        (tests/test_native_run.py).
 
         Args:
             n: ticks to run (>= 0).
@@ -578,11 +579,14 @@ class MarchSimulation:
         return ticks_record(records, self.fell, self.diverged)
 
     def _tick_plan(self, n: int) -> TickPlan:
-        """The plan of the ticks from now on (rows for the rest of the episode and n more)."""
+        """The plan of the ticks from now on: the current one while it covers n more ticks.
+
+        Else a new one from now on (:func:`etsc_gym.sim.tick_plan.tick_plan`: max(n, 256) + 2
+        ticks, whatever the episode's length).
+        """
         plan = self._plan
         if plan is not None and plan.covers(self._tick, n):
             return plan
-        remaining = max(math.ceil((self.planner.duration - self.time) / self.dt), 0)
         plan = tick_plan(
             self.planner,
             self._pushes,
@@ -590,7 +594,7 @@ class MarchSimulation:
             float(self.data.time),
             float(self.model.opt.timestep),
             self.sim_config.control_decimation,
-            remaining + n + 2,
+            n,
         )
         self._plan = plan
         return plan

@@ -47,7 +47,7 @@ def tick_plan(
     t0: float,
     timestep: float,
     decimation: int,
-    rows: int,
+    n: int,
 ) -> TickPlan:
     """The plan of the ticks from tick `tick0`, starting at MuJoCo's time `t0` [s].
 
@@ -58,8 +58,9 @@ def tick_plan(
         t0: MuJoCo's ``data.time`` now [s].
         timestep: MuJoCo's timestep [s].
         decimation: MuJoCo steps per tick.
-        rows: rows of the plan.
+        n: ticks the coming run needs (the plan covers max(n, PLAN_CHUNK) + 2 rows).
     """
+    rows = max(n, PLAN_CHUNK) + 2
     # The times MuJoCo will reach: mj_step adds the timestep to data.time (a sequential
     # sum, as cumsum's), so the table's times equal the simulation's bit for bit. A plan made
     # later starts from data.time then, itself such a sum, so chunks continue the same sum.
