@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from etsc_gym.control.config import PAPER_CONTROLLERS, ControllerConfig
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.sim.simulation import MarchSimulation
 
 CONTROLLERS = PAPER_CONTROLLERS

@@ -17,7 +17,7 @@ import pytest
 import etsc_gym  # noqa: F401  (registers ETSCMarch-v0)
 from etsc_gym.cli import add_evaluate_parser
 from etsc_gym.control.config import ControllerConfig
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.envs.evaluate import evaluate_baseline, format_table
 from etsc_gym.envs.march import (
     ACTION_MODES,

@@ -18,6 +18,7 @@ import pytest
 
 from etsc_gym.control.config import ControllerConfig
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import (
     BACKEND_ENV,
     NativeController,
@@ -25,7 +26,6 @@ from etsc_gym.control.native import (
     native_available,
     resolve_backend,
 )
-from etsc_gym.control.planner import MarchConfig
 from etsc_gym.control.reference import flat_reference
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation

@@ -28,8 +28,8 @@ import pytest
 import etsc_gym  # noqa: F401  (registers the environments)
 from etsc_gym.control import native as native_mod
 from etsc_gym.control.config import ControllerConfig, Gains
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import BACKEND_ENV, NativeController, native_available
-from etsc_gym.control.planner import MarchConfig
 from etsc_gym.control.reference import Reference
 from etsc_gym.envs.march import ACTION_MODES
 from etsc_gym.model import Robot

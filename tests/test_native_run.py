@@ -16,8 +16,8 @@ import pytest
 
 import etsc_gym  # noqa: F401  (registers the envs)
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import native_available, native_module
-from etsc_gym.control.planner import MarchConfig
 from etsc_gym.control.reference import flat_reference
 from etsc_gym.sim.randomization import Pushes, Randomization
 from etsc_gym.sim.records import RUN_COLUMNS

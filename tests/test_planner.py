@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from etsc_gym.control.planner import InitialPoses, MarchConfig, MarchPlanner
+from etsc_gym.control.march_config import InitialPoses, MarchConfig
+from etsc_gym.control.planner import MarchPlanner
 from etsc_gym.control.reference import FOOT_NAMES, Reference, contact_mode
 from etsc_gym.control.swing import swing_polynomial
 

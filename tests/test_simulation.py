@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from etsc_gym.control.config import ControllerConfig, Gains
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.dynamics.layout import TASK_ROWS, X_E
 from etsc_gym.sim.randomization import EpisodeDraw, Pushes
 from etsc_gym.sim.simulation import MarchSimulation

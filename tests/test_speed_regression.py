@@ -20,7 +20,7 @@ import pytest
 from etsc_gym.control import laws
 from etsc_gym.control.config import CONTROLLERS, OSC_KINDS, ControllerConfig
 from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyController
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.qp import ContactQP
 from etsc_gym.control.reference import Reference
 from etsc_gym.control.tasks import N_TASK_ROWS, TaskErrors, orientation_error

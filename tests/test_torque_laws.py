@@ -26,7 +26,8 @@ import pytest
 from etsc_gym.control import laws
 from etsc_gym.control.config import CONTROLLERS, OSC_KINDS, ControllerConfig
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
-from etsc_gym.control.planner import MarchConfig, MarchPlanner
+from etsc_gym.control.march_config import MarchConfig
+from etsc_gym.control.planner import MarchPlanner
 from etsc_gym.control.tasks import N_TASK_ROWS
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.dynamics.coordinates import base_rotation

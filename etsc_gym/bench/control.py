@@ -39,7 +39,7 @@ def bench_controller(kind: str, duration: float = MARCH_DURATION) -> dict[str, f
 
     from etsc_gym.control.config import ControllerConfig
     from etsc_gym.control.controller import TickTimer
-    from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.control.march_config import MarchConfig
     from etsc_gym.sim import simulation, stepping
 
     sim = simulation.MarchSimulation(
@@ -126,8 +126,8 @@ def bench_native(duration: float = MARCH_DURATION) -> dict[str, Any]:
 
     from etsc_gym.control.config import ControllerConfig
     from etsc_gym.control.controller import TickTimer, WholeBodyController
+    from etsc_gym.control.march_config import MarchConfig
     from etsc_gym.control.native import NativeController, native_available
-    from etsc_gym.control.planner import MarchConfig
     from etsc_gym.sim.simulation import MarchSimulation
 
     ok, why = native_available()
@@ -200,8 +200,8 @@ def bench_native_qp(duration: float = MARCH_DURATION) -> dict[str, Any]:
 
     from etsc_gym.control.config import ControllerConfig
     from etsc_gym.control.controller import WholeBodyController
+    from etsc_gym.control.march_config import MarchConfig
     from etsc_gym.control.native import NativeController, native_available
-    from etsc_gym.control.planner import MarchConfig
     from etsc_gym.sim.simulation import MarchSimulation
 
     if not native_available()[0]:
@@ -246,7 +246,7 @@ def bench_qp_backends(duration: float = MARCH_DURATION) -> dict[str, float]:
 
     from etsc_gym.control.config import ControllerConfig
     from etsc_gym.control.controller import WholeBodyController
-    from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.control.march_config import MarchConfig
     from etsc_gym.control.qp import ContactQP, ContactQPConfig, ContactQPResult
     from etsc_gym.sim.simulation import MarchSimulation
 

@@ -26,8 +26,9 @@ import numpy as np
 
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
+from etsc_gym.control.march_config import InitialPoses, MarchConfig
 from etsc_gym.control.native import Controller, NativeController, resolve_backend
-from etsc_gym.control.planner import InitialPoses, MarchConfig, MarchPlanner
+from etsc_gym.control.planner import MarchPlanner
 from etsc_gym.control.reference import Reference, contact_mode
 from etsc_gym.dynamics.coordinates import pin_to_mj
 from etsc_gym.dynamics.coupling import coupling

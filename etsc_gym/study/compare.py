@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig
-from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.sim.metrics import run_metrics
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 

@@ -130,7 +130,7 @@ def _base_record(key: RunKey) -> dict[str, Any]:
 
 def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     from etsc_gym.control.config import ControllerConfig
-    from etsc_gym.control.planner import MarchConfig
+    from etsc_gym.control.march_config import MarchConfig
     from etsc_gym.dynamics.coupling import coupling
     from etsc_gym.sim.metrics import run_metrics
     from etsc_gym.sim.simulation import MarchSimulation

@@ -20,8 +20,8 @@ from gymnasium import spaces
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import Controller, resolve_backend
-from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
 from etsc_gym.envs.march.spaces import (
