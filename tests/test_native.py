@@ -18,6 +18,7 @@ import pytest
 
 from etsc_gym.control.config import ControllerConfig
 from etsc_gym.control.controller import ControlOutput, WholeBodyController
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import (
     BACKEND_ENV,
     NativeController,
@@ -25,7 +26,7 @@ from etsc_gym.control.native import (
     native_available,
     resolve_backend,
 )
-from etsc_gym.control.planner import MarchConfig, flat_reference
+from etsc_gym.control.reference import flat_reference
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation
 from tests.conftest import com_residual, random_state
@@ -313,7 +314,8 @@ def test_default_backend_falls_back_with_a_warning(monkeypatch: pytest.MonkeyPat
 @native
 def test_bench_reports_both_backends() -> None:
     """`bench`'s native rows name both backends and have every controller's figures."""
-    from etsc_gym.bench import CONTROLLERS, bench_native
+    from etsc_gym.bench.control import bench_native
+    from etsc_gym.control.config import CONTROLLERS
 
     results = bench_native(0.1)
     assert results["backends"] == "python,native" and results["backend_native"] is True

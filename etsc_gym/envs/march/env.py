@@ -20,8 +20,8 @@ from gymnasium import spaces
 
 from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
+from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import Controller, resolve_backend
-from etsc_gym.control.planner import MarchConfig
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
 from etsc_gym.envs.march.spaces import (
@@ -41,7 +41,8 @@ from etsc_gym.envs.march.spaces import (
 )
 from etsc_gym.model.robot import load_robot
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
-from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig
+from etsc_gym.sim.records import Measured
+from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 from etsc_gym.validation import finite_pair, finite_real
 
 __all__ = ["RENDER_MODES", "ETSCMarchEnv"]
