@@ -142,6 +142,12 @@ class WholeBodyController:
         self._zero6 = np.zeros(6)
         self.qp = ContactQP(self.config.qp)
         self.torque_saturations = 0
+        #: max over the ticks since it was last set to 0 of max_i (|τ_i| - τ_max,i) before
+        #: clipping, 0 when no joint exceeded its limit [N m] (the environments reset it).
+        self.torque_over_limit_peak = 0.0
+        #: Active-set iterations of the last tick's QP solve (0 without contact).
+        self.qp_iterations = 0
+        self._J_hat_T: np.ndarray | None = None  # Ĵ_T of the last tick's state
         #: Optional stage timer (see :class:`TickTimer`); None: no timing.
         self.timer: TickTimer | None = None
         self.reset()
@@ -172,6 +178,16 @@ class WholeBodyController:
     def set_gains(self, gains: Gains) -> None:
         """Use other gains from the next tick on (the environments' gains action)."""
         self.gains = gains
+
+    def task_jacobian_sigma_min(self) -> float:
+        """σ_min(Ĵ_T) at the last tick's state: the distance from a singular posture.
+
+        Ĵ_T (M_TASK x n, the task Jacobian's joint block of (2)) loses rank at a singular
+        posture (straight knees); 0 before the first tick.
+        """
+        if self._J_hat_T is None:
+            return 0.0
+        return float(np.linalg.svd(self._J_hat_T, compute_uv=False)[-1])
 
     def _gain_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonals of K_P and K_D of the current gains (cached until the gains change)."""
@@ -283,6 +299,10 @@ class WholeBodyController:
             tau = h[6:] - dot(lambda_tilde, s.J_xi[:, 6:])
 
         tau_out = tau
+        over = float(np.max(np.abs(tau) - self._tau_limits))
+        if over > self.torque_over_limit_peak:
+            self.torque_over_limit_peak = over
+        self._J_hat_T = s.J_hat_T
         if cfg.clip_torque:
             tau_out = np.maximum(tau, self._neg_tau_limits)
             np.minimum(tau_out, self._tau_limits, out=tau_out)
@@ -328,6 +348,7 @@ class WholeBodyController:
         """λ̃^opt in the m task rows (zero for feet not in contact) from the QP (15)."""
         lambda_tilde = np.zeros(M_TASK)
         if not feet:
+            self.qp_iterations = 0
             return lambda_tilde, b.copy(), "no_contact", True
         Q_T_t = s.J_xi[:, :6]
         corners, poses = s.contact_points_world, s.foot_poses
@@ -343,6 +364,7 @@ class WholeBodyController:
                 (corners[0] - poses[0].translation, corners[1] - poses[1].translation)
             )
         result = self.qp.solve_stacked(b, Q_c, p, feet)
+        self.qp_iterations = result.iterations
         lambda_tilde[rows] = result.lambda_tilde
         return lambda_tilde, result.delta_G, result.status, result.solved
 

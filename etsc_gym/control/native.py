@@ -171,6 +171,15 @@ class NativeQPCounters:
         return int(self._core.qp_failures)
 
     @property
+    def inject_failures(self) -> int:
+        """Fault injection: the next k solves use the fallback (status "fallback:injected")."""
+        return int(self._core.qp_inject_failures)
+
+    @inject_failures.setter
+    def inject_failures(self, k: int) -> None:
+        self._core.qp_inject_failures = int(k)
+
+    @property
     def failure_reasons(self) -> Counter[str]:
         """Fallbacks per reason."""
         return Counter(dict(self._core.qp_failure_reasons))
@@ -244,6 +253,7 @@ class NativeController:
             qp_eps_abs=float(qp.eps_abs),
             qp_max_iter=int(qp.max_iter),
             qp_solver=qp_solver,
+            qp_on_failure=qp.on_failure,
         )
         core = self._core
         same = (
@@ -355,6 +365,24 @@ class NativeController:
     def torque_saturations(self) -> int:
         """Ticks on which τ was clipped to the motor limits."""
         return int(self._core.torque_saturations)
+
+    @property
+    def torque_over_limit_peak(self) -> float:
+        """max over the ticks since it was last set to 0 of max_i (|τ_i| - τ_max,i) [N m]."""
+        return float(self._core.torque_over_limit_peak)
+
+    @torque_over_limit_peak.setter
+    def torque_over_limit_peak(self, value: float) -> None:
+        self._core.torque_over_limit_peak = float(value)
+
+    @property
+    def qp_iterations(self) -> int:
+        """Active-set iterations of the last tick's QP solve (0 without contact)."""
+        return int(self._core.qp_iterations)
+
+    def task_jacobian_sigma_min(self) -> float:
+        """σ_min(Ĵ_T) at the last tick's state, computed in C++ (0 before the first tick)."""
+        return float(self._core.task_jacobian_sigma_min())
 
     @property
     def e_N_int(self) -> np.ndarray:

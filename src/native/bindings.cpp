@@ -190,7 +190,7 @@ Native make_native(const std::string &mjcf, const std::array<std::string, 2> &fo
                    const Array1 &K_D, double kd_null, double ki_null, double qp_mu,
                    const Array1 &qp_W_G, const Array1 &qp_W_C, double qp_regularization,
                    std::optional<double> qp_f_max, double qp_force_scale, double qp_eps_abs,
-                   int qp_max_iter, const std::string &qp_solver) {
+                   int qp_max_iter, const std::string &qp_solver, const std::string &qp_on_failure) {
   if (corners.shape(0) != 4 || corners.shape(1) != 3) {
     throw std::invalid_argument("corners must have shape (4, 3)");
   }
@@ -225,6 +225,11 @@ Native make_native(const std::string &mjcf, const std::array<std::string, 2> &fo
   cfg.qp.eps_abs = finite_number("qp_eps_abs", qp_eps_abs, true);
   if (qp_max_iter < 1) throw std::invalid_argument("qp_max_iter must be >= 1");
   cfg.qp.max_iter = qp_max_iter;
+  if (qp_on_failure != "hold_last" && qp_on_failure != "zero_force") {
+    throw std::invalid_argument("qp_on_failure must be 'hold_last' or 'zero_force', got '" +
+                                qp_on_failure + "'");
+  }
+  cfg.qp.zero_force_on_failure = qp_on_failure == "zero_force";
   if (qp_solver != "active_set" && qp_solver != "proxqp") {
     throw std::invalid_argument("qp_solver must be 'active_set' or 'proxqp', got '" + qp_solver +
                                 "'");
@@ -389,7 +394,7 @@ NB_MODULE(_native, mod) {
            "null_integral_limit"_a, "clip_torque"_a, "tau_limits"_a, "K_P"_a, "K_D"_a,
            "kd_null"_a, "ki_null"_a, "qp_mu"_a, "qp_W_G"_a, "qp_W_C"_a, "qp_regularization"_a,
            "qp_f_max"_a.none(), "qp_force_scale"_a, "qp_eps_abs"_a, "qp_max_iter"_a,
-           "qp_solver"_a)
+           "qp_solver"_a, "qp_on_failure"_a = "hold_last")
       .def("compute", &Native::compute, "q"_a, "v"_a, "ref"_a, "mode"_a,
            "xdd_residual"_a.none(), "small"_a.noconvert(), "big"_a.noconvert(),
            "One tick; fills the output buffers, returns (qp_status, qp_solved, has_M_xi_dot).")
@@ -472,6 +477,27 @@ NB_MODULE(_native, mod) {
       .def_prop_ro("qp_failures", [](Native &s) { return s.ctl.qp().failures; })
       .def_prop_ro("qp_failure_reasons", [](Native &s) { return s.ctl.qp().failure_reasons; })
       .def_prop_ro("torque_saturations", [](Native &s) { return s.ctl.torque_saturations; })
+      .def_prop_rw(
+          "qp_inject_failures", [](Native &s) { return s.ctl.qp().inject_failures; },
+          [](Native &s, long k) {
+            if (k < 0) throw std::invalid_argument("qp_inject_failures must be >= 0");
+            s.ctl.qp().inject_failures = k;
+          },
+          "Fault injection: the next k QP solves with a foot in contact use the fallback "
+          "(status 'fallback:injected').")
+      .def_prop_ro("qp_iterations", [](Native &s) { return s.ctl.qp_result().iterations; },
+                   "Active-set iterations of the last QP solve (0 without a solve).")
+      .def_prop_rw(
+          "torque_over_limit_peak", [](Native &s) { return s.ctl.torque_over_limit_peak; },
+          [](Native &s, double x) {
+            s.ctl.torque_over_limit_peak = finite_number("torque_over_limit_peak", x, false);
+          },
+          "max over the ticks since it was set of max_i (|τ_i| - τ_max,i) before clipping, "
+          "floored at the value set (0: none over the limit) [N m].")
+      .def("task_jacobian_sigma_min",
+           [](const Native &s) { return s.ctl.task_jacobian_sigma_min(); },
+           "σ_min of Ĵ_T (the task Jacobian's joint block) at the last tick's state; 0 before "
+           "the first tick.")
       .def("export_state", &export_state,
            "What the tick carries to the next one, as plain Python values (for pickling): "
            "e_N_int, prev_xdot_N_d (or None), torque_saturations, qp_solves, qp_failures, "

@@ -405,7 +405,9 @@ void ContactQP::fallback(ModeWorkspace &ws, const std::string &reason,
   const Mat p = p_in.unaryExpr(clean);
   build(ws, b, Q_c, p);
   Mat forces;
-  if (ws.has_last_forces) {
+  if (cfg_.zero_force_on_failure) {
+    forces = Mat::Zero(ws.n_pts, 3);
+  } else if (ws.has_last_forces) {
     forces = ws.last_forces;
   } else {
     Vec x = Vec::Zero(ws.n);
@@ -443,6 +445,11 @@ void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
   if (!ws.P.allFinite() || !ws.q.allFinite()) {
     const bool finite = b.allFinite() && Q_c.allFinite() && p.allFinite();
     fallback(ws, finite ? "non-finite QP data" : "non-finite input", b, Q_c, p, 0, out);
+    return;
+  }
+  if (inject_failures > 0) {
+    --inject_failures;
+    fallback(ws, "injected", b, Q_c, p, 0, out);
     return;
   }
   // Primal feasibility of a subspace minimiser, tighter than daqp's eps_abs: the active

@@ -29,6 +29,9 @@ struct QPConfig {
   // the identified working set (the active-set method); else the active set alone, warm
   // started from the previous tick's working set.
   bool proxqp = false;
+  // The fallback's forces after a failed solve: zero (true), else the last successful forces
+  // of the same contact mode, or the static distribution without one (false).
+  bool zero_force_on_failure = false;
   bool has_f_max() const { return f_max > 0.0; }
 };
 
@@ -83,6 +86,9 @@ class ContactQP {
   const QPConfig &config() const { return cfg_; }
   long solves = 0, failures = 0;
   long last_solve_ns = 0;  // duration of the last solve (building the data included)
+  // Fault injection: the next `inject_failures` solves with a foot in contact fail (status
+  // "fallback:injected"), for testing the failure policies end to end.
+  long inject_failures = 0;
   std::map<std::string, long> failure_reasons;
 
   // ---- warm-start export/import (pickling; bindings.cpp) ---------------------------------

@@ -1,5 +1,7 @@
 #include "tick.hpp"
 
+#include <Eigen/SVD>
+
 
 namespace etsc {
 
@@ -169,6 +171,7 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
     out_.delta_G = b;
     out_.qp_status = "no_contact";
     out_.qp_solved = true;
+    qr_.iterations = 0;
   } else {
     const int row0 = mode == 2 ? 6 : 0, rows = mode == 3 ? 12 : 6;
     Mat &Q_c = Q_c_, &p = p_;
@@ -206,6 +209,8 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
     tau.noalias() -= J_hat_T.transpose() * lam;
   }
   out_.tau = tau;
+  const double over = (tau.cwiseAbs() - cfg_.tau_limits).maxCoeff();
+  if (over > torque_over_limit_peak) torque_over_limit_peak = over;
   if (cfg_.clip_torque) {
     out_.tau = tau.cwiseMax(-cfg_.tau_limits).cwiseMin(cfg_.tau_limits);
     if ((out_.tau.array() != tau.array()).any()) ++torque_saturations;
@@ -224,6 +229,14 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
   out_.e_N_int = e_N_int;
   out_.nvej.resize(n);
   out_.nvej.noalias() = sp_.V_hat * out_.e_N_dot;
+}
+
+double Controller::task_jacobian_sigma_min() const {
+  const int n = robot_.n();
+  if (s_.J_xi.rows() == 0 || s_.J_xi.cols() < n) return 0.0;
+  const Mat J_hat_T = s_.J_xi.rightCols(n);
+  Eigen::JacobiSVD<Mat> svd(J_hat_T);
+  return svd.singularValues().minCoeff();
 }
 
 }  // namespace etsc

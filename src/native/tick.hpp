@@ -54,6 +54,12 @@ class Controller {
   Vec prev_xdot_N_d;
   bool has_prev = false;
   long torque_saturations = 0;
+  // max over the ticks since it was last set to 0 of max_i (|τ_i| - τ_max,i) before clipping,
+  // 0 when no joint exceeded its limit [N m]
+  double torque_over_limit_peak = 0.0;
+  // σ_min(Ĵ_T) of the last tick's state: the distance of the task Jacobian's joint block
+  // (M_TASK x n) from rank loss (a singular posture); 0 before the first tick
+  double task_jacobian_sigma_min() const;
 
  private:
   void task_errors(const double *ref);

@@ -12,6 +12,8 @@ FloatArray = NDArray[np.float64]
 
 #: The valid ``ContactQPConfig.backend`` values (one module each in this package).
 BACKENDS: tuple[str, ...] = ("daqp", "osqp")
+#: The valid ``ContactQPConfig.on_failure`` values: the fallback's contact forces.
+FAILURE_POLICIES: tuple[str, ...] = ("hold_last", "zero_force")
 
 
 def _finite_number(name: str, value: object) -> float:
@@ -81,6 +83,11 @@ class ContactQPConfig:
         tolerances; a cross-check). Both are core dependencies, imported when the
         ContactQP is constructed. See the ``etsc_gym.control.qp`` docstring for how far
         they agree.
+    on_failure : str
+        The fallback's point forces after a failed solve (see ``ContactQP.solve``):
+        "hold_last" (the default: the last successful forces of the same contact mode, else
+        the static distribution) or "zero_force" (all zero: the torque then carries no
+        contact-force term).
     """
 
     mu: float = 0.7
@@ -94,6 +101,7 @@ class ContactQPConfig:
     max_iter: int = 4000
     accept_inaccurate: bool = True
     backend: str = "daqp"
+    on_failure: str = "hold_last"
 
     def __post_init__(self) -> None:
         for name in ("mu", "regularization", "force_scale", "eps_abs", "eps_rel"):
@@ -128,6 +136,12 @@ class ContactQPConfig:
         if self.backend not in BACKENDS:
             raise ValueError(
                 f"ContactQPConfig.backend must be one of {BACKENDS}, got {self.backend!r}"
+            )
+
+        if self.on_failure not in FAILURE_POLICIES:
+            raise ValueError(
+                f"ContactQPConfig.on_failure must be one of {FAILURE_POLICIES}, "
+                f"got {self.on_failure!r}"
             )
 
     @property

@@ -119,6 +119,9 @@ class ContactQP:
         self._solves = 0
         self._failures = 0
         self._inaccurate = 0
+        #: Fault injection: the next ``inject_failures`` solves use the fallback (status
+        #: "fallback:injected"), for testing the failure policies end to end.
+        self.inject_failures = 0
 
     # ---- counters --------------------------------------------------------------------------
 
@@ -188,9 +191,10 @@ class ContactQP:
         Fallback (never raises; counted in ``failures`` and ``failure_reasons``; status
         "fallback:<reason>", ``solved`` False). It is used for non-finite b, Q_c or offsets,
         for any solver status other than "solved" (and OSQP's "solved inaccurate" if
-        ``accept_inaccurate``), for a non-finite solution and when the solver raises. It
-        returns the last successful point forces of the same contact mode (one control
-        period old in the 500 Hz loop), else a static distribution: the unconstrained
+        ``accept_inaccurate``), for a non-finite solution and when the solver raises. With
+        ``config.on_failure="zero_force"`` its point forces are all zero; with "hold_last"
+        (the default) it returns the last successful point forces of the same contact mode
+        (one control period old in the 500 Hz loop), else a static distribution: the unconstrained
         minimiser of (15) projected onto the constraints (f_z clipped to [0, f_max], then
         f_x, f_y into ±μ f_z). Non-finite input entries are replaced by 0 for the fallback,
         so λ̃ and δ_G are finite too (and computed with the current geometry). After a failed
@@ -252,6 +256,9 @@ class ContactQP:
             finite = np.isfinite(b).all() and np.isfinite(Q_c).all() and np.isfinite(p).all()
             reason = "non-finite QP data" if finite else "non-finite input"  # overflow or not
             return self._fallback(mode, reason, b, Q_c, p, 0)
+        if self.inject_failures > 0:
+            self.inject_failures -= 1
+            return self._fallback(mode, "injected", b, Q_c, p, 0)
         try:
             x, status, ok, iters = mode.backend.solve(problem)
         except Exception as exc:  # a solver error must not stop the control loop
@@ -336,7 +343,9 @@ class ContactQP:
         problem = mode.problem
         with np.errstate(all="ignore"):  # absurdly large inputs may still overflow
             problem.build(b, Q_c, p)  # G, P, q of the sanitised data
-            if mode.last_forces is not None:
+            if self.config.on_failure == "zero_force":
+                forces = np.zeros((problem.n_points, 3))
+            elif mode.last_forces is not None:
                 forces = mode.last_forces.copy()
             else:
                 x: FloatArray = np.zeros(problem.n)
