@@ -47,6 +47,7 @@ from etsc_gym.dynamics.coupling import coupling
 from etsc_gym.dynamics.state import compute_state
 from etsc_gym.model.paths import mjcf_path
 from etsc_gym.model.robot import FOOT_FRAMES, Robot, load_robot
+from etsc_gym.sim.actuators import load_model
 from etsc_gym.sim.randomization import EpisodeDraw, Pushes
 
 
@@ -61,12 +62,15 @@ class SimConfig:
         fall_com_height: the run counts as a fall when the CoM drops below this height [m].
         fall_tilt: ... or when the base tilts more than this from upright [rad].
         floor_friction: sliding friction coefficient of the floor and feet in MuJoCo.
+        actuator_time_constant: first-order lag T of every motor [s], >= 0
+            (:mod:`etsc_gym.sim.actuators`); 0: none, the MJCF as is.
     """
 
     control_decimation: int = 2
     fall_com_height: float = 0.55
     fall_tilt: float = 0.7
     floor_friction: float = 1.0
+    actuator_time_constant: float = 0.0
 
     def __post_init__(self) -> None:
         if self.control_decimation < 1:
@@ -77,6 +81,9 @@ class SimConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"SimConfig.{name} must be > 0, got {value!r}")
+        T = self.actuator_time_constant
+        if not math.isfinite(T) or T < 0:
+            raise ValueError(f"SimConfig.actuator_time_constant must be >= 0 [s], got {T!r}")
 
 
 @dataclass(frozen=True)
@@ -369,7 +376,7 @@ class MarchSimulation:
         self.robot = robot if robot is not None else load_robot()
         self.sim_config = sim if sim is not None else SimConfig()
         self.march_config = march if march is not None else MarchConfig()
-        self.model = mujoco.MjModel.from_xml_path(str(mjcf_path()))
+        self.model = load_model(mjcf_path(), self.sim_config.actuator_time_constant)
         self.model.geom_friction[:, 0] = self.sim_config.floor_friction
         self.data = mujoco.MjData(self.model)
         config = controller if controller is not None else ControllerConfig()
