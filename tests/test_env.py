@@ -89,7 +89,12 @@ def test_make_forms_and_spec() -> None:
 def test_shipped_specs_consistent() -> None:
     """Each JSON spec leaves the horizon to the env (max_episode_steps null), 300 steps here."""
     specs = env_specs()
-    assert [s["id"] for s in specs] == ["ETSCMarch-v0", "ETSCMarchPush-v0", "ETSCMarchPushHard-v0"]
+    assert [s["id"] for s in specs] == [
+        "ETSCMarch-v0",
+        "ETSCMarchPush-v0",
+        "ETSCMarchPushHard-v0",
+        "ETSCMarchPushLatency-v0",
+    ]
     for spec in specs:
         assert spec["max_episode_steps"] is None
         env = gym.make(spec["id"])

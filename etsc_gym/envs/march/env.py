@@ -11,8 +11,9 @@ import math
 import os
 import sys
 import time
+from collections import deque
 from numbers import Integral
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -22,7 +23,9 @@ from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.native import Controller, resolve_backend
 from etsc_gym.control.planner import MarchConfig
+from etsc_gym.control.qp.config import ContactQPConfig
 from etsc_gym.dynamics import extended as ext
+from etsc_gym.envs.march.latency import DelayLine, StepSchedule, join_records
 from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
 from etsc_gym.envs.march.spaces import (
     ACTION_MODES,
@@ -36,18 +39,26 @@ from etsc_gym.envs.march.spaces import (
     build_observation,
     check_action,
     gains_from_action,
+    history_bounds,
+    history_structure,
     select_action_value,
     select_controller,
+    stack_history,
 )
 from etsc_gym.model.robot import load_robot
+from etsc_gym.sim.actuators import hold_torque
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
 from etsc_gym.sim.simulation import MarchSimulation, Measured, SimConfig
 from etsc_gym.validation import finite_pair, finite_real
 
-__all__ = ["RENDER_MODES", "ETSCMarchEnv"]
+__all__ = ["ON_QP_FAILURE", "RENDER_MODES", "ETSCMarchEnv"]
 
 #: Render modes.
 RENDER_MODES: tuple[str | None, ...] = (None, "human", "rgb_array")
+#: The policies after a failed contact QP (`on_qp_failure`).
+ON_QP_FAILURE: tuple[str, ...] = ("hold_last", "terminate", "zero_force")
+_MAX_DELAY = 1000  # [ticks] longest action / observation delay accepted (2 s)
+_MAX_HISTORY = 64  # longest observation history accepted
 _MAX_IMAGE = 4096  # [px] largest render width / height accepted
 _REMOVED: Any = object()  # default of the removed arguments (TypeError naming the new name)
 
@@ -200,6 +211,17 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     step's ticks), `ticks` (control ticks run in the step), `controller` (active kind), `gains`
     (dict), `fell`, `diverged`, `time` [s]. `reset()` returns the diagnostics too.
 
+    Controller health, every step (from the controllers' own counters, no recomputation):
+    `qp_failed` (a QP of the step used its fallback), `qp_fallbacks` (fallbacks this episode,
+    = `qp_failures`), `qp_iterations` (active-set iterations of the last tick's QP, 0 without
+    contact), `task_jacobian_sigma_min` (σ_min of Ĵ_T, the task Jacobian's 18 x 22 joint
+    block, at the last tick's state: the distance from a singular posture such as straight
+    knees; about 0.06 standing), `torque_saturation_frac` (fraction of the step's ticks on
+    which a commanded joint torque exceeded its motor limit and was clipped) and
+    `torque_over_limit_max` [N m] (the largest excess |τ_i| - τ_max,i of a commanded torque in
+    the step, 0 if none). At reset they are 0 (σ_min: that of the reset state). A vector env
+    returns each as an array of shape (num_envs,).
+
     ## Starting State
 
     Standing still in the model's standing pose (`Robot.q_stand`), both soles on the floor; the
@@ -265,7 +287,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `observation_noise`        | 0.0          | [0, 10] (scaled units)           | obs noise   |
     | `penalty_form`             | "saturated"  | "saturated", "linear"            | penalties   |
     | `backend`                  | None         | None, "python", "native"         | compute     |
+    | `action_delay_ticks`       | 0            | int in [0, 1000] ticks of 2 ms   | act. delay  |
+    | `observation_delay_ticks`  | 0            | int in [0, 1000] ticks of 2 ms   | obs. delay  |
+    | `observation_history`      | 1            | int in [1, 64]                   | obs. stack  |
+    | `actuator_time_constant`   | 0.0          | [0, 1] s                         | motor lag   |
+    | `on_qp_failure`            | "hold_last"  | "hold_last", "terminate", "zero_force" (a) |   |
 
+    (a): the contact-QP failure policy. The last five are the Hardware realism section's.
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The seven from `push_force` to
     `observation_noise` make the task harder (see Randomization); their defaults are the
@@ -316,6 +344,39 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     `gait_phase` and `planned_contact` (the plan is known exactly). It only affects what the
     agent sees: the controller and the rewards use the true state.
 
+    ## Hardware realism
+
+    Five arguments model what a policy meets on hardware; each default is the task above,
+    bitwise (docs/realism.md has the variant `ETSCMarchPushLatency-v0` and what latency costs
+    the baselines).
+
+    - `action_delay_ticks` = d_a: the action sent at a step takes effect d_a control ticks
+      (2 ms each) after the step's first tick; until then the previous action stays in effect
+      (the baseline action before the first). A step is split at that tick, so a delay need
+      not be a multiple of `control_ticks_per_step`; longer delays queue the actions.
+    - `observation_delay_ticks` = d_o: the observation returned at a step's end is the one of
+      the tick d_o ticks before it (all its fields, the plan's and the errors of the tick
+      before it included; at reset and while the delay reaches before the episode: the reset
+      observation). Observation noise is drawn when the observation is taken.
+    - `observation_history` = k: the observation holds the last k observations and the k - 1
+      actions between them, oldest first (o_{t-k+1}, a_{t-k+1}, ..., a_{t-1}, o_t; a_{t-j}
+      the action sent with o_{t-j} seen); `env.unwrapped.observation_structure` names every
+      slice (`"<field>"` for o_t, `"<field>@-j"` and `"action@-j"` for the older ones). At
+      reset the history is the reset observation and the baseline action repeated.
+    - `actuator_time_constant` = T > 0: each motor is a first-order lag, T dτ_a/dt = τ_c -
+      τ_a (MuJoCo's `filterexact` actuator dynamics, the state in `MjData.act`, started at the
+      reset's commanded torque). The torque limits are the MJCF's `ctrlrange` in any case:
+      the controllers clip to them and MuJoCo clamps to them.
+    - `on_qp_failure`: what a failed contact QP gives: "hold_last" (the last successful
+      forces of the same contact mode, else a static distribution: the fallback of
+      `etsc_gym.control.qp.ContactQP`), "zero_force" (no contact forces in the torque), or
+      "terminate" (as hold_last, and the episode terminates after the step with
+      `info["qp_failed"]`).
+
+    With a delay the env is not Markov in its observation (the actions in flight and the age
+    of the observation matter); an `observation_history` k >= ceil(d_a /
+    `control_ticks_per_step`) + 1 puts the actions in flight in the observation.
+
     ## Rendering
 
     `"rgb_array"` returns a (height, width, 3) uint8 image from the MJCF's `"track"` camera
@@ -329,8 +390,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         "render_modes": ["human", "rgb_array"],
         "render_fps": 50,
     }
-    #: Field name -> slice of the observation (see the class docstring).
-    observation_structure: ClassVar[dict[str, slice]] = OBSERVATION_STRUCTURE
+    #: Field name -> slice of the observation (see the class docstring); an instance with
+    #: `observation_history` > 1 has its own (`spaces.history_structure`).
+    observation_structure: dict[str, slice] = OBSERVATION_STRUCTURE
 
     def __init__(
         self,
@@ -359,6 +421,11 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         observation_noise: float = 0.0,
         penalty_form: str = "saturated",
         backend: str | None = None,
+        action_delay_ticks: int = 0,
+        observation_delay_ticks: int = 0,
+        observation_history: int = 1,
+        actuator_time_constant: float = 0.0,
+        on_qp_failure: str = "hold_last",
         *,
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
@@ -423,16 +490,32 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.observation_noise = finite_real("observation_noise", observation_noise, 0.0, 10.0)
         self.penalty_form: str = _choice("penalty_form", penalty_form, PENALTY_FORMS)
         self.backend: str = resolve_backend(backend)
+        # Hardware realism (etsc_gym.envs.march.latency); each default is today's env, bitwise.
+        self.action_delay_ticks = _int("action_delay_ticks", action_delay_ticks, 0, _MAX_DELAY)
+        self.observation_delay_ticks = _int(
+            "observation_delay_ticks", observation_delay_ticks, 0, _MAX_DELAY
+        )
+        self.observation_history = _int("observation_history", observation_history, 1, _MAX_HISTORY)
+        self.actuator_time_constant = finite_real(
+            "actuator_time_constant", actuator_time_constant, 0.0, 1.0
+        )
+        self.on_qp_failure: str = _choice("on_qp_failure", on_qp_failure, ON_QP_FAILURE)
+        self._schedule = StepSchedule(
+            self.control_ticks_per_step, self.action_delay_ticks, self.observation_delay_ticks
+        )
 
         self.robot = load_robot()
         self.nominal_gains = Gains()
         march = MarchConfig(
             duration=self.episode_duration, touchdown_velocity=self.touchdown_velocity
         )
+        qp = ContactQPConfig(
+            on_failure="zero_force" if self.on_qp_failure == "zero_force" else "hold_last"
+        )
         self.sim = MarchSimulation(
-            ControllerConfig(kind=self.controller_kind, gains=self.nominal_gains),
+            ControllerConfig(kind=self.controller_kind, gains=self.nominal_gains, qp=qp),
             march,
-            SimConfig(),
+            SimConfig(actuator_time_constant=self.actuator_time_constant),
             robot=self.robot,
             log=False,
             backend=self.backend,
@@ -459,9 +542,20 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         dim = action_dim(self.action_mode)
         self._action_shape: tuple[int] = (dim,)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
-        self.observation_space = spaces.Box(
-            OBS_LOW.astype(np.float32), OBS_HIGH.astype(np.float32), dtype=np.float32
-        )
+        k = self.observation_history
+        if k == 1:
+            self.observation_space = spaces.Box(
+                OBS_LOW.astype(np.float32), OBS_HIGH.astype(np.float32), dtype=np.float32
+            )
+        else:
+            low, high = history_bounds(k, dim)
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+            self.observation_structure = history_structure(k, dim)
+        self._obs_line: DelayLine[np.ndarray] | None = None  # the delayed observations
+        self._obs_history: deque[np.ndarray] = deque(maxlen=k)
+        self._action_history: deque[np.ndarray] = deque(maxlen=k - 1)
+        self._pending: deque[np.ndarray] = deque()  # actions sent, not yet in effect
+        self._residual: np.ndarray | None = None  # the residual in effect
 
         self._viewer: Any = None
         self._last_frame_wall: float | None = None
@@ -529,13 +623,24 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._measured = sim.measure_contacts()
         self._obs_out = sim.probe()
+        if self._obs_out is not None:  # lagged motors start at the commanded torque
+            hold_torque(sim.model, sim.data, self._obs_out.tau)
+        self._pending.clear()
+        self._residual = None
         info = self._diagnostics(self._obs_out, self._measured)
         info.update(push_active=False, push_force_vector=np.zeros(3))
+        info.update(self._reset_health(self._obs_out))
         info["episode_params"] = {
             k: (x.copy() if isinstance(x, np.ndarray) else x)
             for k, x in self.episode_params.items()
         }
-        return self._observation(), info
+        obs = self._observation()
+        self._obs_line = DelayLine(self._schedule.observation_steps, obs)
+        self._obs_history.clear()
+        self._obs_history.extend([obs] * self.observation_history)
+        self._action_history.clear()
+        self._action_history.extend([self.baseline_action()] * (self.observation_history - 1))
+        return self._history_observation(), info
 
     def _episode_params(self, draw: EpisodeDraw) -> dict[str, Any]:
         """``info["episode_params"]``: the draws, the nominal values where nothing is drawn."""
@@ -571,32 +676,64 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.render()
         return result
 
-    def _step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def _apply(self, a: np.ndarray) -> None:
+        """Put the action `a` in effect from the next tick on."""
         sim = self.sim
-        residual: np.ndarray | None = None
+        self._residual = None
         if self.action_mode == "residual":
             if a.any():
-                residual = self._residual_scales * a
+                self._residual = self._residual_scales * a
         elif self.action_mode == "gains":
             sim.set_gains(gains_from_action(a, self.nominal_gains, self.gain_range))
         else:
             sim.set_controller(select_controller(float(a[0])))
             sim.set_gains(gains_from_action(a[1:], self.nominal_gains, self.gain_range))
 
-        run = sim.run_ticks(self.control_ticks_per_step, residual)
+    def _run_step(self, a: np.ndarray) -> tuple[Any, np.ndarray | None]:
+        """The step's ticks (with the delays) and the observation taken in it (None: at the end)."""
+        sim = self.sim
+        schedule = self._schedule
+        if not schedule.delayed:
+            self._apply(a)
+            return sim.run_ticks(self.control_ticks_per_step, self._residual), None
+        self._pending.append(a)
+        records = []
+        observed: np.ndarray | None = None
+        for lo, hi in schedule.segments():
+            if lo == schedule.action_offset and len(self._pending) > schedule.action_steps:
+                self._apply(self._pending.popleft())
+            run = sim.run_ticks(hi - lo, self._residual)
+            records.append(run)
+            if run.last_output is not None:
+                self._obs_out = run.last_output
+            if run.last_measured is not None:
+                self._measured = run.last_measured
+            if hi == schedule.observation_offset:
+                observed = self._observation()
+        return join_records(records), observed
+
+    def _step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        sim = self.sim
+        failures0 = sim.qp_failures
+        saturations0 = self._start_health()
+        run, observed = self._run_step(a)
         summary = summarize_ticks(run, self._tau_max)
         self._steps += 1
         if summary.last_output is not None:
             self._obs_out = summary.last_output
         if summary.last_measured is not None:
             self._measured = summary.last_measured
-        terminated = bool(sim.fell or sim.diverged)
+        qp_failed = sim.qp_failures > failures0
+        terminated = bool(sim.fell or sim.diverged) or (
+            qp_failed and self.on_qp_failure == "terminate"
+        )
         self._terminated = terminated
         truncated = (not terminated) and self._steps >= self.n_steps
 
         reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
         info: dict[str, Any] = dict(terms)
         info.update(self._diagnostics(summary.last_output, self._measured))
+        info.update(self._step_health(saturations0, summary.ticks, qp_failed))
         n = max(summary.ticks, 1)
         info.update(
             foot_slip=summary.foot_slip,
@@ -608,7 +745,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             push_active=summary.push_active,
             push_force_vector=summary.push_force,
         )
-        return self._observation(), reward, terminated, truncated, info
+        if observed is None:
+            observed = self._observation()
+        assert self._obs_line is not None
+        self._obs_history.append(self._obs_line.push(observed))
+        if self.observation_history > 1:
+            self._action_history.append(a.astype(np.float32))
+        return self._history_observation(), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ pickle, deepcopy
     def __getstate__(self) -> dict[str, Any]:
@@ -623,6 +766,48 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return state
 
     # ------------------------------------------------------------------ observation, info
+    def _history_observation(self) -> np.ndarray:
+        """The returned observation: the last `observation_history` ones and the actions."""
+        if self.observation_history == 1:
+            return self._obs_history[-1]
+        return stack_history(self._obs_history, self._action_history)
+
+    def _start_health(self) -> int:
+        """Zero the controllers' torque-over-limit peaks; their saturated ticks so far."""
+        total = 0
+        for c in self.controllers.values():
+            c.torque_over_limit_peak = 0.0
+            total += c.torque_saturations
+        return total
+
+    def _step_health(self, saturations0: int, ticks: int, qp_failed: bool) -> dict[str, Any]:
+        """The controller-health diagnostics of a step (class docs, "Diagnostics")."""
+        held = self.controllers.values()
+        saturated = sum(c.torque_saturations for c in held) - saturations0
+        active = self.active_controller
+        return {
+            "qp_failed": bool(qp_failed),
+            "qp_fallbacks": self.sim.qp_failures,
+            "qp_iterations": int(active.qp_iterations),
+            "task_jacobian_sigma_min": float(active.task_jacobian_sigma_min()),
+            "torque_saturation_frac": saturated / ticks if ticks else 0.0,
+            "torque_over_limit_max": max(c.torque_over_limit_peak for c in held),
+        }
+
+    def _reset_health(self, out: ControlOutput | None) -> dict[str, Any]:
+        """The health diagnostics of `reset()`: the probe's σ_min, no tick yet."""
+        sigma = 0.0
+        if out is not None:
+            sigma = float(np.linalg.svd(out.state.J_hat_T, compute_uv=False)[-1])
+        return {
+            "qp_failed": False,
+            "qp_fallbacks": 0,
+            "qp_iterations": 0,
+            "task_jacobian_sigma_min": sigma,
+            "torque_saturation_frac": 0.0,
+            "torque_over_limit_max": 0.0,
+        }
+
     def _observation(self) -> np.ndarray:
         return build_observation(
             self._obs_out,

@@ -30,7 +30,10 @@ __all__ = [
     "build_observation",
     "check_action",
     "gains_from_action",
+    "history_bounds",
+    "history_structure",
     "select_controller",
+    "stack_history",
 ]
 
 #: The three action modes.
@@ -253,3 +256,76 @@ def build_observation(
         obs += np.where(OBS_NOISE_MASK, draws, 0.0)
     np.clip(obs, OBS_LOW, OBS_HIGH, out=obs)
     return obs.astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------------
+# Observation history
+# --------------------------------------------------------------------------------------------
+def _history_parts(k: int, action_size: int) -> list[tuple[str, int, int]]:
+    """(suffix, age j, size) of each part, oldest first: o_{t-k+1}, a_{t-k+1}, ..., a_{t-1}, o_t.
+
+    Size 0 marks an observation part (its fields are OBSERVATION_FIELDS), else an action.
+    """
+    parts: list[tuple[str, int, int]] = []
+    for j in range(k - 1, -1, -1):
+        parts.append(("" if j == 0 else f"@-{j}", j, 0))
+        if j > 0:
+            parts.append((f"@-{j}", j, action_size))
+    return parts
+
+
+def history_structure(k: int, action_size: int) -> dict[str, slice]:
+    """Field name -> slice of an observation holding the last `k` observations and actions.
+
+    Oldest first: o_{t-k+1}, a_{t-k+1}, o_{t-k+2}, ..., o_{t-1}, a_{t-1}, o_t, where o_t is
+    the newest observation and a_{t-j} the action sent together with o_{t-j} seen (so a_{t-1},
+    the last action sent, led to o_t). The newest observation's fields keep their names
+    (:data:`OBSERVATION_STRUCTURE`), an older one's are ``"<field>@-j"``, the actions
+    ``"action@-j"``. With k = 1 this is :data:`OBSERVATION_STRUCTURE` itself.
+    """
+    if k == 1:
+        return dict(OBSERVATION_STRUCTURE)
+    out: dict[str, slice] = {}
+    start = 0
+    for suffix, _, size in _history_parts(k, action_size):
+        if size == 0:
+            for name, field_slice in OBSERVATION_STRUCTURE.items():
+                out[name + suffix] = slice(start + field_slice.start, start + field_slice.stop)
+            start += OBS_DIM
+        else:
+            out["action" + suffix] = slice(start, start + size)
+            start += size
+    return out
+
+
+def history_bounds(k: int, action_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 of the history observation of :func:`history_structure`."""
+    lows, highs = [], []
+    for _, _, size in _history_parts(k, action_size):
+        lows.append(OBS_LOW if size == 0 else np.full(size, -1.0))
+        highs.append(OBS_HIGH if size == 0 else np.full(size, 1.0))
+    return (
+        np.concatenate(lows).astype(np.float32),
+        np.concatenate(highs).astype(np.float32),
+    )
+
+
+def stack_history(observations: Any, actions: Any) -> np.ndarray:
+    """The history observation of k observations and k - 1 actions (each oldest first).
+
+    The layout of :func:`history_structure`; with one observation, that observation itself.
+    """
+    obs = list(observations)
+    acts = list(actions)
+    if len(acts) != len(obs) - 1:
+        raise ValueError(
+            f"a history of {len(obs)} observations holds {len(obs) - 1} actions, got {len(acts)}"
+        )
+    if len(obs) == 1:
+        return np.asarray(obs[0])
+    parts: list[np.ndarray] = []
+    for o, a in zip(obs[:-1], acts, strict=True):
+        parts.append(o)
+        parts.append(a)
+    parts.append(obs[-1])
+    return np.concatenate(parts).astype(np.float32)
