@@ -19,6 +19,7 @@ import pytest
 from etsc_gym.control.config import ControllerConfig
 from etsc_gym.control.controller import WholeBodyController
 from etsc_gym.control.native import NativeController
+from etsc_gym.control.qp import ContactQP
 from etsc_gym.control.qp.config import ContactQPConfig
 from etsc_gym.envs.march import ETSCMarchEnv
 from etsc_gym.envs.march.latency import DelayLine, StepSchedule
@@ -43,7 +44,7 @@ HEALTH_KEYS = (
 
 def _actions(env: ETSCMarchEnv, steps: int, seed: int, scale: float = 0.5) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
-    dim = env.action_space.shape[0]
+    dim = env._action_shape[0]
     return [(scale * rng.uniform(-1, 1, dim)).astype(np.float32) for _ in range(steps)]
 
 
@@ -310,12 +311,12 @@ def test_saturation_counts_match_the_torques(backend: str) -> None:
 # --------------------------------------------------------------------------------------------
 # QP failures and controller health
 # --------------------------------------------------------------------------------------------
-def _point_forces(sim: MarchSimulation) -> np.ndarray:
-    c = sim.controller
-    core = getattr(c, "_core", None)
+def _point_forces(sim: MarchSimulation, recorded: list[np.ndarray]) -> np.ndarray:
+    """The point forces of the last QP solve (native: the core's; Python: the recorded)."""
+    core = getattr(sim.controller, "_core", None)
     if core is not None:
         return np.array(core.qp_point_forces())
-    return np.array(sim._qp_forces[-1])  # recorded by the wrapper below
+    return recorded[-1]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -324,26 +325,26 @@ def test_forced_qp_failure_follows_the_policy(backend: str, policy: str) -> None
     """An injected QP failure gives the last forces (hold_last) or zero forces (zero_force)."""
     config = ControllerConfig(qp=ContactQPConfig(on_failure=policy))
     sim = MarchSimulation(config, log=False, backend=backend)
-    if backend == "python":
-        qp = sim.controller.qp
+    recorded: list[np.ndarray] = []
+    qp = sim.controller.qp
+    if isinstance(qp, ContactQP):
         solve = qp.solve_stacked
-        sim._qp_forces = []  # type: ignore[attr-defined]
 
         def recording(*args: Any) -> Any:
             result = solve(*args)
-            sim._qp_forces.append(result.point_forces.reshape(-1, 3))  # type: ignore[attr-defined]
+            recorded.append(result.point_forces.reshape(-1, 3))
             return result
 
-        qp.solve_stacked = recording  # type: ignore[method-assign]
+        qp.solve_stacked = recording  # type: ignore[method-assign,assignment]
     for _ in range(3):
         sim.control_step()
-    before = _point_forces(sim)
+    before = _point_forces(sim, recorded)
     sim.controller.qp.inject_failures = 2
     for _ in range(2):
         record = sim.control_step()
         assert record is not None and record.output.qp_status == "fallback:injected"
         assert not record.output.qp_solved
-        forces = _point_forces(sim)
+        forces = _point_forces(sim, recorded)
         if policy == "zero_force":
             assert not forces.any() and not record.output.lambda_tilde.any()
         else:

@@ -1,6 +1,6 @@
 #include "tick.hpp"
 
-#include <Eigen/SVD>
+#include <Eigen/Eigenvalues>
 
 
 namespace etsc {
@@ -234,9 +234,11 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
 double Controller::task_jacobian_sigma_min() const {
   const int n = robot_.n();
   if (s_.J_xi.rows() == 0 || s_.J_xi.cols() < n) return 0.0;
-  const Mat J_hat_T = s_.J_xi.rightCols(n);
-  Eigen::JacobiSVD<Mat> svd(J_hat_T);
-  return svd.singularValues().minCoeff();
+  // σ_min² = λ_min(Ĵ_T Ĵ_T^T) (18 x 18, symmetric): an order faster than an SVD of Ĵ_T, and
+  // exact enough at cond(Ĵ_T) ~ 1e2 (relative error ~ 1e-16 cond² of λ_max).
+  const Mat JJt = s_.J_xi.rightCols(n) * s_.J_xi.rightCols(n).transpose();
+  Eigen::SelfAdjointEigenSolver<Mat> eig(JJt, Eigen::EigenvaluesOnly);
+  return std::sqrt(std::max(eig.eigenvalues()[0], 0.0));
 }
 
 }  // namespace etsc
