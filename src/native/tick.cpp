@@ -1,5 +1,7 @@
 #include "tick.hpp"
 
+#include <Eigen/Eigenvalues>
+
 
 namespace etsc {
 
@@ -169,6 +171,7 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
     out_.delta_G = b;
     out_.qp_status = "no_contact";
     out_.qp_solved = true;
+    qr_.iterations = 0;
   } else {
     const int row0 = mode == 2 ? 6 : 0, rows = mode == 3 ? 12 : 6;
     Mat &Q_c = Q_c_, &p = p_;
@@ -206,6 +209,8 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
     tau.noalias() -= J_hat_T.transpose() * lam;
   }
   out_.tau = tau;
+  const double over = (tau.cwiseAbs() - cfg_.tau_limits).maxCoeff();
+  if (over > torque_over_limit_peak) torque_over_limit_peak = over;
   if (cfg_.clip_torque) {
     out_.tau = tau.cwiseMax(-cfg_.tau_limits).cwiseMin(cfg_.tau_limits);
     if ((out_.tau.array() != tau.array()).any()) ++torque_saturations;
@@ -224,6 +229,16 @@ void Controller::compute(const Vec &q, const Vec &v, const double *ref, int mode
   out_.e_N_int = e_N_int;
   out_.nvej.resize(n);
   out_.nvej.noalias() = sp_.V_hat * out_.e_N_dot;
+}
+
+double Controller::task_jacobian_sigma_min() const {
+  const int n = robot_.n();
+  if (s_.J_xi.rows() == 0 || s_.J_xi.cols() < n) return 0.0;
+  // σ_min² = λ_min(Ĵ_T Ĵ_T^T) (18 x 18, symmetric): an order faster than an SVD of Ĵ_T, and
+  // exact enough at cond(Ĵ_T) ~ 1e2 (relative error ~ 1e-16 cond² of λ_max).
+  const Mat JJt = s_.J_xi.rightCols(n) * s_.J_xi.rightCols(n).transpose();
+  Eigen::SelfAdjointEigenSolver<Mat> eig(JJt, Eigen::EigenvaluesOnly);
+  return std::sqrt(std::max(eig.eigenvalues()[0], 0.0));
 }
 
 }  // namespace etsc
