@@ -23,7 +23,6 @@ from etsc_gym.control.controller import ControlOutput, TickTimer, WholeBodyContr
 from etsc_gym.control.planner import MarchConfig, Reference
 from etsc_gym.control.qp import ContactQP
 from etsc_gym.control.tasks import N_TASK_ROWS, TaskErrors, orientation_error
-from etsc_gym.dynamics import coupling as cp
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.dynamics.state import (
     FOOT_ROWS,
@@ -35,6 +34,7 @@ from etsc_gym.dynamics.state import (
 from etsc_gym.model import Robot
 from etsc_gym.sim.simulation import MarchSimulation
 from tests.conftest import N_RANDOM, random_state
+from tests.pin_oracle import Maps, Oracle
 
 STATE_FIELDS = (
     "q", "v", "xi", "R_B", "p_G", "M", "X", "X_inv", "M_xi", "C_xi", "g_xi", "J_xi", "task_drift",
@@ -47,6 +47,13 @@ SPACE_FIELDS = (
 def _close(a: np.ndarray, b: np.ndarray, rtol: float) -> None:
     """|a - b| <= rtol * max(1, max|b|), elementwise: round-off relative to the array's scale."""
     np.testing.assert_allclose(a, b, rtol=0.0, atol=rtol * max(1.0, float(np.abs(b).max())))
+
+
+def _given(x: np.ndarray | None) -> np.ndarray:
+    """A rate that compute_state computes by default (a TypeError names it if it did not)."""
+    if x is None:
+        raise TypeError("compute_state returned no rate (J_xi_dot or M_xi_dot is None)")
+    return x
 
 
 # ---------------------------------------------------------------- the reference tick, literally
@@ -75,8 +82,10 @@ def _reference_task_errors(s: DynamicsState, ref: Reference, xdot_task: np.ndarr
 class ReferenceController:
     """One tick of any controller kind from the pure functions (Sec. 3), with its own integrator.
 
-    For ``osc`` the coupling (Γ_GN; Γ_TN) ẋ_N is taken from the matrix Γ_E (9) with Ṫ_E by a
-    central difference (:mod:`etsc_gym.dynamics.coupling`), not from the controller's formula.
+    For ``osc`` the coupling (Γ_GN; Γ_TN) ẋ_N is taken from the matrix Γ_E (9) of
+    :mod:`tests.pin_oracle` (pinocchio's Coriolis matrix, Ṫ_E by a central difference, plain
+    numpy), not from the controller's formula (``laws.osc_null_coupling_forces``,
+    ``coupling.coriolis_matrix_xi``) nor from ``laws.osc_task_forces``.
     """
 
     def __init__(self, robot: Robot, config: ControllerConfig) -> None:
@@ -119,16 +128,10 @@ class ReferenceController:
             y = laws.osc_task_forces_full(
                 T_sharp, space.T_E_dot_xi[:N_TASK_ROWS], s.M_xi, s.C_xi, xdd_E_ref[:N_TASK_ROWS]
             )
-            if cfg.kind == "osc":  # (20): minus the matrix Γ_E's task rows x null columns
-                G = cp.Gamma_E(
-                    space.T_E_inv,
-                    s.M_xi,
-                    cp.coriolis_matrix_xi(robot, self.fd_data, s),
-                    cp.T_E_rate(robot, self.fd_data, s, cfg.weighting),
-                )
-                y = laws.osc_task_forces(
-                    y, G[:N_TASK_ROWS, N_TASK_ROWS:] @ space.xdot_E[N_TASK_ROWS:]
-                )
+            if cfg.kind == "osc":  # (20): minus the oracle's Γ_E task rows x null columns
+                oracle = Oracle(robot, q, v, cfg.weighting)
+                G_TN = oracle.Gamma_E[:N_TASK_ROWS, N_TASK_ROWS:]
+                y = y - G_TN @ oracle.xdot_E[N_TASK_ROWS:]
             b = laws.osc_base_wrench_demand(y, s.Q_T_t, s.g_xi)
         else:
             xi_dot_ref = laws.xi_dot_reference(space, xdd_E_ref)
@@ -236,13 +239,13 @@ def test_extended_space_matches_reference(robot: Robot, kind: str) -> None:
         for name in SPACE_FIELDS:
             _close(getattr(fast, name), getattr(slow, name), 1e-11)
         _close(fast.T_E_dot_xi, slow.T_E_dot_xi, 1e-7)
-        assert fast.Lambda_NN is not None
         _close(fast.Lambda_NN, fast.V_hat.T @ s.M22 @ fast.V_hat, 1e-12)
+        assert np.linalg.eigvalsh(fast.Lambda_NN).min() > 0.0  # a null-space inertia
 
 
 @pytest.mark.parametrize("kind", ["kdc", "idc"])
 def test_closed_form_null_rate_is_exact(robot: Robot, kind: str) -> None:
-    """Closed-form J̇_N ξ = 4th-order FD to 1e-8 = the pure rate functions to 1e-11."""
+    """Closed-form J̇_N ξ = 4th-order FD (1e-8) = the pure rates (1e-11); d/dt V̂ = FD of V̂."""
     data = robot.model.createData()
     posture = robot.posture_joint_indices()
     for seed in range(N_RANDOM):
@@ -257,12 +260,13 @@ def test_closed_form_null_rate_is_exact(robot: Robot, kind: str) -> None:
         }
         fd4 = (-J[2] + 8 * J[1] - 8 * J[-1] + J[-2]) @ s.xi / (12 * h)
         _close(fast, fd4, 1e-8)
-        assert s.J_hat_T_dot is not None and s.M_xi_dot is not None
-        V_dot = ext.null_basis_rate(s.J_hat_T, s.J_hat_T_dot, space.V_hat, posture)
+        V_dot = ext.null_basis_rate(s.J_hat_T, _given(s.J_hat_T_dot), space.V_hat, posture)
+        V = {k: Maps(robot, data, pin.integrate(robot.model, q, k * h * v), kind).V_hat for k in J}
+        _close(V_dot, (-V[2] + 8 * V[1] - 8 * V[-1] + V[-2]) / (12 * h), 1e-8)  # the oracle's V̂
         if kind == "kdc":
             W, W_dot = np.eye(robot.nv), np.zeros((robot.nv, robot.nv))
         else:
-            W, W_dot = s.M_xi, s.M_xi_dot
+            W, W_dot = s.M_xi, _given(s.M_xi_dot)
         pure = ext.null_jacobian_rate_exact(space.V_hat, V_dot, W, W_dot, s.xi)
         _close(fast, pure, 1e-11)
 
@@ -278,10 +282,10 @@ def test_state_rates_match_finite_difference(robot: Robot) -> None:
             compute_state(robot, data, pin.integrate(robot.model, q, sign * h * v), v)
             for sign in (1.0, -1.0)
         )
-        assert s.J_xi_dot is not None and s.M_xi_dot is not None
-        _close(s.J_xi_dot, (plus.J_xi - minus.J_xi) / (2 * h), 1e-7)
-        _close(s.M_xi_dot, (plus.M_xi - minus.M_xi) / (2 * h), 1e-7)
-        _close(s.task_drift, s.J_xi_dot @ s.xi, 1e-12)
+        J_xi_dot, M_xi_dot = _given(s.J_xi_dot), _given(s.M_xi_dot)
+        _close(J_xi_dot, (plus.J_xi - minus.J_xi) / (2 * h), 1e-7)
+        _close(M_xi_dot, (plus.M_xi - minus.M_xi) / (2 * h), 1e-7)
+        _close(s.task_drift, J_xi_dot @ s.xi, 1e-12)
         assert compute_state(robot, data, q, v, inertia_rate=False).M_xi_dot is None
 
 
