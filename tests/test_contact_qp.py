@@ -189,7 +189,7 @@ def test_foot_wrench_map_matches_cross_products():
 
 
 def test_friction_constraints_describe_the_pyramid():
-    """l <= A f <= u holds exactly for forces inside the pyramid and fails outside."""
+    """l <= A f <= u holds exactly for forces inside the pyramid (f_x and f_y) and fails outside."""
     A, lower, upper = friction_constraints(2, 0.5, f_max=100.0)
     assert A.shape == (10, 6) and lower.shape == upper.shape == (10,)
 
@@ -198,11 +198,26 @@ def test_friction_constraints_describe_the_pyramid():
         return bool(np.all(v >= lower) and np.all(v <= upper))
 
     assert inside(np.array([0.0, 0.0, 10.0, 5.0, -5.0, 10.0]))  # on the edge
-    assert not inside(np.array([0.0, 0.0, 10.0, 5.1, 0.0, 10.0]))  # friction
+    assert inside(np.array([-5.0, 5.0, 10.0, 0.0, 0.0, 10.0]))  # on the other edges
+    for axis in (0, 1):  # friction along x, then y, in both directions, at each point
+        for sign in (1.0, -1.0):
+            for point in (0, 1):
+                f = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 10.0])
+                f[3 * point + axis] = sign * 5.1
+                assert not inside(f), (axis, sign, point)
     assert not inside(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 1.0]))  # pulling
     assert not inside(np.array([0.0, 0.0, 101.0, 0.0, 0.0, 1.0]))  # f_max
     _, _, u_free = friction_constraints(1, 0.5)
     assert u_free[0] == np.inf
+    # Random forces: inside exactly when 0 <= f_z <= f_max and |f_x|, |f_y| <= μ f_z.
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        f = rng.uniform([-60, -60, -10] * 2, [60, 60, 110] * 2)
+        p = f.reshape(2, 3)
+        expected = all(
+            0.0 <= z <= 100.0 and abs(x) <= 0.5 * z and abs(y) <= 0.5 * z for x, y, z in p
+        )
+        assert inside(f) == expected, f
 
 
 # ---- 1-3: known solutions ------------------------------------------------------------------

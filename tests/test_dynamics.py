@@ -18,12 +18,27 @@ from etsc_gym.dynamics.coordinates import (
 from etsc_gym.dynamics.state import FOOT_ROWS, HAND_ROWS, compute_state, task_jacobian_xi
 from etsc_gym.model import Robot
 from tests.conftest import N_RANDOM, random_state
+from tests.pin_oracle import N_TASK, Oracle
 
 KINDS = ("kdc", "idc")
 
 
 def _skew(r: np.ndarray) -> np.ndarray:
     return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+
+
+def _given(x: np.ndarray | None) -> np.ndarray:
+    """A rate that compute_state computes by default (a TypeError names it if it did not)."""
+    if x is None:
+        raise TypeError("compute_state returned no rate (J_xi_dot or M_xi_dot is None)")
+    return x
+
+
+def _close(a: np.ndarray, b: np.ndarray, rtol: float, scale: float | None = None) -> None:
+    """|a - b| <= rtol * scale elementwise (scale: max(1, max|b|))."""
+    scale = max(1.0, float(np.abs(b).max())) if scale is None else float(scale)
+    err = float(np.abs(a - b).max()) / scale
+    assert err <= rtol, (err, rtol)
 
 
 def _states(robot: Robot):
@@ -269,11 +284,26 @@ def test_gamma_matrix_matches_vector_form(robot: Robot, kind: str) -> None:
     for s in _states(robot):
         C = cp.coriolis_matrix_xi(robot, data, s)
         np.testing.assert_allclose(C @ s.xi, s.C_xi, atol=1e-12 * max(1.0, np.abs(s.C_xi).max()))
-        np.testing.assert_allclose(C + C.T, s.M_xi_dot, atol=1e-12 * np.abs(s.M_xi_dot).max())
+        M_xi_dot = _given(s.M_xi_dot)
+        np.testing.assert_allclose(C + C.T, M_xi_dot, atol=1e-12 * np.abs(M_xi_dot).max())
         space = ext.extended_space(robot, s, kind, data)
         G = cp.Gamma_E(space.T_E_inv, s.M_xi, C, cp.T_E_rate(robot, data, s, kind))
         vec = ext.Gamma_E_xdot(space.T_E_inv, s.M_xi, s.C_xi, space.T_E_dot_xi)
         np.testing.assert_allclose(G @ space.xdot_E, vec, atol=1e-4 * max(1.0, np.abs(vec).max()))
-        c = cp.coupling(robot, data, s, space)
-        assert c.Lambda_N_tilde.shape == (4, 24) and c.Gamma_N_tilde.shape == (4, 24)
-        assert c.Gamma_norm > 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_coupling_maps_match_the_oracle(robot: Robot, kind: str) -> None:
+    """C_ξ, Λ̃_N and Γ̃_N (10)-(11) equal the pinocchio-only oracle's (C_ξ: 1e-9, Γ̃_N: 1e-6)."""
+    from etsc_gym.dynamics import coupling as cp
+
+    data = robot.model.createData()
+    for s in _states(robot):
+        o = Oracle(robot, s.q, s.v, kind)
+        C = cp.coriolis_matrix_xi(robot, data, s)
+        _close(C, o.C_xi_matrix, 1e-9)  # seen: 1e-11 (the oracle's Ẋ by a central difference)
+        c = cp.coupling(robot, data, s, ext.extended_space(robot, s, kind, data))
+        _close(c.Lambda_N_tilde, o.Lambda_E[N_TASK:, :N_TASK], 1e-10, np.abs(o.Lambda_E).max())
+        G_N = o.Gamma_E[N_TASK:, :N_TASK]
+        _close(c.Gamma_N_tilde, G_N, 1e-6, np.abs(o.Gamma_E).max())  # T_E_rate: h = 1e-6 s
+        assert c.Gamma_norm == pytest.approx(np.linalg.norm(G_N), rel=1e-6)
