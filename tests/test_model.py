@@ -113,8 +113,30 @@ def test_info_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert [j["name"] for j in info["joints"]] == list(JOINT_NAMES)
 
 
+def _build_requirements_installed() -> bool:
+    """Whether every pinned ``[build-system] requires`` of pyproject.toml is installed as pinned."""
+    if sys.version_info < (3, 11):
+        return False
+    import importlib.metadata as md
+
+    import tomllib
+
+    requires = tomllib.loads((REPO / "pyproject.toml").read_text())["build-system"]["requires"]
+    for requirement in requires:
+        name, sep, version = requirement.partition("==")
+        try:
+            if not sep or md.version(name.strip()) != version.strip():
+                return False
+        except md.PackageNotFoundError:
+            return False
+    return True
+
+
 def test_wheel_ships_the_data(tmp_path: Path) -> None:
-    """A built wheel ships the MJCF, Table 1 and env specs, and works outside the repository."""
+    """A built wheel ships the MJCF, Table 1, env specs and _native, and works outside the repo."""
+    # With the pinned build requirements already installed, pip's isolated build would install
+    # the same pins into a fresh directory and so recompile the C++ from scratch (minutes); built
+    # in this environment, scikit-build-core's build directory (build/{wheel_tag}) is reused.
     subprocess.run(
         [
             sys.executable,
@@ -122,6 +144,7 @@ def test_wheel_ships_the_data(tmp_path: Path) -> None:
             "pip",
             "wheel",
             "--no-deps",
+            *(["--no-build-isolation"] if _build_requirements_installed() else []),
             "-q",
             "-w",
             str(tmp_path),
@@ -132,6 +155,7 @@ def test_wheel_ships_the_data(tmp_path: Path) -> None:
     )
     wheel = next(tmp_path.glob("etsc_gym-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
+    assert any(name.startswith("etsc_gym/_native") and name.endswith(".so") for name in names)
     assert "etsc_gym/assets/humanoid.xml" in names
     assert "etsc_gym/assets/humanoid_params.json" in names
     assert "etsc_gym/env_specs/ETSCMarch-v0.json" in names
