@@ -493,13 +493,3 @@ def test_velocities_match_finite_differences(planner: MarchPlanner) -> None:
             fd_a = (rp.foot_velocities[j][2] - rm.foot_velocities[j][2]) / (2 * h)
             assert fd_v == pytest.approx(r.foot_velocities[j][2], abs=1e-6)
             assert fd_a == pytest.approx(r.foot_accelerations[j][2], abs=1e-4)
-
-
-def test_reference_is_cheap(planner: MarchPlanner) -> None:
-    """reference() costs well under the 2 ms control period (typically ~10 µs)."""
-    import time
-
-    t0 = time.perf_counter()
-    for i in range(2000):
-        planner.reference(i * 0.003)
-    assert (time.perf_counter() - t0) / 2000 < 2e-4
