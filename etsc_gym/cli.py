@@ -235,6 +235,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
         if value is not None
     }
+    if args.agent is not None:  # any agent spec of etsc-gym benchmark
+        from etsc_gym.benchmark.cli import cmd_evaluate_agent
+
+        return cmd_evaluate_agent(args, env_kwargs)
     if args.policy is not None:  # a trained policy: the rl extra's evaluation
         try:
             from etsc_gym.rl.evaluate import cmd_evaluate_policy
@@ -308,6 +312,7 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--out", default=None, help="with --policy: directory for the JSON, Markdown and plot"
     )
+    p.add_argument("--agent", default=None, help="an agent spec of `etsc-gym benchmark`")
     p.add_argument("--episodes", type=_positive_int, default=1, help="number of episodes")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument(
@@ -589,6 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_removed_backend_flag(ex)
     ex.add_argument("--train-only", action="store_true", help="stop after training")
     ex.set_defaults(func=_cmd_rl_experiment)
+    from etsc_gym.benchmark.cli import register as register_benchmark
+
+    register_benchmark(sub)  # etsc-gym benchmark, etsc-gym tune
     return parser
 
 

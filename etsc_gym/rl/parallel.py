@@ -53,14 +53,14 @@ def resolve_backend(backend: str, address: str | None = None) -> str:
     return "serial"
 
 
-def _init_ray(address: str | None) -> None:
+def _init_ray(address: str | None, num_cpus: int | None = None) -> None:
     import ray
 
     if ray.is_initialized():
         return
     if address is None:
         ray.init(
-            num_cpus=os.cpu_count() or 1,
+            num_cpus=num_cpus or os.cpu_count() or 1,
             include_dashboard=False,
             log_to_driver=True,
             configure_logging=False,
@@ -76,6 +76,8 @@ def run_jobs(
     address: str | None = None,
     cpus_per_job: float = 1.0,
     progress: Callable[[int, int], None] | None = None,
+    on_result: Callable[[int, T], None] | None = None,
+    num_cpus: int | None = None,
 ) -> list[T]:
     """``[fn(*job) for job in jobs]``, as parallel Ray tasks or serially.
 
@@ -86,6 +88,9 @@ def run_jobs(
         address: join this Ray cluster instead of starting a local one.
         cpus_per_job: CPUs each Ray task requests (a training with n envs uses about n).
         progress: called with (jobs done, jobs total) after each finished job.
+        on_result: called with (job index, result) as each job finishes (e.g. to save it).
+        num_cpus: CPUs of a new local Ray instance (default: the machine's); not with
+            ``address``.
 
     Returns the results in the order of ``jobs``. An exception of a job is raised here (Ray
     wraps it in a ``RayTaskError`` that is also an instance of the original class).
@@ -98,13 +103,15 @@ def run_jobs(
         results = []
         for i, job in enumerate(jobs):
             results.append(fn(*job))
+            if on_result is not None:
+                on_result(i, results[-1])
             if progress is not None:
                 progress(i + 1, total)
         return results
 
     import ray
 
-    _init_ray(address)
+    _init_ray(address, num_cpus)
     remote = ray.remote(num_cpus=cpus_per_job, max_retries=0)(fn)
     refs = [remote.remote(*job) for job in jobs]
     index = {ref: i for i, ref in enumerate(refs)}
@@ -115,6 +122,8 @@ def run_jobs(
         ready, pending = ray.wait(pending, num_returns=1)
         for ref in ready:
             out[index[ref]] = ray.get(ref)
+            if on_result is not None:
+                on_result(index[ref], out[index[ref]])
             done += 1
             if progress is not None:
                 progress(done, total)

@@ -265,6 +265,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `observation_noise`        | 0.0          | [0, 10] (scaled units)           | obs noise   |
     | `penalty_form`             | "saturated"  | "saturated", "linear"            | penalties   |
     | `backend`                  | None         | None, "python", "native"         | compute     |
+    | `gains_preset`             | None         | None or a registered preset name | base gains  |
 
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The seven from `push_force` to
@@ -274,6 +275,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     (docs/native.md): "native" (the compiled module: an env step's ticks in one C++ call) or
     "python" (the readable reference); None reads `ETSC_GYM_BACKEND`, else native (Python,
     with a warning, when the compiled module cannot be loaded).
+    `gains_preset` names a registered gains preset (`etsc_gym.control.presets`) of the
+    `controller`: its constant gains replace the nominal ones as the gains of the zero
+    action (residual mode: the zero residual is bitwise the preset; gains mode: the
+    multipliers scale the preset's gains); not with the select mode.
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
     unknown argument is a `TypeError` (the former names `impact_velocity` and
     `impact_velocity_range` too, naming `touchdown_velocity` and `touchdown_velocity_range`).
@@ -359,6 +364,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         observation_noise: float = 0.0,
         penalty_form: str = "saturated",
         backend: str | None = None,
+        gains_preset: str | None = None,
         *,
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
@@ -425,7 +431,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.backend: str = resolve_backend(backend)
 
         self.robot = load_robot()
-        self.nominal_gains = Gains()
+        self.gains_preset = gains_preset
+        self.nominal_gains = self._base_gains(gains_preset)
         march = MarchConfig(
             duration=self.episode_duration, touchdown_velocity=self.touchdown_velocity
         )
@@ -470,6 +477,21 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._obs_out: ControlOutput | None = None
         self._measured: Measured | None = None
+
+    def _base_gains(self, preset: str | None) -> Gains:
+        """The gains of the zero action: `Gains()`, or a preset's (for its controller only)."""
+        if preset is None:
+            return Gains()
+        from etsc_gym.control.presets import load_preset
+
+        found = load_preset(preset)  # ValueError naming the registered presets
+        if self.action_mode == "select" or found.controller != self.controller_kind:
+            raise ValueError(
+                f"gains_preset={preset!r} holds gains of controller {found.controller!r}: it "
+                f"needs controller={found.controller!r} and action_mode 'residual' or 'gains', "
+                f"got controller={self.controller_kind!r}, action_mode={self.action_mode!r}"
+            )
+        return found.gains()
 
     # ------------------------------------------------------------------ properties
     @property

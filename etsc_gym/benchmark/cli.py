@@ -1,0 +1,226 @@
+"""The ``etsc-gym benchmark`` and ``etsc-gym tune`` sub-commands (and ``evaluate --agent``).
+
+:func:`register` adds both sub-commands to the ``etsc-gym`` parser; :func:`cmd_evaluate_agent`
+is ``etsc-gym evaluate --agent SPEC``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["cmd_benchmark", "cmd_evaluate_agent", "cmd_tune", "register"]
+
+#: The reference of ``etsc-gym benchmark`` when --reference is not given: the best analytic
+#: agent (the fewest falls of every baseline and preset) on push-v1's validation split.
+DEFAULT_REFERENCE = "osc"
+
+
+def _error(command: str, message: str) -> int:
+    print(f"etsc-gym {command}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _agents(specs: list[str]) -> dict[str, Any]:
+    from etsc_gym.benchmark.agents import parse_agent
+
+    agents: dict[str, Any] = {}
+    for spec in specs:
+        name, agent = parse_agent(spec)
+        if name in agents:
+            raise ValueError(f"two agents are named {name!r}; name them with NAME=SPEC")
+        agents[name] = agent
+    return agents
+
+
+def _check_ray_flags(args: argparse.Namespace) -> str | None:
+    if args.serial and (args.address is not None or args.workers is not None):
+        return "--serial runs without Ray; drop --address/--workers"
+    if args.address is not None and args.workers is not None:
+        return "--workers sets the local Ray instance; with --address the cluster decides"
+    if args.workers is not None and args.workers < 1:
+        return f"--workers must be >= 1, got {args.workers}"
+    return None
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    """``etsc-gym benchmark``: score agents on a protocol split, write the scorecard."""
+    from etsc_gym.benchmark.protocol import get_protocol
+    from etsc_gym.benchmark.runner import run_agents
+    from etsc_gym.benchmark.scorecard import build_scorecard, markdown, write_scorecard
+
+    command = "benchmark"
+    problem = _check_ray_flags(args)
+    if problem:
+        return _error(command, problem)
+    try:
+        protocol = get_protocol(args.protocol)
+        agents = _agents(args.agent)
+        reference = args.reference
+        if reference is not None and reference not in agents:
+            ref = _agents([reference])
+            reference = next(iter(ref))
+            agents = {**ref, **agents} if reference not in agents else agents
+    except (ValueError, ImportError) as exc:
+        return _error(command, str(exc))
+    out = Path(args.out)
+    n = protocol.n_episodes(args.split) if args.limit is None else args.limit
+    print(
+        f"benchmark: {len(agents)} agent(s) x {min(n, protocol.n_episodes(args.split))} "
+        f"{args.split} episodes of {protocol.name} -> {out}",
+        file=sys.stderr,
+    )
+    start = time.perf_counter()
+    try:
+        records = run_agents(
+            agents,
+            protocol,
+            args.split,
+            out=out,
+            limit=args.limit,
+            serial=args.serial,
+            address=args.address,
+            workers=args.workers,
+            progress=not args.quiet,
+        )
+    except (ValueError, ImportError, ConnectionError) as exc:
+        return _error(command, str(exc))
+    card = build_scorecard(
+        protocol,
+        args.split,
+        records,
+        reference=reference,
+        agent_specs={name: a.describe() for name, a in agents.items()},
+        limit=args.limit,
+    )
+    paths = write_scorecard(card, out)
+    print(markdown(card))
+    print(f"({time.perf_counter() - start:.0f} s) wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """``etsc-gym tune``: search constant gains on the validation split (Ray Tune, CMA-ES)."""
+    from etsc_gym.benchmark.tune import TuneSettings, tune_gains
+
+    command = "tune"
+    problem = _check_ray_flags(args)
+    if problem:
+        return _error(command, problem)
+    try:
+        settings = TuneSettings(
+            controller=args.controller,
+            protocol=args.protocol,
+            split=args.split,
+            budget=args.budget,
+            episodes=args.episodes,
+            max_com_ratio=args.max_com_ratio,
+            seed=args.seed,
+        )
+        preset, path = tune_gains(
+            settings,
+            Path(args.out),
+            address=args.address,
+            workers=args.workers,
+            serial=args.serial,
+            install=args.install,
+        )
+    except (ValueError, ImportError, ConnectionError) as exc:
+        return _error(command, str(exc))
+    best = preset.search["best"] if preset.search else {}
+    print(
+        f"{preset.name}: {best.get('falls')} falls / {settings.episodes} episodes "
+        f"(nominal {preset.search['nominal']['falls'] if preset.search else '?'}), action "
+        f"{list(preset.action)}; wrote {path}"
+    )
+    return 0
+
+
+def cmd_evaluate_agent(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> int:
+    """``etsc-gym evaluate --agent SPEC``: the agent's episodes through the env, a table."""
+    from etsc_gym.benchmark.agents import parse_agent
+    from etsc_gym.envs.evaluate import evaluate_baseline, format_table
+
+    try:
+        name, agent = parse_agent(args.agent)
+        kwargs = {**env_kwargs, "action_mode": agent.action_mode, **agent.env_kwargs()}
+        results = evaluate_baseline(
+            controller=agent.controller,
+            episodes=args.episodes,
+            seed=args.seed,
+            env_kwargs=kwargs,
+            policy=agent.make_policy(),
+            env_id=args.env or "ETSCMarch-v0",
+        )
+    except (ValueError, ImportError) as exc:
+        return _error("evaluate", str(exc))
+    print(f"{args.env or 'ETSCMarch-v0'}, agent {name}, {args.episodes} episode(s)")
+    print(format_table(results))
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``benchmark`` and ``tune`` to the ``etsc-gym`` sub-parsers."""
+    from etsc_gym.benchmark.agents import SPEC_HELP
+    from etsc_gym.benchmark.protocol import PROTOCOLS, SPLITS
+    from etsc_gym.control.config import CONTROLLERS
+
+    b = subparsers.add_parser(
+        "benchmark",
+        help="score agents on the push-recovery protocol (scorecard JSON, Markdown, figures)",
+        description=(
+            "Run every agent on the episodes of a protocol split (Ray tasks, local by default; "
+            "resumable into the same --out) and write OUT/scorecard.json, scorecard.md and "
+            "figures. docs/benchmark.md defines the protocol."
+        ),
+    )
+    b.add_argument("--agent", action="append", required=True, help=SPEC_HELP)
+    b.add_argument(
+        "--reference",
+        default=DEFAULT_REFERENCE,
+        help=f"agent spec of the paired comparisons (default {DEFAULT_REFERENCE}: the best "
+        "analytic agent on push-v1's validation split)",
+    )
+    b.add_argument("--split", choices=SPLITS, default="test")
+    b.add_argument("--protocol", default="push-v1", help=f"one of {sorted(PROTOCOLS)}")
+    b.add_argument("--out", default="runs/benchmark", help="episodes and scorecard directory")
+    b.add_argument("--address", default=None, help="join this Ray cluster (default: local Ray)")
+    b.add_argument("--workers", type=int, default=None, help="CPUs of the local Ray instance")
+    b.add_argument("--serial", action="store_true", help="run in this process, without Ray")
+    b.add_argument("--limit", type=int, default=None, help="score only the first N episodes")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=cmd_benchmark)
+
+    t = subparsers.add_parser(
+        "tune",
+        help="tune an analytic controller's constant gains on the validation split",
+        description=(
+            "Search the constant gains (gains-mode exponents) that minimise the falls on the "
+            "first --episodes episodes of a protocol split, with the mean CoM error held "
+            "within --max-com-ratio of the nominal gains', on Ray Tune with Optuna's CMA-ES "
+            "sampler. Writes OUT/<controller>_tuned.json (a preset with its search record)."
+        ),
+    )
+    t.add_argument("--controller", choices=CONTROLLERS, required=True)
+    t.add_argument("--split", choices=SPLITS, default="validation")
+    t.add_argument("--protocol", default="push-v1", help=f"one of {sorted(PROTOCOLS)}")
+    t.add_argument("--budget", type=int, default=24, help="trials (the nominal gains included)")
+    t.add_argument("--episodes", type=int, default=48, help="episodes per trial (the first N)")
+    t.add_argument(
+        "--max-com-ratio",
+        type=float,
+        default=1.1,
+        help="a trial's mean CoM error must be at most this times the nominal gains'",
+    )
+    t.add_argument("--seed", type=int, default=0, help="the CMA-ES sampler's seed")
+    t.add_argument("--out", default="runs/tune", help="Ray Tune results and the preset file")
+    t.add_argument(
+        "--install", action="store_true", help="also register the preset (write it into etsc_gym)"
+    )
+    t.add_argument("--address", default=None, help="join this Ray cluster (default: local Ray)")
+    t.add_argument("--workers", type=int, default=None, help="concurrent trials (local Ray CPUs)")
+    t.add_argument("--serial", action="store_true", help="trials in this process, without Ray")
+    t.set_defaults(func=cmd_tune)

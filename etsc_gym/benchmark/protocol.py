@@ -1,0 +1,323 @@
+"""The push-recovery protocol: a fixed grid of single chest pushes on the marching task.
+
+A :class:`Protocol` fixes everything an agent is scored on: the environment settings (the
+march, the per-episode reset noise, mass and friction draws), the grid of pushes (impulse x
+direction x gait phase at onset) and, per split, the seeds of each grid cell. Its episodes
+(:meth:`Protocol.episodes`) are a deterministic list: episode ``i`` of a split is always the
+same push on the same draw, for every agent (common random numbers), whatever machine,
+worker or order runs it. The ``validation`` split is for tuning and model selection, the
+``test`` split for reporting only; their seeds are disjoint.
+
+One episode (:class:`BenchEpisode`): ``ETSCMarch-v0`` with :meth:`Protocol.env_kwargs`, reset
+with the episode's seed (the env's ``np_random`` draws the reset noise, the body masses and the
+friction), and one horizontal force on the chest of magnitude ``impulse / push_duration`` [N]
+in the episode's direction (world frame, 0 = +x, the robot's forward; 90 deg = +y, its left),
+from the onset time of the episode's gait phase for ``push_duration`` seconds
+(:class:`ScheduledPush`, set as the env's ``randomization``). docs/benchmark.md defines the
+protocol in words and says how the impulse levels were calibrated.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from etsc_gym.control.planner import MarchConfig
+from etsc_gym.sim.randomization import N_BODIES, EpisodeDraw, Pushes, Randomization
+
+__all__ = [
+    "PHASES",
+    "PROTOCOLS",
+    "SPLITS",
+    "BenchEpisode",
+    "Protocol",
+    "ScheduledPush",
+    "get_protocol",
+]
+
+#: The splits of a protocol: tuning / model selection, and reporting only.
+SPLITS: tuple[str, ...] = ("validation", "test")
+#: Gait phases at the push onset, and where in the phase the push starts (fraction of it).
+PHASES: tuple[tuple[str, str, float], ...] = (
+    ("double_support", "D", 0.5),
+    ("early_swing", "S", 0.2),
+    ("mid_swing", "S", 0.5),
+    ("late_swing", "S", 0.8),
+)
+
+
+@dataclass(frozen=True)
+class ScheduledPush(Randomization):
+    """A :class:`Randomization` with one fixed push instead of drawn ones.
+
+    The parent's fields draw the masses and the friction as usual (``push_force`` must stay
+    0); :meth:`draw` then adds the push: ``force`` [N] (world x, y, z) on the chest from
+    ``push_time`` [s] for ``push_duration`` [s].
+    """
+
+    push_time: float = 1.0
+    force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.push_force != 0.0:
+            raise ValueError("ScheduledPush.push_force must be 0 (its push is `force`)")
+        t = float(self.push_time)
+        if not (math.isfinite(t) and t >= 0.0):
+            raise ValueError(f"ScheduledPush.push_time must be a finite time >= 0 [s], got {t!r}")
+        f = tuple(float(x) for x in self.force)
+        if len(f) != 3 or not all(math.isfinite(x) for x in f):
+            raise ValueError(
+                f"ScheduledPush.force must be 3 finite numbers [N], got {self.force!r}"
+            )
+        object.__setattr__(self, "push_time", t)
+        object.__setattr__(self, "force", f)
+
+    def draw(
+        self,
+        rng: np.random.Generator,
+        episode_duration: float,
+        touchdown_velocity: float,
+        *,
+        n_bodies: int = N_BODIES,
+    ) -> EpisodeDraw:
+        """The parent's draw (masses, friction) with the one scheduled push."""
+        base = super().draw(rng, episode_duration, touchdown_velocity, n_bodies=n_bodies)
+        pushes = Pushes(np.array([self.push_time]), np.array([self.force]), self.push_duration)
+        return replace(base, pushes=pushes)
+
+
+@dataclass(frozen=True)
+class BenchEpisode:
+    """One episode of a protocol's split.
+
+    Attributes:
+        split: "validation" or "test".
+        index: position in the split's episode list (0-based).
+        cell: index of the grid cell (impulse, direction, phase) in :meth:`Protocol.cells`.
+        replicate: which of the cell's seeds (0-based).
+        seed: the env's reset seed (reset noise, masses, friction).
+        impulse_Ns: push impulse [N s].
+        direction_deg: push direction [deg], world frame, 0 = +x (forward), 90 = +y (left).
+        phase: gait phase at the onset, a name of :data:`PHASES`.
+        push_time_s: onset [s].
+    """
+
+    split: str
+    index: int
+    cell: int
+    replicate: int
+    seed: int
+    impulse_Ns: float
+    direction_deg: float
+    phase: str
+    push_time_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The episode as a JSON object."""
+        return {
+            "split": self.split,
+            "index": self.index,
+            "cell": self.cell,
+            "replicate": self.replicate,
+            "seed": self.seed,
+            "impulse_Ns": self.impulse_Ns,
+            "direction_deg": self.direction_deg,
+            "phase": self.phase,
+            "push_time_s": self.push_time_s,
+        }
+
+
+def _tuple(name: str, values: Any, lo: float, hi: float) -> tuple[float, ...]:
+    out = tuple(float(v) for v in values)
+    if not out or not all(math.isfinite(v) and lo <= v <= hi for v in out):
+        raise ValueError(
+            f"Protocol.{name} must be non-empty numbers in [{lo}, {hi}], got {values!r}"
+        )
+    if any(b <= a for a, b in itertools.pairwise(out)):
+        raise ValueError(f"Protocol.{name} must increase strictly, got {values!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A push-recovery protocol (see the module docs).
+
+    Attributes:
+        name: the protocol's name, e.g. "push-v1".
+        version: its version (an int; a change of anything below is a new version).
+        impulses_Ns: the push impulses [N s], increasing.
+        directions: number of push directions, evenly spaced from 0 deg (+x).
+        phases: the gait phases at onset, names of :data:`PHASES`.
+        step: the step of the march whose double support and swing the pushes start in
+            (0 = the first step after the settle phase).
+        push_duration: length of each push [s].
+        episode_duration: length of an episode [s] (the march plan's duration).
+        seeds_per_cell: per split, the number of seeds (episodes) per grid cell.
+        seed_base: per split, the first seed; the seeds of the splits are disjoint.
+        reset_noise_scale: the env's joint angle / velocity noise at reset [rad, rad/s].
+        mass_randomization: the env's per-body mass and inertia scale range (1 ± x).
+        friction_range: the env's floor and sole friction range.
+        order_seed: seed of the fixed order of the cells in a split's episode list (so that
+            the first N episodes spread over the grid).
+    """
+
+    name: str
+    version: int
+    impulses_Ns: tuple[float, ...]
+    directions: int = 8
+    phases: tuple[str, ...] = tuple(p[0] for p in PHASES)
+    step: int = 1
+    push_duration: float = 0.1
+    episode_duration: float = 2.8
+    seeds_per_cell: tuple[tuple[str, int], ...] = (("validation", 2), ("test", 2))
+    seed_base: tuple[tuple[str, int], ...] = (("validation", 1_000_000), ("test", 2_000_000))
+    reset_noise_scale: float = 0.02
+    mass_randomization: float = 0.1
+    friction_range: tuple[float, float] = (0.5, 1.0)
+    order_seed: int = 20261219
+    _march: MarchConfig = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"Protocol.name must be a non-empty string, got {self.name!r}")
+        object.__setattr__(self, "impulses_Ns", _tuple("impulses_Ns", self.impulses_Ns, 0, 1e3))
+        valid = tuple(p[0] for p in PHASES)
+        if not self.phases or any(p not in valid for p in self.phases):
+            raise ValueError(f"Protocol.phases must be names of {valid}, got {self.phases!r}")
+        if not isinstance(self.directions, int) or self.directions < 1:
+            raise ValueError(f"Protocol.directions must be an int >= 1, got {self.directions!r}")
+        counts, bases = dict(self.seeds_per_cell), dict(self.seed_base)
+        if set(counts) != set(SPLITS) or set(bases) != set(SPLITS):
+            raise ValueError(f"Protocol.seeds_per_cell and seed_base need the splits {SPLITS}")
+        spans = sorted((bases[s], bases[s] + counts[s] * self.n_cells) for s in SPLITS)
+        if spans[0][1] > spans[1][0]:
+            raise ValueError("Protocol.seed_base: the splits' seeds overlap")
+        march = MarchConfig(duration=self.episode_duration)
+        object.__setattr__(self, "_march", march)
+        last_onset = max(self.onset_time(p) for p in self.phases)
+        if last_onset + self.push_duration > self.episode_duration - march.t_final:
+            raise ValueError("Protocol: the pushes must end before the final standing phase")
+
+    # ------------------------------------------------------------------ the grid
+    @property
+    def direction_degs(self) -> tuple[float, ...]:
+        """The push directions [deg], 0 = +x, counter-clockwise."""
+        return tuple(360.0 * k / self.directions for k in range(self.directions))
+
+    @property
+    def n_cells(self) -> int:
+        """Grid cells: impulses x directions x phases."""
+        return len(self.impulses_Ns) * self.directions * len(self.phases)
+
+    def cells(self) -> list[tuple[float, float, str]]:
+        """(impulse [N s], direction [deg], phase) of each cell, impulse-major."""
+        return [
+            (j, d, p) for j in self.impulses_Ns for d in self.direction_degs for p in self.phases
+        ]
+
+    def onset_time(self, phase: str) -> float:
+        """The push onset of a gait phase [s] in the protocol's step (see :data:`PHASES`)."""
+        m = MarchConfig(duration=self.episode_duration)
+        start = m.t_settle + self.step * m.step_period
+        kind, frac = next((k, f) for name, k, f in PHASES if name == phase)
+        t = start + frac * m.T_D if kind == "D" else start + m.T_D + frac * m.T_S
+        return round(t, 6)
+
+    def n_episodes(self, split: str) -> int:
+        """Episodes in a split."""
+        return self.n_cells * dict(self.seeds_per_cell)[self._split(split)]
+
+    def _split(self, split: str) -> str:
+        if split not in SPLITS:
+            raise ValueError(f"unknown split {split!r}; valid: {SPLITS}")
+        return split
+
+    def episodes(self, split: str) -> list[BenchEpisode]:
+        """The split's episodes in their fixed order (deterministic).
+
+        Replicate 0 of every cell comes first (cells in a fixed pseudo-random order), then
+        replicate 1, ...: the first N episodes spread over the grid. Episode seeds are
+        ``seed_base + cell * seeds_per_cell + replicate``.
+        """
+        split = self._split(split)
+        k = dict(self.seeds_per_cell)[split]
+        base = dict(self.seed_base)[split]
+        cells = self.cells()
+        order = np.random.default_rng(self.order_seed).permutation(len(cells))
+        out: list[BenchEpisode] = []
+        for r in range(k):
+            for c in order.tolist():
+                impulse, direction, phase = cells[c]
+                out.append(
+                    BenchEpisode(
+                        split=split,
+                        index=len(out),
+                        cell=c,
+                        replicate=r,
+                        seed=base + c * k + r,
+                        impulse_Ns=impulse,
+                        direction_deg=direction,
+                        phase=phase,
+                        push_time_s=self.onset_time(phase),
+                    )
+                )
+        return out
+
+    # ------------------------------------------------------------------ the env
+    def env_kwargs(self) -> dict[str, Any]:
+        """The ``ETSCMarch-v0`` kwargs of every episode (the agent adds its own)."""
+        return {
+            "episode_duration": self.episode_duration,
+            "reset_noise_scale": self.reset_noise_scale,
+            "mass_randomization": self.mass_randomization,
+            "friction_range": self.friction_range,
+        }
+
+    def randomization(self, episode: BenchEpisode) -> ScheduledPush:
+        """The env's `randomization` for an episode: the draws and its one push."""
+        magnitude = episode.impulse_Ns / self.push_duration
+        angle = math.radians(episode.direction_deg)
+        return ScheduledPush(
+            push_duration=self.push_duration,
+            mass_randomization=self.mass_randomization,
+            friction_range=self.friction_range,
+            push_time=episode.push_time_s,
+            force=(magnitude * math.cos(angle), magnitude * math.sin(angle), 0.0),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """The protocol's definition as a JSON object."""
+        return {
+            "name": self.name,
+            "version": self.version,
+            "impulses_Ns": list(self.impulses_Ns),
+            "directions_deg": list(self.direction_degs),
+            "phases": {p: self.onset_time(p) for p in self.phases},
+            "push_duration_s": self.push_duration,
+            "push_body": "chest",
+            "episode_duration_s": self.episode_duration,
+            "seeds_per_cell": dict(self.seeds_per_cell),
+            "episodes": {s: self.n_episodes(s) for s in SPLITS},
+            "env_id": "ETSCMarch-v0",
+            "env_kwargs": {
+                k: list(v) if isinstance(v, tuple) else v for k, v in self.env_kwargs().items()
+            },
+        }
+
+
+#: The registered protocols by name.
+PROTOCOLS: dict[str, Protocol] = {
+    "push-v1": Protocol(name="push-v1", version=1, impulses_Ns=(5.0, 7.5, 10.0, 12.5, 15.0)),
+}
+
+
+def get_protocol(name: str) -> Protocol:
+    """A registered protocol; ValueError naming the registered ones for anything else."""
+    if not isinstance(name, str) or name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; registered: {sorted(PROTOCOLS)}")
+    return PROTOCOLS[name]
