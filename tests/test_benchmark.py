@@ -380,3 +380,16 @@ def test_tune_serial_end_to_end(tmp_path: Path) -> None:
     assert len(trials) == 2 and data["search"]["nominal"]["action"] == [0.0] * 10
     assert data["search"]["best"]["objective"] == min(t["objective"] for t in trials)
     assert list(preset.action) == data["search"]["best"]["action"]
+
+
+def test_importing_the_benchmark_imports_neither_torch_nor_ray() -> None:
+    """import etsc_gym.benchmark (and parsing analytic specs) loads neither torch nor Ray."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, etsc_gym.benchmark as b\n"
+        "b.parse_agent('osc'); b.parse_agent('kdc:gains=kp_com:0.5')\n"
+        "assert 'torch' not in sys.modules and 'ray' not in sys.modules, 'imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
