@@ -324,6 +324,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     prefix = "etsc-gym evaluate: error:"
+    if args.agent is not None and (args.policy is not None or args.controller is not None):
+        print(
+            f"{prefix} --agent names the whole agent (controller, gains or policy); it cannot "
+            "be combined with --policy or --controller",
+            file=sys.stderr,
+        )
+        return 2
     if args.policy is not None:
         # The policy acts on its training controller; the paper's baselines run beside it.
         given = [
@@ -364,6 +371,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
         if value is not None
     }
+    if args.agent is not None:  # any agent spec of etsc-gym benchmark
+        from etsc_gym.benchmark.cli import cmd_evaluate_agent
+
+        return cmd_evaluate_agent(args, env_kwargs)
     if args.policy is not None:  # a trained policy: the rl extra's evaluation
         try:
             from etsc_gym.rl.evaluate import cmd_evaluate_policy
@@ -462,6 +473,7 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="with --policy: directory for evaluation.json, .md and .png (default: "
         "RUN_DIR/eval for a run directory, FILE_eval beside a policy file)",
     )
+    p.add_argument("--agent", default=None, help="an agent spec of `etsc-gym benchmark`")
     p.add_argument("--episodes", type=_positive_int, default=1, help="number of episodes")
     p.add_argument(
         "--seed", type=_nonnegative_int, default=0, help="seed of the first episode (then +1)"
@@ -817,6 +829,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_removed_backend_flag(ex)
     ex.add_argument("--train-only", action="store_true", help="stop after training")
     ex.set_defaults(func=_cmd_rl_experiment)
+    from etsc_gym.benchmark.cli import register as register_benchmark
+
+    register_benchmark(sub)  # etsc-gym benchmark, etsc-gym tune
     for command in sub.choices.values():  # every sub-command shows its defaults
         command.formatter_class = _HelpFormatter
     return parser

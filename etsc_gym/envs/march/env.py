@@ -293,8 +293,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `observation_history`      | 1            | int in [1, 64]                   | obs. stack  |
     | `actuator_time_constant`   | 0.0          | [0, 1] s                         | motor lag   |
     | `on_qp_failure`            | "hold_last"  | "hold_last", "terminate", "zero_force" (a) |   |
+    | `gains_preset`             | None         | None or a registered preset name | base gains  |
 
-    (a): the contact-QP failure policy. The last five are the Hardware realism section's.
+    (a): the contact-QP failure policy. The five from `action_delay_ticks` to `on_qp_failure` are
+    the Hardware realism section's.
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The seven from `push_force` to
     `observation_noise` make the task harder (see Randomization); their defaults are the
@@ -303,6 +305,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     (docs/native.md): "native" (the compiled module: an env step's ticks in one C++ call) or
     "python" (the readable reference); None reads `ETSC_GYM_BACKEND`, else native (Python,
     with a warning, when the compiled module cannot be loaded).
+    `gains_preset` names a registered gains preset (`etsc_gym.control.presets`) of the
+    `controller`: its constant gains replace the nominal ones as the gains of the zero
+    action (residual mode: the zero residual is bitwise the preset; gains mode: the
+    multipliers scale the preset's gains); not with the select mode.
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
     unknown argument is a `TypeError` (the former names `impact_velocity` and
     `impact_velocity_range` too, naming `touchdown_velocity` and `touchdown_velocity_range`).
@@ -427,6 +433,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         observation_history: int = 1,
         actuator_time_constant: float = 0.0,
         on_qp_failure: str = "hold_last",
+        gains_preset: str | None = None,
         *,
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
@@ -506,7 +513,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         )
 
         self.robot = load_robot()
-        self.nominal_gains = Gains()
+        self.gains_preset = gains_preset
+        self.nominal_gains = self._base_gains(gains_preset)
         march = MarchConfig(
             duration=self.episode_duration, touchdown_velocity=self.touchdown_velocity
         )
@@ -565,6 +573,21 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._obs_out: ControlOutput | None = None
         self._measured: Measured | None = None
+
+    def _base_gains(self, preset: str | None) -> Gains:
+        """The gains of the zero action: `Gains()`, or a preset's (for its controller only)."""
+        if preset is None:
+            return Gains()
+        from etsc_gym.control.presets import load_preset
+
+        found = load_preset(preset)  # ValueError naming the registered presets
+        if self.action_mode == "select" or found.controller != self.controller_kind:
+            raise ValueError(
+                f"gains_preset={preset!r} holds gains of controller {found.controller!r}: it "
+                f"needs controller={found.controller!r} and action_mode 'residual' or 'gains', "
+                f"got controller={self.controller_kind!r}, action_mode={self.action_mode!r}"
+            )
+        return found.gains()
 
     # ------------------------------------------------------------------ properties
     @property
