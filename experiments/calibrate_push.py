@@ -1,8 +1,8 @@
 r"""The calibration of push-v1's impulse levels: falls of the analytic controllers per impulse.
 
-    python examples/calibrate_push.py --impulses 5 10 15 20 25 30 40 \
+    python experiments/calibrate_push.py --impulses 5 10 15 20 25 30 40 \
         --phases double_support mid_swing
-    python examples/calibrate_push.py --impulses 7 9 11 13
+    python experiments/calibrate_push.py --impulses 7 9 11 13
 
 Runs replicate 0 of every cell of a calibration protocol (4 directions, the given impulses and
 phases, 3.0 s episodes, push-v1's draws) on the validation seeds for KDC, IDC, OSC and

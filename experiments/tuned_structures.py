@@ -3,7 +3,7 @@ r"""Which controller structure is most robust when each is tuned? A table from b
     etsc-gym benchmark --split test --out runs/bench_test --agent kdc --agent idc --agent osc \
         --agent osc_full --agent kdc_tuned --agent idc_tuned --agent osc_tuned \
         --agent osc_full_tuned
-    python examples/tuned_structures.py runs/bench_test
+    python experiments/tuned_structures.py runs/bench_test
 
 Reads the episode records of a benchmark directory and prints, per controller, the nominal
 gains' and the tuned preset's falls (Wilson 95 % interval), critical impulse and CoM error, and
