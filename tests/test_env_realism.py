@@ -437,3 +437,32 @@ def test_bad_realism_kwargs(kwargs: dict[str, Any], name: str) -> None:
         ContactQPConfig(on_failure="retry")
     with pytest.raises(ValueError, match="actuator_time_constant"):
         SimConfig(actuator_time_constant=-1.0)
+
+
+def test_evaluate_health_columns_aggregate_the_step_infos() -> None:
+    """run_episode's health columns are the tick-weighted mean, max, min and mean of the infos."""
+    from etsc_gym.envs.evaluate import run_episode
+
+    env = ETSCMarchEnv(episode_duration=1.4, push_force=150.0, push_interval=(0.3, 0.6))
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1.0, 1.0, size=(200, 28)).astype(np.float32)
+    env.reset(seed=3)
+    infos: list[dict[str, Any]] = []
+    for a in actions:
+        _, _, terminated, truncated, info = env.step(a)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    steps = iter(actions)
+    metrics = run_episode(env, lambda _obs: next(steps), seed=3)
+    ticks = np.array([i["ticks"] for i in infos], dtype=float)
+    assert metrics["length"] == len(infos)
+    assert metrics["torque_saturation_frac"] == pytest.approx(
+        float(np.dot(ticks, [i["torque_saturation_frac"] for i in infos]) / ticks.sum())
+    )
+    assert metrics["torque_over_limit_max_Nm"] == max(i["torque_over_limit_max"] for i in infos)
+    assert metrics["task_jacobian_sigma_min"] == min(i["task_jacobian_sigma_min"] for i in infos)
+    assert metrics["qp_iterations_mean"] == pytest.approx(
+        float(np.mean([i["qp_iterations"] for i in infos]))
+    )
+    env.close()

@@ -9,7 +9,10 @@ Metrics per episode (the study's, from the env's per-step infos): ``return``, ``
 [steps], ``fell``, ``diverged``, ``duration_s`` (simulated), ``com_error_rms_m`` (RMS over the
 control ticks of ‖e_G‖), ``null_error_rms`` (RMS of ‖ė_N‖ [1/s]), ``foot_slip_max_m`` (max
 horizontal drift of a foot in contact from its reference), ``torque_rms_Nm`` (RMS of τ over
-joints and ticks), ``qp_failures`` and ``reward_<term>`` sums.
+joints and ticks), ``qp_failures``, the controller's health (``torque_saturation_frac``: the
+fraction of ticks with a saturated joint, ``torque_over_limit_max_Nm``: the largest excess of a
+commanded torque over its limit, ``task_jacobian_sigma_min``: the smallest σ_min(Ĵ_T) of the
+episode's steps, ``qp_iterations_mean``: QP iterations per step) and ``reward_<term>`` sums.
 
 To evaluate something else than the baseline pass ``policy``: a callable mapping an observation
 to an action (e.g. a trained RL policy's ``predict``).
@@ -37,6 +40,10 @@ TABLE_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
     ("foot_slip_max_m", "slip max [mm]", "{:13.3f}", 1000.0),
     ("torque_rms_Nm", "tau RMS [N m]", "{:13.3f}", 1.0),
     ("qp_failures", "QP fail", "{:7.1f}", 1.0),
+    ("torque_saturation_frac", "sat. ticks", "{:10.4f}", 1.0),
+    ("torque_over_limit_max_Nm", "over lim [N m]", "{:14.3f}", 1.0),
+    ("task_jacobian_sigma_min", "min sigma(J_T)", "{:14.5f}", 1.0),
+    ("qp_iterations_mean", "QP iters", "{:8.2f}", 1.0),
 )
 
 
@@ -71,6 +78,8 @@ def run_episode(
     length = ticks = 0
     com_sq = null_sq = tau_sq = 0.0
     slip = 0.0
+    saturated = over_limit = qp_iterations = 0.0
+    sigma_min = math.inf
     terms: dict[str, float] = {}
     info: dict[str, Any] = {}
     terminated = truncated = False
@@ -87,6 +96,11 @@ def run_episode(
         null_sq += n * info["null_error_rms"] ** 2
         tau_sq += n * info["torque_rms"] ** 2
         slip = max(slip, float(info["foot_slip"]))
+        # Controller health (info's, see the env docs): weighted by ticks, peaks, minima.
+        saturated += n * float(info["torque_saturation_frac"])
+        over_limit = max(over_limit, float(info["torque_over_limit_max"]))
+        sigma_min = min(sigma_min, float(info["task_jacobian_sigma_min"]))
+        qp_iterations += float(info["qp_iterations"])
         for key, value in info.items():
             if key.startswith("reward_"):
                 terms[key] = terms.get(key, 0.0) + float(value)
@@ -102,6 +116,10 @@ def run_episode(
         "foot_slip_max_m": slip,
         "torque_rms_Nm": math.sqrt(tau_sq / n),
         "qp_failures": int(info.get("qp_failures", 0)),
+        "torque_saturation_frac": saturated / n,
+        "torque_over_limit_max_Nm": over_limit,
+        "task_jacobian_sigma_min": sigma_min if math.isfinite(sigma_min) else 0.0,
+        "qp_iterations_mean": qp_iterations / max(length, 1),
         "controller": str(info.get("controller", unwrapped.controller_kind)),
         **terms,
     }
