@@ -12,6 +12,15 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from etsc_gym.argtypes import (
+    negative_float,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    unit_float,
+)
+
 #: How each optional extra is installed (torch first: a CPU build, not SB3's CUDA default).
 EXTRA_INSTALL: dict[str, str] = {
     "rl": "pip install torch==2.13.0 && pip install -e '.[rl]'",
@@ -71,49 +80,6 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         ):
             return text
         return super()._get_help_string(action)
-
-
-def _number_type(
-    kind: type, low: float | None, high: float | None, low_open: bool, high_open: bool
-) -> Any:
-    """An argparse type: a finite int/float within the bounds, else a message naming them."""
-    if low is not None and high is not None:
-        valid = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
-    elif low is not None:
-        valid = f"{'>' if low_open else '>='} {low:g}"
-    elif high is not None:
-        valid = f"{'<' if high_open else '<='} {high:g}"
-    else:
-        valid = "finite"
-    name = "an int" if kind is int else "a number"
-
-    def parse(text: str) -> int | float:
-        import math
-
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {name} {valid}, got {text!r}") from None
-        ok = math.isfinite(value)
-        if ok and low is not None:
-            ok = value > low if low_open else value >= low
-        if ok and high is not None:
-            ok = value < high if high_open else value <= high
-        if not ok:
-            raise argparse.ArgumentTypeError(f"expected {name} {valid}, got {text!r}")
-        return value
-
-    parse.__name__ = kind.__name__  # argparse names the type in "invalid <type> value"
-    return parse
-
-
-#: Argument types of the numeric options (every numeric option is checked when parsed).
-_positive_int = _number_type(int, 1, None, False, False)
-_nonnegative_int = _number_type(int, 0, None, False, False)
-_positive_float = _number_type(float, 0.0, None, True, False)
-_nonnegative_float = _number_type(float, 0.0, None, False, False)
-_negative_float = _number_type(float, None, 0.0, False, True)
-_unit_float = _number_type(float, -1.0, 1.0, False, False)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -474,25 +440,25 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         "RUN_DIR/eval for a run directory, FILE_eval beside a policy file)",
     )
     p.add_argument("--agent", default=None, help="an agent spec of `etsc-gym benchmark`")
-    p.add_argument("--episodes", type=_positive_int, default=1, help="number of episodes")
+    p.add_argument("--episodes", type=positive_int, default=1, help="number of episodes")
     p.add_argument(
-        "--seed", type=_nonnegative_int, default=0, help="seed of the first episode (then +1)"
+        "--seed", type=nonnegative_int, default=0, help="seed of the first episode (then +1)"
     )
     p.add_argument(
         "--episode-duration",
-        type=_positive_float,
+        type=positive_float,
         default=None,
         help="length of the march plan [s] (default: the env's)",
     )
     p.add_argument(
         "--touchdown-velocity",
-        type=_negative_float,
+        type=negative_float,
         default=None,
         help="swing-foot touchdown speed [m/s], < 0 (default: the env's)",
     )
     p.add_argument(
         "--reset-noise-scale",
-        type=_nonnegative_float,
+        type=nonnegative_float,
         default=None,
         help="joint angle/velocity noise at reset [rad, rad/s] (default: the env's; 0: every "
         "episode identical)",
@@ -502,8 +468,8 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="write a video of the episodes (.mp4 or .gif; needs the video extra)",
     )
-    p.add_argument("--width", type=_positive_int, default=640, help="video width [px]")
-    p.add_argument("--height", type=_positive_int, default=480, help="video height [px]")
+    p.add_argument("--width", type=positive_int, default=640, help="video width [px]")
+    p.add_argument("--height", type=positive_int, default=480, help="video height [px]")
     p.add_argument("--json", default=None, help="write the metrics as JSON to this path")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_evaluate)
@@ -609,16 +575,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="controllers to simulate",
     )
     cmp_.add_argument(
-        "--duration", type=_positive_float, default=10.0, help="simulated seconds [s], >= 2"
+        "--duration", type=positive_float, default=10.0, help="simulated seconds [s], >= 2"
     )
     cmp_.add_argument(
         "--touchdown-velocity",
-        type=_negative_float,
+        type=negative_float,
         default=-0.5,
         help="swing-foot impact speed [m/s], < 0",
     )
     cmp_.add_argument("--out", default="results", help="output directory")
-    cmp_.add_argument("--jobs", type=_positive_int, default=2, help="parallel processes")
+    cmp_.add_argument("--jobs", type=positive_int, default=2, help="parallel processes")
     cmp_.add_argument("--no-coupling", action="store_true", help="skip logging ‖Λ̃_N‖, ‖Γ̃_N‖")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bar")
     cmp_.set_defaults(func=_cmd_compare)
@@ -654,7 +620,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="largest push force of a cell [N] (each push: N x U(0.5, 1)); 0: no pushes",
     )
-    sw.add_argument("--seeds", type=_positive_int, default=10, help="seeds per cell")
+    sw.add_argument("--seeds", type=positive_int, default=10, help="seeds per cell")
     sw.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run [s]")
     sw.add_argument(
         "--mass-randomization",
@@ -679,7 +645,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="CPUs of the local Ray instance (default: all)",
     )
@@ -706,18 +672,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--algo", choices=["ppo", "sac"], default="ppo", help="stable-baselines3 algorithm"
     )
     tr.add_argument(
-        "--timesteps", type=_positive_int, default=200_000, help="environment steps in all"
+        "--timesteps", type=positive_int, default=200_000, help="environment steps in all"
     )
-    tr.add_argument("--n-envs", type=_positive_int, default=2, help="parallel envs (SubprocVecEnv)")
+    tr.add_argument("--n-envs", type=positive_int, default=2, help="parallel envs (SubprocVecEnv)")
     tr.add_argument(
         "--seed",
-        type=_nonnegative_int,
+        type=nonnegative_int,
         default=0,
         help="seed of the policy, the envs and their episodes",
     )
     tr.add_argument(
         "--seeds",
-        type=_nonnegative_int,
+        type=nonnegative_int,
         nargs="+",
         default=None,
         help="train one run per seed into OUT/seed<k>/, in parallel on Ray (sweep extra)",
@@ -736,7 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_removed_backend_flag(tr)
     tr.add_argument(
         "--cpus-per-seed",
-        type=_positive_float,
+        type=positive_float,
         default=None,
         help="with --seeds: CPUs each Ray task requests (default --n-envs)",
     )
@@ -763,7 +729,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--learning-rate",
-        type=_positive_float,
+        type=positive_float,
         default=3e-4,
         help="the optimizer's (initial) learning rate",
     )
@@ -775,13 +741,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--target-kl",
-        type=_positive_float,
+        type=positive_float,
         default=None,
         help="PPO: stop an update early above this KL (default: never)",
     )
     tr.add_argument(
         "--initial-action",
-        type=_unit_float,
+        type=unit_float,
         nargs="+",
         default=None,
         metavar="A",
@@ -790,12 +756,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", default="runs/residual", help="output directory")
     tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")
     tr.add_argument(
-        "--checkpoint-every", type=_positive_int, default=25_000, help="steps per checkpoint"
+        "--checkpoint-every", type=positive_int, default=25_000, help="steps per checkpoint"
     )
-    tr.add_argument("--eval-every", type=_positive_int, default=25_000, help="steps per evaluation")
+    tr.add_argument("--eval-every", type=positive_int, default=25_000, help="steps per evaluation")
     tr.add_argument(
         "--eval-episodes",
-        type=_positive_int,
+        type=positive_int,
         default=4,
         help="episodes of each evaluation that picks the best model",
     )

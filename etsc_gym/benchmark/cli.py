@@ -12,6 +12,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from etsc_gym.argtypes import nonnegative_int, positive_float, positive_int
+
 __all__ = ["cmd_benchmark", "cmd_evaluate_agent", "cmd_tune", "register"]
 
 #: The reference of ``etsc-gym benchmark`` when --reference is not given: the best analytic
@@ -184,13 +186,17 @@ def register(subparsers: Any) -> None:
         help=f"agent spec of the paired comparisons (default {DEFAULT_REFERENCE}: the best "
         "analytic agent on push-v1's validation split)",
     )
-    b.add_argument("--split", choices=SPLITS, default="test")
+    b.add_argument("--split", choices=SPLITS, default="test", help="the episodes to score")
     b.add_argument("--protocol", default="push-v1", help=f"one of {sorted(PROTOCOLS)}")
     b.add_argument("--out", default="runs/benchmark", help="episodes and scorecard directory")
     b.add_argument("--address", default=None, help="join this Ray cluster (default: local Ray)")
-    b.add_argument("--workers", type=int, default=None, help="CPUs of the local Ray instance")
+    b.add_argument(
+        "--workers", type=positive_int, default=None, help="CPUs of the local Ray instance"
+    )
     b.add_argument("--serial", action="store_true", help="run in this process, without Ray")
-    b.add_argument("--limit", type=int, default=None, help="score only the first N episodes")
+    b.add_argument(
+        "--limit", type=positive_int, default=None, help="score only the first N episodes"
+    )
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_benchmark)
 
@@ -204,23 +210,36 @@ def register(subparsers: Any) -> None:
             "sampler. Writes OUT/<controller>_tuned.json (a preset with its search record)."
         ),
     )
-    t.add_argument("--controller", choices=CONTROLLERS, required=True)
-    t.add_argument("--split", choices=SPLITS, default="validation")
+    t.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        required=True,
+        help="the controller whose gains to tune",
+    )
+    t.add_argument(
+        "--split", choices=SPLITS, default="validation", help="the episodes the search runs on"
+    )
     t.add_argument("--protocol", default="push-v1", help=f"one of {sorted(PROTOCOLS)}")
-    t.add_argument("--budget", type=int, default=24, help="trials (the nominal gains included)")
-    t.add_argument("--episodes", type=int, default=48, help="episodes per trial (the first N)")
+    t.add_argument(
+        "--budget", type=positive_int, default=24, help="trials (the nominal gains included)"
+    )
+    t.add_argument(
+        "--episodes", type=positive_int, default=48, help="episodes per trial (the first N)"
+    )
     t.add_argument(
         "--max-com-ratio",
-        type=float,
+        type=positive_float,
         default=1.1,
         help="a trial's mean CoM error must be at most this times the nominal gains'",
     )
-    t.add_argument("--seed", type=int, default=0, help="the CMA-ES sampler's seed")
+    t.add_argument("--seed", type=nonnegative_int, default=0, help="the CMA-ES sampler's seed")
     t.add_argument("--out", default="runs/tune", help="Ray Tune results and the preset file")
     t.add_argument(
         "--install", action="store_true", help="also register the preset (write it into etsc_gym)"
     )
     t.add_argument("--address", default=None, help="join this Ray cluster (default: local Ray)")
-    t.add_argument("--workers", type=int, default=None, help="concurrent trials (local Ray CPUs)")
+    t.add_argument(
+        "--workers", type=positive_int, default=None, help="concurrent trials (local Ray CPUs)"
+    )
     t.add_argument("--serial", action="store_true", help="trials in this process, without Ray")
     t.set_defaults(func=cmd_tune)
