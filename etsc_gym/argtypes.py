@@ -1,7 +1,9 @@
-"""argparse types of the command line's numeric options: finite numbers within bounds.
+"""The command line's shared argument checks: numeric types and the Ray flags.
 
 Every numeric option of ``etsc-gym`` (and of its sub-commands in other modules, such as
-``etsc-gym benchmark``) is checked when it is parsed, with a message naming the valid range.
+``etsc-gym benchmark``) is checked when it is parsed, with a message naming the valid range;
+:func:`ray_flags_problem` checks the ``--serial`` / ``--address`` / ``--workers`` combination
+of the commands that run on Ray.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ __all__ = [
     "number_type",
     "positive_float",
     "positive_int",
+    "ray_flags_problem",
     "unit_float",
 ]
 
@@ -59,3 +62,14 @@ positive_float = number_type(float, 0.0, None, True, False)
 nonnegative_float = number_type(float, 0.0, None, False, False)
 negative_float = number_type(float, None, 0.0, False, True)
 unit_float = number_type(float, -1.0, 1.0, False, False)
+
+
+def ray_flags_problem(serial: bool, address: str | None, workers: int | None) -> str | None:
+    """What is wrong with --serial / --address / --workers together, or None when nothing is."""
+    if serial and (address is not None or workers is not None):
+        return "--serial runs without Ray; drop --address/--workers"
+    if address is not None and workers is not None:
+        return "--workers sets the local Ray instance; with --address the cluster decides"
+    if workers is not None and workers < 1:
+        return f"--workers must be >= 1, got {workers}"
+    return None

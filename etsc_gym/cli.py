@@ -18,6 +18,7 @@ from etsc_gym.argtypes import (
     nonnegative_int,
     positive_float,
     positive_int,
+    ray_flags_problem,
     unit_float,
 )
 
@@ -161,17 +162,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from etsc_gym.study.sweep_report import cell_summary, group_cells
 
     prefix = "etsc-gym sweep: error:"
-    if args.serial and (args.address is not None or args.workers is not None):
-        print(f"{prefix} --serial runs without Ray; drop --address/--workers", file=sys.stderr)
-        return 2
-    if args.address is not None and args.workers is not None:
-        print(
-            f"{prefix} --workers sets the local Ray instance; with --address the cluster decides",
-            file=sys.stderr,
-        )
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print(f"{prefix} --workers must be >= 1, got {args.workers}", file=sys.stderr)
+    problem = ray_flags_problem(args.serial, args.address, args.workers)
+    if problem:
+        print(f"{prefix} {problem}", file=sys.stderr)
         return 2
     try:
         grid = SweepGrid(

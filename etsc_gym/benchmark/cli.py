@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from etsc_gym.argtypes import nonnegative_int, positive_float, positive_int
+from etsc_gym.argtypes import nonnegative_int, positive_float, positive_int, ray_flags_problem
 
 __all__ = ["cmd_benchmark", "cmd_evaluate_agent", "cmd_tune", "register"]
 
@@ -38,16 +38,6 @@ def _agents(specs: list[str]) -> dict[str, Any]:
     return agents
 
 
-def _check_ray_flags(args: argparse.Namespace) -> str | None:
-    if args.serial and (args.address is not None or args.workers is not None):
-        return "--serial runs without Ray; drop --address/--workers"
-    if args.address is not None and args.workers is not None:
-        return "--workers sets the local Ray instance; with --address the cluster decides"
-    if args.workers is not None and args.workers < 1:
-        return f"--workers must be >= 1, got {args.workers}"
-    return None
-
-
 def cmd_benchmark(args: argparse.Namespace) -> int:
     """``etsc-gym benchmark``: score agents on a protocol split, write the scorecard."""
     from etsc_gym.benchmark.protocol import get_protocol
@@ -55,7 +45,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from etsc_gym.benchmark.scorecard import build_scorecard, markdown, write_scorecard
 
     command = "benchmark"
-    problem = _check_ray_flags(args)
+    problem = ray_flags_problem(args.serial, args.address, args.workers)
     if problem:
         return _error(command, problem)
     try:
@@ -109,7 +99,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from etsc_gym.benchmark.tune import TuneSettings, tune_gains
 
     command = "tune"
-    problem = _check_ray_flags(args)
+    problem = ray_flags_problem(args.serial, args.address, args.workers)
     if problem:
         return _error(command, problem)
     try:
