@@ -113,16 +113,28 @@ def test_info_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert [j["name"] for j in info["joints"]] == list(JOINT_NAMES)
 
 
+def _build_requires() -> list[str]:
+    """The ``[build-system] requires`` of pyproject.toml."""
+    import tomllib
+
+    return list(tomllib.loads((REPO / "pyproject.toml").read_text())["build-system"]["requires"])
+
+
+@pytest.mark.skipif(sys.version_info < (3, 11), reason="tomllib is Python >= 3.11")
+def test_build_requirements_file_matches_pyproject() -> None:
+    """build-requirements.txt lists exactly pyproject.toml's build requirements, in order."""
+    lines = (REPO / "build-requirements.txt").read_text().splitlines()
+    listed = [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+    assert listed == _build_requires()
+
+
 def _build_requirements_installed() -> bool:
     """Whether every pinned ``[build-system] requires`` of pyproject.toml is installed as pinned."""
     if sys.version_info < (3, 11):
         return False
     import importlib.metadata as md
 
-    import tomllib
-
-    requires = tomllib.loads((REPO / "pyproject.toml").read_text())["build-system"]["requires"]
-    for requirement in requires:
+    for requirement in _build_requires():
         name, sep, version = requirement.partition("==")
         try:
             if not sep or md.version(name.strip()) != version.strip():
@@ -134,9 +146,11 @@ def _build_requirements_installed() -> bool:
 
 def test_wheel_ships_the_data(tmp_path: Path) -> None:
     """A built wheel ships the MJCF, Table 1, env specs and _native, and works outside the repo."""
-    # With the pinned build requirements already installed, pip's isolated build would install
-    # the same pins into a fresh directory and so recompile the C++ from scratch (minutes); built
-    # in this environment, scikit-build-core's build directory (build/{wheel_tag}) is reused.
+    # With the pinned build requirements installed in this environment (the README's test
+    # command installs build-requirements.txt and the package without build isolation), the
+    # wheel is built here too and scikit-build-core's build tree (build/{wheel_tag}) is reused:
+    # seconds. An isolated build would install the same pins into a fresh directory and
+    # compile the C++ again from scratch (minutes).
     subprocess.run(
         [
             sys.executable,
