@@ -62,6 +62,7 @@ nanobind_add_module(
   src/native/bindings.cpp
   src/native/sim_bindings.cpp
   src/native/runner.cpp
+  src/native/step_summary.cpp
   src/native/runner_bindings.cpp)
 
 # pinocchio's CMake config from the wheel does not configure (it asks for a urdfdom_headers

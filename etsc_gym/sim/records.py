@@ -142,6 +142,28 @@ RUN_COLUMNS: tuple[tuple[str, int], ...] = (
     ("push_force", 3),  # its force [N], world (zeros if none)
 )
 RUN_WIDTH = sum(width for _, width in RUN_COLUMNS)
+#: The step summary ``etsc_gym._native.run_step`` computes from the rows of one run (checked to
+#: agree): (name, width) in order. The sums are those of
+#: :func:`etsc_gym.envs.march.rewards.summarize_ticks`; the norms those of the last tick.
+SUMMARY_COLUMNS: tuple[tuple[str, int], ...] = (
+    ("ticks", 1),  # ticks summarized
+    ("com", 1),  # sum of exp(-(|e_G| / 0.01 m)^2)
+    ("slip", 1),  # sum over ticks and feet in contact of min((|v_xy| / 0.05 m/s)^2, 100)
+    ("null", 1),  # sum of min(|e_N_dot / 0.1 1/s|^2, 100)
+    ("torque", 1),  # sum of mean_i (tau_i / tau_max,i)^2
+    ("com_sq", 1),  # sum of |e_G|^2 [m^2]
+    ("null_sq", 1),  # sum of |e_N_dot|^2 [1/s^2]
+    ("tau_sq", 1),  # sum of mean_i tau_i^2 [N^2 m^2]
+    ("foot_slip", 1),  # max horizontal sole-to-reference distance, planned and in contact [m]
+    ("foot_slip_speed", 1),  # max horizontal sole speed in contact [m/s]
+    ("push_active", 1),  # 1: a push acted during one of the ticks
+    ("push_force", 3),  # the force of the last pushed tick [N] (zeros if none)
+    ("has_output", 1),  # 1: the norms are of the last tick's output
+    ("delta_G_norm", 1),  # |delta_G| of the last tick
+    ("delta_C_norm", 1),  # |planned - measured foot forces| [N], 0 if no tick was measured
+    ("Lambda_N_norm", 1),  # |Lambda_N|_F of (10) at the last tick
+)
+SUMMARY_WIDTH = sum(width for _, width in SUMMARY_COLUMNS)
 #: Column name -> its slice of a row.
 RUN_SLICES: dict[str, slice] = {}
 for _i, (_name, _width) in enumerate(RUN_COLUMNS):
@@ -164,6 +186,8 @@ class TicksRecord:
         last_output: the controller output of the last tick that completed (None if none).
         last_measured: the contacts measured after the last tick that did not diverge.
         fell, diverged: the simulation's state after the last tick.
+        summary: the (SUMMARY_WIDTH,) :data:`SUMMARY_COLUMNS` of these rows computed in C++
+            (read-only), when the run was asked for it on the native backend; else None.
     """
 
     rows: np.ndarray
@@ -173,6 +197,7 @@ class TicksRecord:
     last_measured: Measured | None
     fell: bool
     diverged: bool
+    summary: np.ndarray | None = None
 
     def _column(self, name: str) -> np.ndarray:
         return self.rows[:, RUN_SLICES[name]]
@@ -269,6 +294,7 @@ def ticks_record(
     feet: np.ndarray | None = None,
     last_measured: Measured | None = None,
     last_output: ControlOutput | None = None,
+    summary: np.ndarray | None = None,
 ) -> TicksRecord:
     """A :class:`TicksRecord` of native rows (optional) followed by control_step records.
 
@@ -281,6 +307,7 @@ def ticks_record(
         feet: the native run's (k, 2, 3) foot references [m].
         last_measured: the native run's last measured contacts.
         last_output: the native run's last controller output.
+        summary: the native run's step summary (dropped when `records` follow its rows).
     """
     parts = [] if rows is None else [rows]
     plan_parts = [] if planned is None else [planned]
@@ -306,4 +333,5 @@ def ticks_record(
         last_measured=last_measured,
         fell=fell,
         diverged=diverged,
+        summary=summary if not records else None,
     )

@@ -546,7 +546,12 @@ class MarchSimulation:
             diverged=self.diverged,
         )
 
-    def run_ticks(self, n: int, xdd_residual: np.ndarray | None = None) -> TicksRecord:
+    def run_ticks(
+        self,
+        n: int,
+        xdd_residual: np.ndarray | None = None,
+        tau_max: np.ndarray | None = None,
+    ) -> TicksRecord:
         """Up to `n` control ticks with the same residual, as one record.
 
         The same as :meth:`control_step` called n times, stopping after a tick that fell or
@@ -562,12 +567,14 @@ class MarchSimulation:
         Args:
             n: ticks to run (>= 0).
             xdd_residual: optional residual δẍ_E (n + 6) added to ẍ_E^ref at every tick.
+            tau_max: optional (n,) motor limits [N m]: on the native run the record then also
+                holds the step summary computed in C++ (:attr:`TicksRecord.summary`).
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n must be an int >= 0 (ticks), got {n!r}")
         n = int(n)
         if self.backend == "native" and not self._log_enabled and not self.done:
-            return self._run_ticks_native(n, xdd_residual)
+            return self._run_ticks_native(n, xdd_residual, tau_max)
         return self._ticks_record(self._control_steps(n, xdd_residual))
 
     def _control_steps(self, n: int, xdd_residual: np.ndarray | None) -> list[TickRecord]:
@@ -607,7 +614,9 @@ class MarchSimulation:
         self._plan = plan
         return plan
 
-    def _run_ticks_native(self, n: int, xdd_residual: np.ndarray | None) -> TicksRecord:
+    def _run_ticks_native(
+        self, n: int, xdd_residual: np.ndarray | None, tau_max: np.ndarray | None = None
+    ) -> TicksRecord:
         """:meth:`run_ticks` in one call of ``etsc_gym._native.run_ticks``."""
         controller, backend = self._controllers.active, self._backend
         if not isinstance(controller, NativeController) or not isinstance(
@@ -624,7 +633,7 @@ class MarchSimulation:
         plan = self._tick_plan(n)
         row0 = self._tick - plan.tick0
         push_body = self._push_body if len(self._pushes) else -1
-        run = backend.run_ticks(controller, plan, push_body, row0, n, res)
+        run = backend.run_ticks(controller, plan, push_body, row0, n, res, tau_max)
         self._tick += run.ticks
         self.fell = self.fell or run.fell
         self.diverged = self.diverged or run.diverged
@@ -645,6 +654,7 @@ class MarchSimulation:
             run.feet,
             run.measured,
             run.last_output,
+            run.summary,
         )
 
     def _record(self, t: float, ref: Reference, measured: Measured, out: ControlOutput) -> None:

@@ -21,21 +21,31 @@ from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.native import MODE_FEET, NativeController, native_module
 from etsc_gym.dynamics.coordinates import mj_to_pin
 from etsc_gym.sim.contacts import ContactSensor
-from etsc_gym.sim.records import RUN_COLUMNS, RUN_SLICES, RUN_WIDTH, Measured
+from etsc_gym.sim.records import (
+    RUN_COLUMNS,
+    RUN_SLICES,
+    RUN_WIDTH,
+    SUMMARY_COLUMNS,
+    SUMMARY_WIDTH,
+    Measured,
+)
 from etsc_gym.sim.tick_plan import TickPlan
 
 _RUN_MODULE: Any = None
 
 
 def run_module() -> Any:
-    """``etsc_gym._native``, checked once to write the rows of :data:`RUN_COLUMNS`."""
+    """``etsc_gym._native``, checked once to write :data:`RUN_COLUMNS` and SUMMARY_COLUMNS."""
     global _RUN_MODULE
     if _RUN_MODULE is None:
         mod = native_module()
-        if tuple(tuple(c) for c in mod.RUN_COLUMNS) != RUN_COLUMNS:
+        if (
+            tuple(tuple(c) for c in mod.RUN_COLUMNS) != RUN_COLUMNS
+            or tuple(tuple(c) for c in getattr(mod, "SUMMARY_COLUMNS", ())) != SUMMARY_COLUMNS
+        ):
             raise ImportError(
-                "etsc_gym._native writes another run_ticks row layout than etsc_gym.sim reads; "
-                "rebuild it (`pip install -e . --no-build-isolation`)"
+                "etsc_gym._native writes another run_ticks row or step summary layout than "
+                "etsc_gym.sim reads; rebuild it (`pip install -e . --no-build-isolation`)"
             )
         _RUN_MODULE = mod
     return _RUN_MODULE
@@ -53,6 +63,8 @@ class NativeRun:
         last_output: the output of the last tick that completed (None if none).
         measured: the contacts after the last tick that did not diverge (None if none).
         time_mismatch: the run stopped because MuJoCo's time left the plan's (not expected).
+        summary: (SUMMARY_WIDTH,) the :data:`SUMMARY_COLUMNS` of the rows, computed in C++
+            when the run was given the motor limits; else None.
     """
 
     ticks: int
@@ -64,6 +76,7 @@ class NativeRun:
     last_output: ControlOutput | None
     measured: Measured | None
     time_mismatch: bool
+    summary: np.ndarray | None = None
 
 
 class StepBackend(Protocol):
@@ -188,6 +201,7 @@ class NativeStepper:
         row0: int,
         n: int,
         xdd_residual: np.ndarray | None,
+        tau_max: np.ndarray | None = None,
     ) -> NativeRun:
         """Up to `n` whole control ticks in one call of ``etsc_gym._native.run_ticks``.
 
@@ -198,22 +212,48 @@ class NativeStepper:
             row0: the plan row of the first tick.
             n: ticks to run.
             xdd_residual: optional (nv,) residual δẍ_E added at every tick.
+            tau_max: the (n,) motor limits [N m]: with them the run also computes its step
+                summary in C++ (``etsc_gym._native.run_step``, :attr:`NativeRun.summary`).
         """
         out = np.empty((n, RUN_WIDTH))
-        ticks, fell, diverged, has_output, mode, stop, contact, wrenches = run_module().run_ticks(
-            controller._core,
-            self._stepper,
-            plan.times,
-            plan.flat,
-            plan.planned,
-            plan.push,
-            plan.push_on,
-            push_body,
-            row0,
-            n,
-            xdd_residual,
-            out,
-        )
+        mod = run_module()
+        summary: np.ndarray | None = None
+        if tau_max is None:
+            result = mod.run_ticks(
+                controller._core,
+                self._stepper,
+                plan.times,
+                plan.flat,
+                plan.planned,
+                plan.push,
+                plan.push_on,
+                push_body,
+                row0,
+                n,
+                xdd_residual,
+                out,
+            )
+        else:
+            summary = np.empty(SUMMARY_WIDTH)
+            result = mod.run_step(
+                controller._core,
+                self._stepper,
+                plan.times,
+                plan.flat,
+                plan.planned,
+                plan.foot_positions,
+                plan.push,
+                plan.push_on,
+                push_body,
+                row0,
+                n,
+                xdd_residual,
+                tau_max,
+                out,
+                summary,
+            )
+            summary.flags.writeable = False
+        ticks, fell, diverged, has_output, mode, stop, contact, wrenches = result
         rows = out[:ticks]
         last_output: ControlOutput | None = None
         if has_output and ticks:
@@ -233,4 +273,5 @@ class NativeStepper:
             last_output=last_output,
             measured=measured,
             time_mismatch=stop == "time mismatch",
+            summary=summary,
         )

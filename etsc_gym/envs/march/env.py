@@ -26,7 +26,7 @@ from etsc_gym.control.native import Controller, resolve_backend
 from etsc_gym.control.qp.config import ContactQPConfig
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.latency import DelayLine, StepSchedule, join_records
-from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
+from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, step_summary
 from etsc_gym.envs.march.spaces import (
     ACTION_MODES,
     GAIN_NAMES,
@@ -719,14 +719,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         schedule = self._schedule
         if not schedule.delayed:
             self._apply(a)
-            return sim.run_ticks(self.control_ticks_per_step, self._residual), None
+            return sim.run_ticks(self.control_ticks_per_step, self._residual, self._tau_max), None
         self._pending.append(a)
         records = []
         observed: np.ndarray | None = None
         for lo, hi in schedule.segments():
             if lo == schedule.action_offset and len(self._pending) > schedule.action_steps:
                 self._apply(self._pending.popleft())
-            run = sim.run_ticks(hi - lo, self._residual)
+            run = sim.run_ticks(hi - lo, self._residual, self._tau_max)
             records.append(run)
             if run.last_output is not None:
                 self._obs_out = run.last_output
@@ -741,7 +741,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         failures0 = sim.qp_failures
         saturations0 = self._start_health()
         run, observed = self._run_step(a)
-        summary = summarize_ticks(run, self._tau_max)
+        summary = step_summary(run, self._tau_max)
         self._steps += 1
         if summary.last_output is not None:
             self._obs_out = summary.last_output
@@ -756,7 +756,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
         reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
         info: dict[str, Any] = dict(terms)
-        info.update(self._diagnostics(summary.last_output, self._measured))
+        norms = summary.norms if summary.last_measured is not None else None
+        info.update(self._diagnostics(summary.last_output, self._measured, norms))
         info.update(self._step_health(saturations0, summary.ticks, qp_failed))
         n = max(summary.ticks, 1)
         info.update(
@@ -841,7 +842,17 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.np_random,
         )
 
-    def _diagnostics(self, out: ControlOutput | None, measured: Measured | None) -> dict[str, Any]:
+    def _diagnostics(
+        self,
+        out: ControlOutput | None,
+        measured: Measured | None,
+        norms: tuple[float, float, float] | None = None,
+    ) -> dict[str, Any]:
+        """The diagnostics of `out` against `measured` (class docs, "Diagnostics").
+
+        `norms` are (‖δ_G‖, ‖δ_C‖, ‖Λ̃_N‖_F) of `out` computed by the native run against the
+        same `measured` (then not computed again here).
+        """
         sim = self.sim
         info: dict[str, Any] = {
             "delta_G_norm": 0.0,
@@ -849,7 +860,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "Lambda_N_norm": 0.0,
             "qp_status": "none",
         }
-        if out is not None:
+        if out is not None and norms is not None:
+            info["delta_G_norm"], info["delta_C_norm"], info["Lambda_N_norm"] = norms
+            info["qp_status"] = out.qp_status
+        elif out is not None:
             info["delta_G_norm"] = float(np.linalg.norm(out.delta_G))
             if measured is not None:
                 planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]

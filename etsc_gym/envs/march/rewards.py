@@ -1,7 +1,8 @@
 """The rewards of ``ETSCMarch-v0`` as pure functions of the step's tick records.
 
 :func:`summarize_ticks` reduces the :class:`~etsc_gym.sim.records.TicksRecord` of one env
-step to per-tick sums; :func:`get_reward` turns them into the reward and its ``reward_*``
+step to per-tick sums (the reference; :func:`step_summary` takes the same sums computed in C++
+when the native run made them); :func:`get_reward` turns them into the reward and its ``reward_*``
 terms (like Gymnasium's Humanoid-v5 ``_get_rew``). The class docs' Rewards section is the
 specification.
 """
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.sim.records import RUN_SLICES, Measured, TicksRecord
+from etsc_gym.sim.records import RUN_SLICES, SUMMARY_COLUMNS, Measured, TicksRecord
 
 __all__ = [
     "COM_ERROR_SCALE",
@@ -28,6 +29,7 @@ __all__ = [
     "StepSummary",
     "get_reward",
     "saturate",
+    "step_summary",
     "summarize_ticks",
 ]
 
@@ -69,6 +71,8 @@ class StepSummary:
             pushed tick [N] (zeros if none).
         last_output: the last tick's controller output (None without ticks).
         last_measured: the contacts measured after the last tick that did not diverge.
+        norms: (‖δ_G‖, ‖δ_C‖ [N], ‖Λ̃_N‖_F) of the last tick's output, computed in C++ by the
+            native run (δ_C against the run's last measured contacts); None when not computed.
     """
 
     ticks: int
@@ -85,6 +89,48 @@ class StepSummary:
     push_force: np.ndarray
     last_output: ControlOutput | None
     last_measured: Measured | None
+    norms: tuple[float, float, float] | None = None
+
+
+_SUMMARY_AT: dict[str, int] = {}
+for _i, (_name, _width) in enumerate(SUMMARY_COLUMNS):
+    _SUMMARY_AT[_name] = sum(w for _, w in SUMMARY_COLUMNS[:_i])
+
+
+def step_summary(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
+    """The step's :class:`StepSummary`: the native run's if it made one, else summarize_ticks'.
+
+    The native summary (``run.summary``, the sums of :func:`summarize_ticks` computed in C++ with
+    the motor limits `tau_max` the run was given) equals :func:`summarize_ticks` of the same rows
+    to round-off (tests/test_native_step_summary.py) and adds the last tick's norms.
+    """
+    values = run.summary
+    if values is None:
+        return summarize_ticks(run, tau_max)
+    x = values.tolist()
+    at = _SUMMARY_AT
+    p = at["push_force"]
+    pushed = x[at["push_active"]] > 0.5
+    norms = None
+    if x[at["has_output"]] > 0.5:
+        norms = (x[at["delta_G_norm"]], x[at["delta_C_norm"]], x[at["Lambda_N_norm"]])
+    return StepSummary(
+        ticks=int(x[at["ticks"]]),
+        com=x[at["com"]],
+        slip=x[at["slip"]],
+        null=x[at["null"]],
+        torque=x[at["torque"]],
+        com_sq=x[at["com_sq"]],
+        null_sq=x[at["null_sq"]],
+        tau_sq=x[at["tau_sq"]],
+        foot_slip=x[at["foot_slip"]],
+        foot_slip_speed=x[at["foot_slip_speed"]],
+        push_active=pushed,
+        push_force=np.array(x[p : p + 3]) if pushed else np.zeros(3),
+        last_output=run.last_output,
+        last_measured=run.last_measured,
+        norms=norms,
+    )
 
 
 def summarize_ticks(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:

@@ -1,0 +1,218 @@
+"""The env step's summary computed in C++ (``_native.run_step``) against the Python glue.
+
+On the native backend the env takes the step summary (the reward sums, foot slip, pushes) and
+the last tick's norms (‖δ_G‖, ‖δ_C‖, ‖Λ̃_N‖_F) from the compiled run; the Python
+:func:`summarize_ticks` and ``ETSCMarchEnv._diagnostics`` stay the reference. The compiled
+summary equals the Python one of the same rows at every step, and an env on the compiled glue
+returns what an env on the Python glue returns for the same native ticks.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import etsc_gym  # noqa: F401  (registers the envs)
+import etsc_gym.envs.march.env as env_module
+from etsc_gym.control.config import CONTROLLERS
+from etsc_gym.control.native import NativeController, native_available, native_module
+from etsc_gym.dynamics import extended as ext
+from etsc_gym.envs.march.rewards import StepSummary, step_summary, summarize_ticks
+from etsc_gym.envs.march.spaces import ACTION_MODES, SELECT_CONTROLLERS
+from etsc_gym.sim.randomization import Randomization
+from etsc_gym.sim.records import SUMMARY_COLUMNS, SUMMARY_WIDTH
+from etsc_gym.sim.simulation import MarchSimulation
+
+_OK, _WHY = native_available()
+pytestmark = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")
+
+#: Pushes early and often, so that the compared steps hold pushed ticks.
+PUSHY = Randomization(
+    push_force=100.0,
+    push_interval=(0.6, 0.9),
+    touchdown_velocity_range=(-1.0, -0.3),
+    mass_randomization=0.1,
+    friction_range=(0.5, 1.0),
+)
+_SUMS = (
+    "com",
+    "slip",
+    "null",
+    "torque",
+    "com_sq",
+    "null_sq",
+    "tau_sq",
+    "foot_slip",
+    "foot_slip_speed",
+)
+
+
+def test_summary_layout_matches_the_module() -> None:
+    """The module's SUMMARY_COLUMNS are the layout etsc_gym.sim reads."""
+    mod = native_module()
+    assert tuple(tuple(c) for c in mod.SUMMARY_COLUMNS) == SUMMARY_COLUMNS
+    assert mod.SUMMARY_WIDTH == SUMMARY_WIDTH
+
+
+def _assert_summary_close(native: StepSummary, python: StepSummary) -> None:
+    assert native.ticks == python.ticks
+    for name in _SUMS:
+        a, b = getattr(native, name), getattr(python, name)
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-12), name
+    assert native.push_active == python.push_active
+    assert np.array_equal(native.push_force, python.push_force)  # moved, not computed
+    assert native.last_output is python.last_output
+    assert native.last_measured is python.last_measured
+
+
+@pytest.mark.parametrize("kind", CONTROLLERS)
+def test_compiled_summary_equals_summarize_ticks(kind: str) -> None:
+    """At every step of a pushed march the compiled summary is summarize_ticks of its rows."""
+    from etsc_gym.control.config import ControllerConfig
+
+    sim = MarchSimulation(controller=ControllerConfig(kind=kind), log=False, backend="native")
+    sim.reset(draw=PUSHY.draw(np.random.default_rng(3), 6.0, -0.5))
+    tau_max = np.asarray(sim.robot.torque_limits, dtype=float)
+    rng = np.random.default_rng(0)
+    pushed = 0
+    for _ in range(150):
+        residual = rng.uniform(-0.5, 0.5, size=sim.robot.nv)
+        run = sim.run_ticks(10, residual, tau_max)
+        assert run.summary is not None
+        native, python = step_summary(run, tau_max), summarize_ticks(run, tau_max)
+        _assert_summary_close(native, python)
+        pushed += python.push_active
+        out = run.last_output
+        assert native.norms is not None and out is not None
+        d_G, d_C, L_N = native.norms
+        assert d_G == pytest.approx(float(np.linalg.norm(out.delta_G)), rel=1e-9, abs=1e-9)
+        L = float(np.linalg.norm(ext.null_task_inertia(out.space.T_E_inv, out.state.M_xi, 4)))
+        assert abs(L_N - L) <= 1e-9 * max(1.0, L)
+        assert run.last_measured is not None
+        planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
+        gap = float(np.linalg.norm(planned - run.last_measured.wrenches[:, :3]))
+        assert d_C == pytest.approx(gap, rel=1e-9, abs=1e-9)
+        if sim.fell:
+            break
+    assert pushed > 0  # the comparison covered pushed steps
+
+
+def test_run_step_without_tau_max_has_no_summary() -> None:
+    """A run not given the motor limits carries no summary (the Python summary is used)."""
+    sim = MarchSimulation(log=False, backend="native")
+    run = sim.run_ticks(10)
+    assert run.summary is None
+    tau_max = np.asarray(sim.robot.torque_limits, dtype=float)
+    assert step_summary(run, tau_max).norms is None
+
+
+def test_run_step_rejects_misuse() -> None:
+    """run_step checks the shapes of feet, tau_max and summary (ValueError, never a crash)."""
+    sim = MarchSimulation(log=False, backend="native")
+    plan = sim._tick_plan(10)
+    mod = native_module()
+    controller = sim.controller
+    assert isinstance(controller, NativeController)
+    ctl, stepper = controller._core, sim._stepper
+    tau_max = np.asarray(sim.robot.torque_limits, dtype=float)
+
+    def call(feet: Any = None, tau: Any = None, summary: Any = None) -> Any:
+        return mod.run_step(
+            ctl,
+            stepper,
+            plan.times,
+            plan.flat,
+            plan.planned,
+            plan.foot_positions if feet is None else feet,
+            plan.push,
+            plan.push_on,
+            -1,
+            0,
+            2,
+            None,
+            tau_max if tau is None else tau,
+            np.empty((2, mod.RUN_WIDTH)),
+            np.empty(SUMMARY_WIDTH) if summary is None else summary,
+        )
+
+    with pytest.raises(ValueError, match="feet must have shape"):
+        call(feet=np.zeros((3, 2, 3)))
+    with pytest.raises(ValueError, match="tau_max must have shape"):
+        call(tau=np.ones(5))
+    with pytest.raises(ValueError, match="tau_max must be finite and > 0"):
+        call(tau=np.zeros(22))
+    with pytest.raises(ValueError, match="summary must have shape"):
+        call(summary=np.empty(3))
+    with pytest.raises(TypeError):
+        call(summary=np.empty(SUMMARY_WIDTH, dtype=np.float32))
+    assert call()[0] == 2  # the good call still runs
+
+
+def _cases() -> list[tuple[str, str]]:
+    cases = []
+    for mode in ACTION_MODES:
+        for kind in CONTROLLERS:
+            if mode == "select" and kind not in SELECT_CONTROLLERS:
+                continue
+            cases.append((mode, kind))
+    return cases
+
+
+def _assert_info_close(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        x, y = a[key], b[key]
+        assert type(x) is type(y), key
+        if isinstance(x, float):
+            assert x == pytest.approx(y, rel=1e-9, abs=1e-9), key
+        elif isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y), key
+        else:
+            assert x == y, key
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("action_mode", "controller"), _cases())
+def test_env_compiled_glue_equals_python_glue(
+    action_mode: str, controller: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On the same native ticks the env on the compiled summary returns the Python glue's step.
+
+    Observations bitwise (the noise draws from np_random as before), the reward and its terms
+    and every info value to 1e-9 (sums in another order), the same keys and value types.
+    """
+    envs = {
+        glue: gym.make(
+            "ETSCMarchPush-v0",
+            action_mode=action_mode,
+            controller=controller,
+            backend="native",
+            push_interval=(0.6, 0.9),
+        )
+        for glue in ("compiled", "python")
+    }
+    first = {glue: env.reset(seed=11) for glue, env in envs.items()}
+    np.testing.assert_array_equal(first["compiled"][0], first["python"][0])
+    rng = np.random.default_rng(5)
+    space = envs["python"].action_space
+    pushed = 0
+    for step in range(120):
+        action = rng.uniform(-0.3, 0.3, size=space.shape).astype(space.dtype)
+        compiled = envs["compiled"].step(action)
+        with monkeypatch.context() as m:
+            m.setattr(env_module, "step_summary", summarize_ticks)
+            python = envs["python"].step(action)
+        assert compiled[0].dtype == python[0].dtype
+        np.testing.assert_array_equal(compiled[0], python[0], err_msg=f"step {step}")
+        assert compiled[1] == pytest.approx(python[1], rel=1e-9, abs=1e-9), step
+        assert compiled[2:4] == python[2:4], step
+        _assert_info_close(compiled[4], python[4])
+        pushed += bool(python[4]["push_active"])
+        if python[2] or python[3]:
+            break
+    assert pushed > 0
+    for env in envs.values():
+        env.close()
