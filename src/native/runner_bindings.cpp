@@ -9,6 +9,7 @@
 #include <nanobind/stl/string.h>
 
 #include "runner.hpp"
+#include "step_summary.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -22,6 +23,7 @@ using Array1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::
 using Array2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Flags1 = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Flags2 = nb::ndarray<const uint8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
 void need(bool ok, const std::string &msg) {
@@ -32,11 +34,14 @@ std::string shape(size_t a, size_t b) {
   return "(" + std::to_string(a) + ", " + std::to_string(b) + ")";
 }
 
-nb::tuple run_ticks(nb::handle core, nb::handle stepper, const Array1 &times, const Array2 &refs,
-                    const Flags2 &planned, const Array2 &push, const Flags1 &push_on,
-                    int push_body, long row0, int n, std::optional<Array1> residual, Out2 out) {
-  etsc::Controller &ctl = controller_of(core);
-  const etsc::Stepper &st = stepper_of(stepper);
+using Array3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
+
+// The checked arguments of run_ticks (and run_step) as a TickPlan; `res` the residual or null.
+etsc::TickPlan checked_plan(const etsc::Controller &ctl, const etsc::Stepper &st,
+                            const Array1 &times, const Array2 &refs, const Flags2 &planned,
+                            const Array2 &push, const Flags1 &push_on, int push_body, long row0,
+                            int n, const std::optional<Array1> &residual, const Out2 &out,
+                            const double *&res) {
   const etsc::RobotModel &robot = ctl.robot();
   need(robot.n() == 22 && robot.r() == 4 && st.m->nu == robot.n() && st.m->nv == robot.nv(),
        "run_ticks needs the 22-joint robot (n = 22, r = 4) in the controller and the MjModel");
@@ -64,7 +69,7 @@ nb::tuple run_ticks(nb::handle core, nb::handle stepper, const Array1 &times, co
     }
     for (int c = 0; c < 3; ++c) need(std::isfinite(push.data()[3 * i + c]), "push must be finite");
   }
-  const double *res = nullptr;
+  res = nullptr;
   if (residual) {
     need(residual->shape(0) == static_cast<size_t>(robot.nv()),
          "xdd_residual must have shape (" + std::to_string(robot.nv()) + ",)");
@@ -77,15 +82,65 @@ nb::tuple run_ticks(nb::handle core, nb::handle stepper, const Array1 &times, co
   plan.push = push.data();
   plan.push_on = push_on.data();
   plan.rows = static_cast<long>(rows);
+  return plan;
+}
+
+nb::tuple run_result(const etsc::RunResult &r) {
+  nb::list wrenches;
+  for (double x : r.wrenches) wrenches.append(x);
+  return nb::make_tuple(r.ticks, r.fell, r.diverged, r.has_output, r.last_mode, r.stop,
+                        nb::make_tuple(r.in_contact[0], r.in_contact[1]), wrenches);
+}
+
+nb::tuple run_ticks(nb::handle core, nb::handle stepper, const Array1 &times, const Array2 &refs,
+                    const Flags2 &planned, const Array2 &push, const Flags1 &push_on,
+                    int push_body, long row0, int n, std::optional<Array1> residual, Out2 out) {
+  etsc::Controller &ctl = controller_of(core);
+  const etsc::Stepper &st = stepper_of(stepper);
+  const double *res = nullptr;
+  const etsc::TickPlan plan = checked_plan(ctl, st, times, refs, planned, push, push_on,
+                                           push_body, row0, n, residual, out, res);
   etsc::RunResult r;
   {
     nb::gil_scoped_release release;
     r = etsc::run_ticks(ctl, st, plan, push_body, row0, n, res, out.data());
   }
-  nb::list wrenches;
-  for (double x : r.wrenches) wrenches.append(x);
-  return nb::make_tuple(r.ticks, r.fell, r.diverged, r.has_output, r.last_mode, r.stop,
-                        nb::make_tuple(r.in_contact[0], r.in_contact[1]), wrenches);
+  return run_result(r);
+}
+
+// run_ticks, then the step summary of its rows (step_summary.hpp), all without the GIL.
+nb::tuple run_step(nb::handle core, nb::handle stepper, const Array1 &times, const Array2 &refs,
+                   const Flags2 &planned, const Array3 &feet, const Array2 &push,
+                   const Flags1 &push_on, int push_body, long row0, int n,
+                   std::optional<Array1> residual, const Array1 &tau_max, Out2 out, Out1 summary) {
+  etsc::Controller &ctl = controller_of(core);
+  const etsc::Stepper &st = stepper_of(stepper);
+  const double *res = nullptr;
+  const etsc::TickPlan plan = checked_plan(ctl, st, times, refs, planned, push, push_on,
+                                           push_body, row0, n, residual, out, res);
+  const size_t rows = times.shape(0);
+  need(feet.shape(0) == rows && feet.shape(1) == 2 && feet.shape(2) == 3,
+       "feet must have shape (" + std::to_string(rows) + ", 2, 3)");
+  const int n_joints = ctl.robot().n();
+  need(tau_max.shape(0) == static_cast<size_t>(n_joints),
+       "tau_max must have shape (" + std::to_string(n_joints) + ",)");
+  for (int i = 0; i < n_joints; ++i) {
+    need(std::isfinite(tau_max.data()[i]) && tau_max.data()[i] > 0.0,
+         "tau_max must be finite and > 0");
+  }
+  need(summary.shape(0) == static_cast<size_t>(etsc::SUMMARY_WIDTH),
+       "summary must have shape (" + std::to_string(etsc::SUMMARY_WIDTH) + ",), got (" +
+           std::to_string(summary.shape(0)) + ",)");
+  etsc::RunResult r;
+  {
+    nb::gil_scoped_release release;
+    r = etsc::run_ticks(ctl, st, plan, push_body, row0, n, res, out.data());
+    etsc::summarize_step(out.data(), r.ticks, planned.data() + 2 * row0,
+                         feet.data() + 6 * row0, tau_max.data(), n_joints, ctl,
+                         r.has_output && r.ticks > 0, r.wrenches.data(),
+                         summary.data());
+  }
+  return run_result(r);
 }
 
 }  // namespace
@@ -101,4 +156,16 @@ void bind_runner(nb::module_ &mod) {
           "Up to n control ticks from plan row row0 (the twin of n MarchSimulation.control_step "
           "calls); writes a RUN_COLUMNS row per completed tick into out and returns (ticks, "
           "fell, diverged, has_output, last_mode, stop, in_contact after, wrenches after).");
+  nb::list summary_layout;
+  for (const etsc::RunColumn &c : etsc::SUMMARY_COLUMNS) {
+    summary_layout.append(nb::make_tuple(c.name, c.width));
+  }
+  mod.attr("SUMMARY_COLUMNS") = summary_layout;
+  mod.attr("SUMMARY_WIDTH") = etsc::SUMMARY_WIDTH;
+  mod.def("run_step", &run_step, "controller"_a, "stepper"_a, "times"_a, "refs"_a, "planned"_a,
+          "feet"_a, "push"_a, "push_on"_a, "push_body"_a, "row0"_a, "n"_a,
+          "xdd_residual"_a.none(), "tau_max"_a, "out"_a.noconvert(), "summary"_a.noconvert(),
+          "run_ticks, then the step summary of its rows (sums of the reward quantities, foot "
+          "slip, pushes, the last tick's norms of delta_G, delta_C and Lambda_N) into summary "
+          "(SUMMARY_COLUMNS), without the GIL; returns what run_ticks returns.");
 }
