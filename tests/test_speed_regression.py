@@ -349,5 +349,22 @@ def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> N
     }
     if results["backend_native"]:
         keys |= {"env_sps_1_native", "env_sps_subproc_2_native", "env_vs_humanoid_native"}
+        keys |= {"floor_env_step_us", "floor_us", "floor_tick_us", "floor_mujoco_us"}
+        keys |= {"floor_ratio"}
     assert keys <= set(results), sorted(keys - set(results))
     assert results["quick"] is True
+
+
+def test_bench_floor_parts_add_up() -> None:
+    """The floor is its ticks plus its mj_steps, and the ratio is the env step over it."""
+    from etsc_gym.bench.floor import bench_floor
+    from etsc_gym.control.native import native_available
+
+    with pytest.raises(ValueError, match="n_steps and repeats must be >= 1"):
+        bench_floor(0, 1)
+    if not native_available()[0]:
+        pytest.skip("etsc_gym._native is not built")
+    res = bench_floor(5, 1)
+    assert res["floor_tick_us"] > 0 and res["floor_mujoco_us"] > 0
+    assert res["floor_us"] == pytest.approx(res["floor_tick_us"] + res["floor_mujoco_us"])
+    assert res["floor_ratio"] == pytest.approx(res["floor_env_step_us"] / res["floor_us"])

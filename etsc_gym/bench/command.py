@@ -20,6 +20,7 @@ from etsc_gym.bench.control import (
     bench_qp_backends,
 )
 from etsc_gym.bench.environment import bench_env, bench_humanoid_v5, bench_import, bench_mujoco_raw
+from etsc_gym.bench.floor import FLOOR_REPEATS, FLOOR_STEPS, bench_floor
 from etsc_gym.bench.report import format_report
 from etsc_gym.bench.timing import machine_info, number
 from etsc_gym.control.config import CONTROLLERS
@@ -50,6 +51,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
             results.update(bench_env(n_steps=30, n_timed=20, n_vec_steps=10, backend=backend))
         else:
             results.update(bench_env(1000, 600, 600, backend=backend))
+    if results["backend_native"]:
+        say("the floor: 20 mj_step + 10 ticks")
+        results.update(bench_floor(20 if quick else FLOOR_STEPS, 2 if quick else FLOOR_REPEATS))
     say("references")
     results.update(bench_mujoco_raw(1000 if quick else 20000))
     results.update(bench_humanoid_v5(100 if quick else 3000))

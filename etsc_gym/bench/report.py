@@ -12,7 +12,8 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("native_idc_tick_median_us", "<=", 75.0, "µs", "IDC tick median, native backend"),
     ("sim_rtf_native_run_idc", ">=", 15.0, "x", "sim loop, native IDC, run_ticks, real-time"),
     ("env_sps_1_native", ">=", 1000.0, "steps/s", "ETSCMarch-v0 native, 1 env"),
-    ("env_vs_humanoid_native", ">=", 0.2, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
+    ("env_vs_humanoid_native", ">=", 0.3, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
+    ("floor_ratio", "<=", 1.3, "x", "native env step / floor (20 mj_step + 10 ticks)"),
     ("env_sps_ratio_native", ">=", 1.7, "x", "native: 2 envs in SubprocVecEnv / 1 env"),
     ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
     ("import_time_s", "<", 0.25, "s", "import etsc_gym (median, fresh process)"),
@@ -109,6 +110,9 @@ def format_report(results: dict[str, Any]) -> str:
         f"  ETSCMarch-v0, 2 env processes at once   python "
         f"{fig('env_sps_2proc', '.0f', 'steps/s')}, native "
         f"{fig('env_sps_2proc_native', '.0f', 'steps/s')}",
+        f"  native env step / its floor, CPU        {fig('floor_env_step_us', '.0f', 'µs')} / "
+        f"{fig('floor_us', '.0f', 'µs')} (10 ticks {fig('floor_tick_us', '.0f', 'µs')}, "
+        f"20 mj_step {fig('floor_mujoco_us', '.0f', 'µs')})",
         f"  raw mj_step of the same model           {fig('mujoco_raw_sps', '.0f', 'steps/s')}",
         f"  Humanoid-v5 (random actions)            {fig('humanoid_v5_sps', '.0f', 'steps/s')}",
         f"  import etsc_gym (min / median)          {results['import_time_min_s']:.3f} / "
