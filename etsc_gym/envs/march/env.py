@@ -747,7 +747,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self._obs_out = summary.last_output
         if summary.last_measured is not None:
             self._measured = summary.last_measured
-        qp_failed = sim.qp_failures > failures0
+        failures = sim.qp_failures
+        qp_failed = failures > failures0
         terminated = bool(sim.fell or sim.diverged) or (
             qp_failed and self.on_qp_failure == "terminate"
         )
@@ -757,8 +758,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
         info: dict[str, Any] = dict(terms)
         norms = summary.norms if summary.last_measured is not None else None
-        info.update(self._diagnostics(summary.last_output, self._measured, norms))
-        info.update(self._step_health(saturations0, summary.ticks, qp_failed))
+        info.update(self._diagnostics(summary.last_output, self._measured, norms, failures))
+        info.update(self._step_health(saturations0, summary.ticks, qp_failed, failures))
         n = max(summary.ticks, 1)
         info.update(
             foot_slip=summary.foot_slip,
@@ -805,14 +806,19 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             total += c.torque_saturations
         return total
 
-    def _step_health(self, saturations0: int, ticks: int, qp_failed: bool) -> dict[str, Any]:
-        """The controller-health diagnostics of a step (class docs, "Diagnostics")."""
+    def _step_health(
+        self, saturations0: int, ticks: int, qp_failed: bool, failures: int
+    ) -> dict[str, Any]:
+        """The controller-health diagnostics of a step (class docs, "Diagnostics").
+
+        `failures` is ``sim.qp_failures`` after the step.
+        """
         held = self.controllers.values()
         saturated = sum(c.torque_saturations for c in held) - saturations0
         active = self.active_controller
         return {
             "qp_failed": bool(qp_failed),
-            "qp_fallbacks": self.sim.qp_failures,
+            "qp_fallbacks": failures,
             "qp_iterations": int(active.qp_iterations),
             "task_jacobian_sigma_min": float(active.task_jacobian_sigma_min()),
             "torque_saturation_frac": saturated / ticks if ticks else 0.0,
@@ -847,11 +853,13 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         out: ControlOutput | None,
         measured: Measured | None,
         norms: tuple[float, float, float] | None = None,
+        failures: int | None = None,
     ) -> dict[str, Any]:
         """The diagnostics of `out` against `measured` (class docs, "Diagnostics").
 
         `norms` are (‖δ_G‖, ‖δ_C‖, ‖Λ̃_N‖_F) of `out` computed by the native run against the
-        same `measured` (then not computed again here).
+        same `measured` (then not computed again here); `failures` is ``sim.qp_failures``
+        (None: read it).
         """
         sim = self.sim
         info: dict[str, Any] = {
@@ -872,7 +880,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             info["Lambda_N_norm"] = float(np.linalg.norm(L_N))
             info["qp_status"] = out.qp_status
         info.update(
-            qp_failures=sim.qp_failures,
+            qp_failures=sim.qp_failures if failures is None else failures,
             controller=sim.controller_kind,
             gains={name: getattr(sim.gains, name) for name in GAIN_NAMES},
             fell=bool(sim.fell),
