@@ -95,6 +95,7 @@ def test_compiled_summary_equals_summarize_ticks(kind: str) -> None:
         planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
         gap = float(np.linalg.norm(planned - run.last_measured.wrenches[:, :3]))
         assert d_C == pytest.approx(gap, rel=1e-9, abs=1e-9)
+        assert native.sigma_min == sim.controller.task_jacobian_sigma_min()  # moved: bitwise
         if sim.fell:
             break
     assert pushed > 0  # the comparison covered pushed steps

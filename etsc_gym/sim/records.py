@@ -162,6 +162,7 @@ SUMMARY_COLUMNS: tuple[tuple[str, int], ...] = (
     ("delta_G_norm", 1),  # |delta_G| of the last tick
     ("delta_C_norm", 1),  # |planned - measured foot forces| [N], 0 if no tick was measured
     ("Lambda_N_norm", 1),  # |Lambda_N|_F of (10) at the last tick
+    ("task_jacobian_sigma_min", 1),  # sigma_min of J_hat_T at the last tick's state
 )
 SUMMARY_WIDTH = sum(width for _, width in SUMMARY_COLUMNS)
 #: Column name -> its slice of a row.

@@ -94,7 +94,7 @@ void summarize_step(const double *rows, int ticks, const unsigned char *planned,
   *w++ = push_force != nullptr ? 1.0 : 0.0;
   for (int k = 0; k < 3; ++k) *w++ = push_force != nullptr ? push_force[k] : 0.0;
   *w++ = has_output ? 1.0 : 0.0;
-  double dG = 0.0, dC = 0.0, LN = 0.0;
+  double dG = 0.0, dC = 0.0, LN = 0.0, sigma = 0.0;
   if (has_output) {
     const Output &o = ctl.output();
     dG = o.delta_G.norm();
@@ -109,10 +109,12 @@ void summarize_step(const double *rows, int ticks, const unsigned char *planned,
       dC = std::sqrt(s2);
     }
     LN = null_task_inertia_norm(ctl.space().T_E_inv, ctl.state().M_xi, ctl.robot().r());
+    sigma = ctl.task_jacobian_sigma_min();
   }
   *w++ = dG;
   *w++ = dC;
-  *w = LN;
+  *w++ = LN;
+  *w = sigma;
 }
 
 }  // namespace etsc

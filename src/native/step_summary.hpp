@@ -11,7 +11,7 @@
 namespace etsc {
 
 // The summary vector, in order: (name, width). The Python side reads the layout from the module.
-constexpr std::array<RunColumn, 16> SUMMARY_COLUMNS{{
+constexpr std::array<RunColumn, 17> SUMMARY_COLUMNS{{
     {"ticks", 1},            // ticks summarized
     {"com", 1},              // Σ exp(-(‖e_G‖ / 0.01 m)²)
     {"slip", 1},             // Σ Σ_k min((‖v_xy,k‖ / 0.05 m/s)², 100), feet in contact
@@ -28,6 +28,7 @@ constexpr std::array<RunColumn, 16> SUMMARY_COLUMNS{{
     {"delta_G_norm", 1},     // ‖δ_G‖ of the last tick
     {"delta_C_norm", 1},     // ‖planned - measured foot forces‖ [N] (wrenches after the run)
     {"Lambda_N_norm", 1},    // ‖Λ̃_N‖_F = ‖(T_E^-1)_N^T M_ξ (T_E^-1)_T‖_F, (10)
+    {"task_jacobian_sigma_min", 1},  // σ_min(Ĵ_T) at the last tick's state
 }};
 constexpr int summary_width() {
   int w = 0;

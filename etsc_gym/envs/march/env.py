@@ -759,7 +759,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         info: dict[str, Any] = dict(terms)
         norms = summary.norms if summary.last_measured is not None else None
         info.update(self._diagnostics(summary.last_output, self._measured, norms, failures))
-        info.update(self._step_health(saturations0, summary.ticks, qp_failed, failures))
+        info.update(
+            self._step_health(saturations0, summary.ticks, qp_failed, failures, summary.sigma_min)
+        )
         n = max(summary.ticks, 1)
         info.update(
             foot_slip=summary.foot_slip,
@@ -807,11 +809,17 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return total
 
     def _step_health(
-        self, saturations0: int, ticks: int, qp_failed: bool, failures: int
+        self,
+        saturations0: int,
+        ticks: int,
+        qp_failed: bool,
+        failures: int,
+        sigma_min: float | None = None,
     ) -> dict[str, Any]:
         """The controller-health diagnostics of a step (class docs, "Diagnostics").
 
-        `failures` is ``sim.qp_failures`` after the step.
+        `failures` is ``sim.qp_failures`` after the step; `sigma_min` σ_min(Ĵ_T) of the active
+        controller's last tick when the native run computed it (None: ask the controller).
         """
         held = self.controllers.values()
         saturated = sum(c.torque_saturations for c in held) - saturations0
@@ -820,7 +828,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "qp_failed": bool(qp_failed),
             "qp_fallbacks": failures,
             "qp_iterations": int(active.qp_iterations),
-            "task_jacobian_sigma_min": float(active.task_jacobian_sigma_min()),
+            "task_jacobian_sigma_min": (
+                float(active.task_jacobian_sigma_min()) if sigma_min is None else sigma_min
+            ),
             "torque_saturation_frac": saturated / ticks if ticks else 0.0,
             "torque_over_limit_max": max(c.torque_over_limit_peak for c in held),
         }

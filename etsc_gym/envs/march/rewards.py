@@ -73,6 +73,8 @@ class StepSummary:
         last_measured: the contacts measured after the last tick that did not diverge.
         norms: (‖δ_G‖, ‖δ_C‖ [N], ‖Λ̃_N‖_F) of the last tick's output, computed in C++ by the
             native run (δ_C against the run's last measured contacts); None when not computed.
+        sigma_min: σ_min(Ĵ_T) at the last tick's state, computed in C++ by the native run
+            (None when not computed).
     """
 
     ticks: int
@@ -90,6 +92,7 @@ class StepSummary:
     last_output: ControlOutput | None
     last_measured: Measured | None
     norms: tuple[float, float, float] | None = None
+    sigma_min: float | None = None
 
 
 _SUMMARY_AT: dict[str, int] = {}
@@ -102,7 +105,7 @@ def step_summary(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
 
     The native summary (``run.summary``, the sums of :func:`summarize_ticks` computed in C++ with
     the motor limits `tau_max` the run was given) equals :func:`summarize_ticks` of the same rows
-    to round-off (tests/test_native_step_summary.py) and adds the last tick's norms.
+    to round-off (tests/test_native_step_summary.py) and adds the last tick's norms and σ_min.
     """
     values = run.summary
     if values is None:
@@ -111,9 +114,10 @@ def step_summary(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
     at = _SUMMARY_AT
     p = at["push_force"]
     pushed = x[at["push_active"]] > 0.5
-    norms = None
+    norms = sigma = None
     if x[at["has_output"]] > 0.5:
         norms = (x[at["delta_G_norm"]], x[at["delta_C_norm"]], x[at["Lambda_N_norm"]])
+        sigma = x[at["task_jacobian_sigma_min"]]
     return StepSummary(
         ticks=int(x[at["ticks"]]),
         com=x[at["com"]],
@@ -130,6 +134,7 @@ def step_summary(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
         last_output=run.last_output,
         last_measured=run.last_measured,
         norms=norms,
+        sigma_min=sigma,
     )
 
 
