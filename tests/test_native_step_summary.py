@@ -217,3 +217,52 @@ def test_env_compiled_glue_equals_python_glue(
     assert pushed > 0
     for env in envs.values():
         env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("action_mode", "controller"), _cases())
+def test_env_info_same_on_both_backends(action_mode: str, controller: str) -> None:
+    """Both backends give the same info keys, value types and values to round-off, every step.
+
+    The backends' ticks differ in arithmetic (QP round-off, amplified by the closed loop), so
+    the floats are compared to 1e-5 relative to max(1, |x|) (at most 6e-7 measured, OSC);
+    ``qp_iterations`` is left out (the backends' QPs are different active-set solvers).
+    """
+    envs = {
+        b: gym.make(
+            "ETSCMarchPush-v0",
+            action_mode=action_mode,
+            controller=controller,
+            backend=b,
+            push_interval=(0.6, 0.9),
+        )
+        for b in ("python", "native")
+    }
+    first = {b: env.reset(seed=11) for b, env in envs.items()}
+    np.testing.assert_array_equal(first["python"][0], first["native"][0])
+    rng = np.random.default_rng(5)
+    space = envs["python"].action_space
+    pushed = 0
+    for step in range(50):
+        action = rng.uniform(-0.3, 0.3, size=space.shape).astype(space.dtype)
+        out = {b: env.step(action) for b, env in envs.items()}
+        info_py, info_nat = out["python"][4], out["native"][4]
+        assert info_py.keys() == info_nat.keys()
+        for key, x in info_py.items():
+            y = info_nat[key]
+            assert type(x) is type(y), key
+            if isinstance(x, float):
+                err = abs(x - y) / max(1.0, abs(x))
+                assert err <= 1e-5, (step, key, x, y)
+            elif isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype and x.shape == y.shape, key
+                np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-5, err_msg=key)
+            elif key != "qp_iterations":  # the backends' QPs are different solvers
+                assert x == y, (step, key)
+        pushed += bool(info_py["push_active"])
+        assert out["python"][2:4] == out["native"][2:4], step
+        if out["python"][2] or out["python"][3]:
+            break
+    assert pushed > 0
+    for env in envs.values():
+        env.close()
