@@ -26,7 +26,7 @@ from etsc_gym.control.native import Controller, resolve_backend
 from etsc_gym.control.qp.config import ContactQPConfig
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.latency import DelayLine, StepSchedule, join_records
-from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, summarize_ticks
+from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, step_summary
 from etsc_gym.envs.march.spaces import (
     ACTION_MODES,
     GAIN_NAMES,
@@ -719,14 +719,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         schedule = self._schedule
         if not schedule.delayed:
             self._apply(a)
-            return sim.run_ticks(self.control_ticks_per_step, self._residual), None
+            return sim.run_ticks(self.control_ticks_per_step, self._residual, self._tau_max), None
         self._pending.append(a)
         records = []
         observed: np.ndarray | None = None
         for lo, hi in schedule.segments():
             if lo == schedule.action_offset and len(self._pending) > schedule.action_steps:
                 self._apply(self._pending.popleft())
-            run = sim.run_ticks(hi - lo, self._residual)
+            run = sim.run_ticks(hi - lo, self._residual, self._tau_max)
             records.append(run)
             if run.last_output is not None:
                 self._obs_out = run.last_output
@@ -741,13 +741,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         failures0 = sim.qp_failures
         saturations0 = self._start_health()
         run, observed = self._run_step(a)
-        summary = summarize_ticks(run, self._tau_max)
+        summary = step_summary(run, self._tau_max)
         self._steps += 1
         if summary.last_output is not None:
             self._obs_out = summary.last_output
         if summary.last_measured is not None:
             self._measured = summary.last_measured
-        qp_failed = sim.qp_failures > failures0
+        failures = sim.qp_failures
+        qp_failed = failures > failures0
         terminated = bool(sim.fell or sim.diverged) or (
             qp_failed and self.on_qp_failure == "terminate"
         )
@@ -756,8 +757,11 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
         reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
         info: dict[str, Any] = dict(terms)
-        info.update(self._diagnostics(summary.last_output, self._measured))
-        info.update(self._step_health(saturations0, summary.ticks, qp_failed))
+        norms = summary.norms if summary.last_measured is not None else None
+        info.update(self._diagnostics(summary.last_output, self._measured, norms, failures))
+        info.update(
+            self._step_health(saturations0, summary.ticks, qp_failed, failures, summary.sigma_min)
+        )
         n = max(summary.ticks, 1)
         info.update(
             foot_slip=summary.foot_slip,
@@ -804,16 +808,29 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             total += c.torque_saturations
         return total
 
-    def _step_health(self, saturations0: int, ticks: int, qp_failed: bool) -> dict[str, Any]:
-        """The controller-health diagnostics of a step (class docs, "Diagnostics")."""
+    def _step_health(
+        self,
+        saturations0: int,
+        ticks: int,
+        qp_failed: bool,
+        failures: int,
+        sigma_min: float | None = None,
+    ) -> dict[str, Any]:
+        """The controller-health diagnostics of a step (class docs, "Diagnostics").
+
+        `failures` is ``sim.qp_failures`` after the step; `sigma_min` σ_min(Ĵ_T) of the active
+        controller's last tick when the native run computed it (None: ask the controller).
+        """
         held = self.controllers.values()
         saturated = sum(c.torque_saturations for c in held) - saturations0
         active = self.active_controller
         return {
             "qp_failed": bool(qp_failed),
-            "qp_fallbacks": self.sim.qp_failures,
+            "qp_fallbacks": failures,
             "qp_iterations": int(active.qp_iterations),
-            "task_jacobian_sigma_min": float(active.task_jacobian_sigma_min()),
+            "task_jacobian_sigma_min": (
+                float(active.task_jacobian_sigma_min()) if sigma_min is None else sigma_min
+            ),
             "torque_saturation_frac": saturated / ticks if ticks else 0.0,
             "torque_over_limit_max": max(c.torque_over_limit_peak for c in held),
         }
@@ -841,7 +858,19 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.np_random,
         )
 
-    def _diagnostics(self, out: ControlOutput | None, measured: Measured | None) -> dict[str, Any]:
+    def _diagnostics(
+        self,
+        out: ControlOutput | None,
+        measured: Measured | None,
+        norms: tuple[float, float, float] | None = None,
+        failures: int | None = None,
+    ) -> dict[str, Any]:
+        """The diagnostics of `out` against `measured` (class docs, "Diagnostics").
+
+        `norms` are (‖δ_G‖, ‖δ_C‖, ‖Λ̃_N‖_F) of `out` computed by the native run against the
+        same `measured` (then not computed again here); `failures` is ``sim.qp_failures``
+        (None: read it).
+        """
         sim = self.sim
         info: dict[str, Any] = {
             "delta_G_norm": 0.0,
@@ -849,7 +878,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "Lambda_N_norm": 0.0,
             "qp_status": "none",
         }
-        if out is not None:
+        if out is not None and norms is not None:
+            info["delta_G_norm"], info["delta_C_norm"], info["Lambda_N_norm"] = norms
+            info["qp_status"] = out.qp_status
+        elif out is not None:
             info["delta_G_norm"] = float(np.linalg.norm(out.delta_G))
             if measured is not None:
                 planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
@@ -858,7 +890,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             info["Lambda_N_norm"] = float(np.linalg.norm(L_N))
             info["qp_status"] = out.qp_status
         info.update(
-            qp_failures=sim.qp_failures,
+            qp_failures=sim.qp_failures if failures is None else failures,
             controller=sim.controller_kind,
             gains={name: getattr(sim.gains, name) for name in GAIN_NAMES},
             fell=bool(sim.fell),
