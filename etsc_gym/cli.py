@@ -231,6 +231,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             algo=args.algo,
             timesteps=args.timesteps,
             n_envs=args.n_envs,
+            vec_env=args.vec_env,
             seed=args.seed,
             action_mode=args.action_mode,
             controller=args.controller,
@@ -667,7 +668,14 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--timesteps", type=positive_int, default=200_000, help="environment steps in all"
     )
-    tr.add_argument("--n-envs", type=positive_int, default=2, help="parallel envs (SubprocVecEnv)")
+    tr.add_argument("--n-envs", type=positive_int, default=2, help="parallel envs (see --vec-env)")
+    tr.add_argument(
+        "--vec-env",
+        choices=["subproc", "dummy", "threaded"],
+        default="subproc",
+        help="how the --n-envs > 1 envs run: SubprocVecEnv (a process each), DummyVecEnv (one "
+        "after the other) or ThreadedVecEnv (threads in this process)",
+    )
     tr.add_argument(
         "--seed",
         type=nonnegative_int,

@@ -22,6 +22,7 @@ from etsc_gym.bench.control import (
 from etsc_gym.bench.environment import bench_env, bench_humanoid_v5, bench_import, bench_mujoco_raw
 from etsc_gym.bench.report import format_report
 from etsc_gym.bench.timing import machine_info, number
+from etsc_gym.bench.vector import bench_vector, format_vector
 from etsc_gym.control.config import CONTROLLERS
 
 
@@ -50,6 +51,8 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
             results.update(bench_env(n_steps=30, n_timed=20, n_vec_steps=10, backend=backend))
         else:
             results.update(bench_env(1000, 600, 600, backend=backend))
+    say("threaded vector env")
+    results.update(bench_vector(10, 2) if quick else bench_vector(300, 5))
     say("references")
     results.update(bench_mujoco_raw(1000 if quick else 20000))
     results.update(bench_humanoid_v5(100 if quick else 3000))
@@ -68,7 +71,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results, indent=2))
     else:
-        print(format_report(results))
+        print("\n".join([format_report(results), *format_vector(results)]))
     return 0
 
 

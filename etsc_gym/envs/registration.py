@@ -14,6 +14,11 @@ plus the optional keys ``reward_threshold``, ``nondeterministic`` and ``descript
 text, not passed to Gymnasium). The entry point is a string, so registering imports nothing
 heavy: the environment module (MuJoCo, pinocchio) is imported by ``gymnasium.make``.
 
+Every spec whose entry point is ``ETSCMarchEnv`` also gets the ``vector_entry_point``
+:class:`etsc_gym.envs.vector.ETSCMarchVectorEnv` (set here, not in the JSON files), so
+``gymnasium.make_vec(id, num_envs=N)`` returns the threaded vector env; the "sync" and
+"async" vectorization modes still make Gymnasium's own.
+
 Registration is idempotent: an id already in ``gymnasium.registry`` is left as it is, so
 importing :mod:`etsc_gym` twice (or calling :func:`register_envs` again) neither fails nor warns.
 """
@@ -30,6 +35,8 @@ from etsc_gym.model.paths import env_specs_dir
 
 _REQUIRED = {"id": str, "entry_point": str, "kwargs": dict}
 _OPTIONAL = {"reward_threshold", "nondeterministic", "description"}
+ENV_ENTRY_POINT = "etsc_gym.envs.march:ETSCMarchEnv"
+VECTOR_ENTRY_POINT = "etsc_gym.envs.vector:ETSCMarchVectorEnv"
 
 
 def load_spec(path: Path) -> dict[str, Any]:
@@ -75,6 +82,9 @@ def register_envs() -> list[str]:
         gymnasium.register(
             id=spec["id"],
             entry_point=spec["entry_point"],
+            vector_entry_point=(
+                VECTOR_ENTRY_POINT if spec["entry_point"] == ENV_ENTRY_POINT else None
+            ),
             max_episode_steps=spec["max_episode_steps"],
             reward_threshold=spec.get("reward_threshold"),
             nondeterministic=bool(spec.get("nondeterministic", False)),

@@ -9,9 +9,11 @@ is that action instead: the untrained policy is that constant action (e.g. hand-
 the "gains" mode), and training starts from it.
 
 Training uses PPO by default (SAC as an option), N parallel environments (SubprocVecEnv when
-N > 1), VecNormalize on observations and rewards, seeds, a progress bar, periodic checkpoints
-that store the normalization statistics beside the model, an evaluation callback, TensorBoard
-logs when tensorboard is installed, and resume from a checkpoint.
+N > 1; ``TrainConfig.vec_env`` picks "dummy" or "threaded",
+:class:`etsc_gym.rl.vec_env.ThreadedVecEnv`, instead), VecNormalize on observations and
+rewards, seeds, a progress bar, periodic checkpoints that store the normalization statistics
+beside the model, an evaluation callback, TensorBoard logs when tensorboard is installed, and
+resume from a checkpoint.
 
 Importing this module imports torch and stable-baselines3; ``import etsc_gym`` does not.
 """
@@ -43,6 +45,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 
 from etsc_gym.envs.march.spaces import constant_action
 from etsc_gym.envs.registration import register_envs
+from etsc_gym.rl.vec_env import ThreadedVecEnv
 
 ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
 MODEL_FILE = "model.zip"
@@ -51,6 +54,8 @@ BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
 RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library versions
 LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
+#: The SB3 VecEnv classes of `TrainConfig.vec_env` (with n_envs > 1; one env is a DummyVecEnv).
+VEC_ENVS: tuple[str, ...] = ("subproc", "dummy", "threaded")
 _CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
 
@@ -62,7 +67,10 @@ class TrainConfig:
         env_id: registered environment, e.g. "ETSCMarchPush-v0".
         algo: "ppo" or "sac".
         timesteps: environment steps to train for (summed over the parallel envs).
-        n_envs: parallel environments (SubprocVecEnv when > 1).
+        n_envs: parallel environments (SubprocVecEnv when > 1, see vec_env).
+        vec_env: how n_envs > 1 environments run: "subproc" (SB3's SubprocVecEnv, one process
+            each), "dummy" (DummyVecEnv, one after the other in this process) or "threaded"
+            (ThreadedVecEnv: threads in this process, min(n_envs, cores) of them).
         seed: seed of the algorithm and of the environments (env i gets seed + i).
         action_mode: env action mode; residual RL uses "residual".
         controller: the analytic base controller, "kdc", "idc" or "osc".
@@ -90,6 +98,7 @@ class TrainConfig:
     algo: str = "ppo"
     timesteps: int = 200_000
     n_envs: int = 2
+    vec_env: str = "subproc"
     seed: int = 0
     action_mode: str = "residual"
     controller: str = "idc"
@@ -141,6 +150,8 @@ class TrainConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0 < value <= 1):
                 raise ValueError(f"TrainConfig.{name} must be in (0, 1], got {value!r}")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {self.vec_env!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if self.target_kl is not None and not (
@@ -157,7 +168,11 @@ class TrainConfig:
 
 
 def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
-    """n_envs Monitor-wrapped environments, in subprocesses when n_envs > 1, seeded seed + i."""
+    """n_envs Monitor-wrapped environments seeded seed + i, run as `config.vec_env` says.
+
+    With n_envs > 1: in subprocesses ("subproc"), one after the other ("dummy") or by threads
+    ("threaded"); one env is a DummyVecEnv.
+    """
     kwargs = config.env_kwargs_full()
     register_envs()
     # Build one env here first: a bad argument then raises its ValueError in this process
@@ -175,7 +190,13 @@ def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
         return make
 
     fns = [factory(i) for i in range(n_envs)]
-    vec: VecEnv = SubprocVecEnv(fns, start_method="spawn") if n_envs > 1 else DummyVecEnv(fns)
+    vec: VecEnv
+    if n_envs == 1 or config.vec_env == "dummy":
+        vec = DummyVecEnv(fns)
+    elif config.vec_env == "threaded":
+        vec = ThreadedVecEnv(fns)
+    else:
+        vec = SubprocVecEnv(fns, start_method="spawn")
     vec.seed(seed)
     return vec
 

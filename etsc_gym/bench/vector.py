@@ -1,0 +1,225 @@
+"""The bench's vector-env section: how the threaded vector env scales with threads and envs.
+
+:func:`bench_vector` measures, in this process and in one run, the steps/s (all envs' steps
+per second of wall time) of one plain ``ETSCMarchEnv``, of ``ETSCMarchVectorEnv`` with n envs
+and n threads for n = 1, 2 (and 4, 8 when the machine has more than 2 cores) and of SB3's
+``SubprocVecEnv`` with 2 envs, as medians over repeats that interleave the configurations (so
+a change of the machine's load hits them all alike), and each one's ratio to one plain env.
+It also splits one env step into the compiled ``run_ticks`` call (which releases the GIL and
+so runs in parallel) and the rest, the Python glue that the threads run one at a time: the
+serial fraction s bounds the speedup of any number of threads by 1 / s.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+#: The run's n for n envs on n threads.
+BASE_COUNTS: tuple[int, ...] = (1, 2)
+WIDE_COUNTS: tuple[int, ...] = (4, 8)  # also, when os.cpu_count() > 2
+
+
+def vector_counts() -> tuple[int, ...]:
+    """The n measured on this machine: 1, 2, and 4, 8 with more than 2 cores."""
+    return BASE_COUNTS + (WIDE_COUNTS if (os.cpu_count() or 1) > 2 else ())
+
+
+def _zeros(space: Any) -> np.ndarray:
+    """The zero action of the Box `space` (the analytic baseline)."""
+    return np.zeros(tuple(space.shape), dtype=space.dtype)
+
+
+def _timed_steps(step: Callable[[], None], n_steps: int) -> float:
+    """Wall time [s] of `n_steps` calls of `step`."""
+    t0 = time.perf_counter_ns()
+    for _ in range(n_steps):
+        step()
+    return (time.perf_counter_ns() - t0) * 1e-9
+
+
+class _TimedRunModule:
+    """``etsc_gym._native`` whose ``run_ticks`` adds its wall time to ``ns`` (the rest as is)."""
+
+    def __init__(self, module: Any) -> None:
+        self._module = module
+        self.ns = 0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._module, name)
+
+    def run_ticks(self, *args: Any) -> Any:
+        t0 = time.perf_counter_ns()
+        try:
+            return self._module.run_ticks(*args)
+        finally:
+            self.ns += time.perf_counter_ns() - t0
+
+
+def serial_fraction(n_steps: int) -> dict[str, float]:
+    """One native env's step split into the compiled run_ticks call and the glue [µs/step].
+
+    ``vector_serial_fraction`` = glue / step: the share of a step that holds the GIL.
+    """
+    from etsc_gym.envs.march import ETSCMarchEnv
+    from etsc_gym.sim import stepping
+
+    env = ETSCMarchEnv(backend="native")
+    env.reset(seed=0)
+    action = _zeros(env.action_space)
+    env.step(action)
+    timed = _TimedRunModule(stepping.run_module())
+    saved = stepping._RUN_MODULE
+    stepping._RUN_MODULE = timed
+    steps, wall = 0, 0.0
+    try:
+        while steps < n_steps:
+            t0 = time.perf_counter_ns()
+            _, _, terminated, truncated, _ = env.step(action)
+            wall += (time.perf_counter_ns() - t0) * 1e-9
+            steps += 1
+            if terminated or truncated:
+                env.reset()  # outside the timing
+    finally:
+        stepping._RUN_MODULE = saved
+        env.close()
+    step_us = wall / steps * 1e6
+    tick_us = timed.ns * 1e-3 / steps
+    return {
+        "vector_step_us": step_us,
+        "vector_run_ticks_us": tick_us,
+        "vector_glue_us": step_us - tick_us,
+        "vector_serial_fraction": (step_us - tick_us) / step_us,
+    }
+
+
+def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
+    """Steps/s of 1 plain env, the threaded vector env (n envs, n threads), SubprocVecEnv(2).
+
+    Args:
+        n_steps: vector steps per measurement (the plain env: n_steps steps).
+        repeats: measurements per configuration; the figures are their medians.
+
+    Returns:
+        ``vector_sps_plain``, ``vector_sps_<n>`` and ``vector_ratio_<n>`` (to the plain env)
+        for each n of :func:`vector_counts`, ``vector_sps_subproc_2`` and
+        ``vector_ratio_subproc_2``, the serial fraction of :func:`serial_fraction`, and the
+        run's ``vector_steps`` and ``vector_repeats``; a string saying why for a figure that
+        could not be measured.
+    """
+    out: dict[str, Any] = {"vector_steps": n_steps, "vector_repeats": repeats}
+    try:
+        from etsc_gym.control.native import native_module
+        from etsc_gym.envs.march import ETSCMarchEnv
+        from etsc_gym.envs.vector import ETSCMarchVectorEnv
+
+        native_module()
+    except Exception as exc:  # the env or the compiled module cannot be loaded
+        return {**out, "vector_sps_plain": f"unavailable: {exc}"}
+
+    counts = vector_counts()
+    plain = ETSCMarchEnv(backend="native")
+    plain.reset(seed=0)
+    zero = _zeros(plain.action_space)
+
+    def plain_step() -> None:
+        _, _, terminated, truncated, _ = plain.step(zero)
+        if terminated or truncated:
+            plain.reset()
+
+    vectors = {n: ETSCMarchVectorEnv(n, num_threads=n, backend="native") for n in counts}
+    runs: dict[str, tuple[Callable[[], None], int]] = {"plain": (plain_step, 1)}
+    for n, vec in vectors.items():
+        vec.reset(seed=0)
+        zeros = _zeros(vec.action_space)
+        runs[str(n)] = (_stepper(vec, zeros), n)
+    subproc = _subproc_pair()
+    if isinstance(subproc, str):
+        out["vector_sps_subproc_2"] = out["vector_ratio_subproc_2"] = subproc
+    else:
+        subproc.reset()
+        zeros2 = np.stack([zero, zero])
+        runs["subproc_2"] = (_stepper(subproc, zeros2), 2)
+    samples: dict[str, list[float]] = {name: [] for name in runs}
+    try:
+        for step, _ in runs.values():
+            step()  # the first step of each outside the timing
+        for _ in range(repeats):
+            for name, (step, envs) in runs.items():
+                samples[name].append(envs * n_steps / _timed_steps(step, n_steps))
+    finally:
+        plain.close()
+        for vec in vectors.values():
+            vec.close()
+        if not isinstance(subproc, str):
+            subproc.close()
+    base = statistics.median(samples["plain"])
+    out["vector_sps_plain"] = base
+    for name, values in samples.items():
+        if name != "plain":
+            out[f"vector_sps_{name}"] = statistics.median(values)
+            out[f"vector_ratio_{name}"] = out[f"vector_sps_{name}"] / base
+    out.update(serial_fraction(max(n_steps, 20)))
+    return out
+
+
+def _stepper(vec: Any, actions: np.ndarray) -> Callable[[], None]:
+    """One step of the vector env `vec` with `actions` (it resets finished envs itself)."""
+
+    def step() -> None:
+        vec.step(actions)
+
+    return step
+
+
+def _subproc_pair() -> Any:
+    """SB3's SubprocVecEnv over 2 native ETSCMarch-v0, or why it cannot be made (a str)."""
+    import functools
+
+    try:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+    except ImportError as exc:  # SubprocVecEnv is stable-baselines3's: the rl extra
+        return f"unavailable: needs the rl extra (no module {exc.name!r})"
+    from etsc_gym.bench.environment import make_march_env
+
+    make = functools.partial(make_march_env, "native")
+    try:
+        return SubprocVecEnv([make, make])
+    except Exception as exc:
+        return f"unavailable: {exc}"
+
+
+def format_vector(results: dict[str, Any]) -> list[str]:
+    """The report's lines of :func:`bench_vector`'s figures."""
+    if not isinstance(results.get("vector_sps_plain"), float):
+        return ["", f"threaded vector env: {results.get('vector_sps_plain', 'not run')}"]
+    lines = [
+        "",
+        f"threaded vector env, native (medians of {results['vector_repeats']} x "
+        f"{results['vector_steps']} steps)     steps/s   / 1 env",
+        f"  1 plain env                                {results['vector_sps_plain']:8.0f}"
+        "      1.00",
+    ]
+    names = [str(n) for n in vector_counts()] + ["subproc_2"]
+    for name in names:
+        sps = results.get(f"vector_sps_{name}")
+        label = (
+            "SubprocVecEnv, 2 envs" if name == "subproc_2" else f"ETSCMarchVectorEnv, {name} envs"
+        )
+        if isinstance(sps, float):
+            ratio = results[f"vector_ratio_{name}"]
+            lines.append(f"  {label:<43s}{sps:8.0f}      {ratio:4.2f}")
+        else:
+            lines.append(f"  {label:<43s}{sps}")
+    lines.append(
+        f"  one step: {results['vector_step_us']:.0f} µs, compiled run_ticks "
+        f"{results['vector_run_ticks_us']:.0f} µs, Python glue {results['vector_glue_us']:.0f}"
+        f" µs: serial fraction {results['vector_serial_fraction']:.2f} (speedup <= "
+        f"{1.0 / results['vector_serial_fraction']:.1f}x)"
+    )
+    return lines
