@@ -84,6 +84,7 @@ def test_vector_env_is_n_single_envs_bitwise(num_threads: int) -> None:
         assert_identical(obs[i], obs_i)
         _same_value(_info_of(infos, i), info_i)
     pending = [False] * N_ENVS
+    reward_i: Any
     ends = 0
     for actions in _actions(0, N_ENVS, N_STEPS):
         obs, rewards, terminated, truncated, infos = vec.step(actions)
@@ -144,7 +145,7 @@ def test_differing_push_counts_are_batched() -> None:
 
 def test_reset_mask_seeds_and_time_limit() -> None:
     """reset_mask resets only its envs; a seed list seeds env i; max_episode_steps truncates."""
-    vec = gym.make_vec("ETSCMarch-v0", num_envs=2, max_episode_steps=3, reset_noise_scale=0.05)
+    vec: Any = gym.make_vec("ETSCMarch-v0", num_envs=2, max_episode_steps=3, reset_noise_scale=0.05)
     single = gym.make("ETSCMarch-v0", max_episode_steps=3, reset_noise_scale=0.05)
     obs, _ = vec.reset(seed=[5, 9])
     assert_identical(obs[1], single.reset(seed=9)[0])
@@ -195,7 +196,7 @@ def test_registration_and_vectorization_modes() -> None:
     assert isinstance(vec, ETSCMarchVectorEnv) and vec.num_envs == 2
     push = gym.make_vec(ENV_ID, num_envs=1)
     assert isinstance(push, ETSCMarchVectorEnv)
-    assert push.get_attr("randomization")[0] == gym.make(ENV_ID).unwrapped.randomization
+    assert push.get_attr("randomization")[0] == gym.make(ENV_ID).get_wrapper_attr("randomization")
     reference = vec.reset(seed=0)[0]
     for mode in ("sync", "async"):
         other = gym.make_vec("ETSCMarch-v0", num_envs=2, vectorization_mode=mode)
@@ -207,7 +208,7 @@ def test_registration_and_vectorization_modes() -> None:
 
 
 def test_thread_pool_maps_in_order() -> None:
-    """The pool returns fn(i) in index order for any env/thread counts and raises the first error."""
+    """The pool gives fn(i) in index order for any env and thread count; raises the first error."""
     for num_envs, num_threads in [(1, 1), (5, 2), (4, 4), (3, 8)]:
         pool = EnvThreadPool(num_envs, num_threads)
         assert [i for chunk in pool.chunks for i in chunk] == list(range(num_envs))
