@@ -320,6 +320,7 @@ def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> N
     """`bench --quick --json`, through its own argparse parser, prints every documented key."""
     from etsc_gym.bench import add_bench_parser
     from etsc_gym.bench.control import TICK_PARTS
+    from etsc_gym.bench.vector import format_vector, vector_counts
     from etsc_gym.control.config import CONTROLLERS
 
     parser = argparse.ArgumentParser(prog="etsc-gym")
@@ -349,5 +350,8 @@ def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> N
     }
     if results["backend_native"]:
         keys |= {"env_sps_1_native", "env_sps_subproc_2_native", "env_vs_humanoid_native"}
+        keys |= {f"vector_{kind}_{n}" for kind in ("sps", "ratio") for n in vector_counts()}
+        keys |= {"vector_sps_plain", "vector_serial_fraction", "vector_glue_us"}
     assert keys <= set(results), sorted(keys - set(results))
     assert results["quick"] is True
+    assert format_vector(results)[1].startswith("threaded vector env")
