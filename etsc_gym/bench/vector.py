@@ -35,12 +35,12 @@ def _zeros(space: Any) -> np.ndarray:
     return np.zeros(tuple(space.shape), dtype=space.dtype)
 
 
-def _timed_steps(step: Callable[[], None], n_steps: int) -> float:
-    """Wall time [s] of `n_steps` calls of `step`."""
-    t0 = time.perf_counter_ns()
+def _timed_steps(step: Callable[[], None], n_steps: int) -> tuple[float, float]:
+    """(wall time [s], this process's CPU time [s], all its threads) of `n_steps` `step()`s."""
+    t0, c0 = time.perf_counter_ns(), time.process_time_ns()
     for _ in range(n_steps):
         step()
-    return (time.perf_counter_ns() - t0) * 1e-9
+    return (time.perf_counter_ns() - t0) * 1e-9, (time.process_time_ns() - c0) * 1e-9
 
 
 class _TimedRunModule:
@@ -108,9 +108,11 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
     Returns:
         ``vector_sps_plain``, ``vector_sps_<n>`` and ``vector_ratio_<n>`` (to the plain env)
         for each n of :func:`vector_counts`, ``vector_sps_subproc_2`` and
-        ``vector_ratio_subproc_2``, the serial fraction of :func:`serial_fraction`, and the
-        run's ``vector_steps`` and ``vector_repeats``; a string saying why for a figure that
-        could not be measured.
+        ``vector_ratio_subproc_2``, ``vector_cores_<name>`` (this process's CPU time over wall
+        time while it ran: the cores the machine gave it; a loaded machine, or Linux's
+        autogroup sharing one session's CPU share, gives fewer than the threads), the serial
+        fraction of :func:`serial_fraction`, and the run's ``vector_steps`` and
+        ``vector_repeats``; a string saying why for a figure that could not be measured.
     """
     out: dict[str, Any] = {"vector_steps": n_steps, "vector_repeats": repeats}
     try:
@@ -146,12 +148,15 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
         zeros2 = np.stack([zero, zero])
         runs["subproc_2"] = (_stepper(subproc, zeros2), 2)
     samples: dict[str, list[float]] = {name: [] for name in runs}
+    cores: dict[str, list[float]] = {name: [] for name in runs}
     try:
         for step, _ in runs.values():
             step()  # the first step of each outside the timing
         for _ in range(repeats):
             for name, (step, envs) in runs.items():
-                samples[name].append(envs * n_steps / _timed_steps(step, n_steps))
+                wall, cpu = _timed_steps(step, n_steps)
+                samples[name].append(envs * n_steps / wall)
+                cores[name].append(cpu / wall)
     finally:
         plain.close()
         for vec in vectors.values():
@@ -164,6 +169,8 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
         if name != "plain":
             out[f"vector_sps_{name}"] = statistics.median(values)
             out[f"vector_ratio_{name}"] = out[f"vector_sps_{name}"] / base
+        if name != "subproc_2":  # its workers' CPU time is not this process's
+            out[f"vector_cores_{name}"] = statistics.median(cores[name])
     out.update(serial_fraction(max(n_steps, 20)))
     return out
 
@@ -201,9 +208,9 @@ def format_vector(results: dict[str, Any]) -> list[str]:
     lines = [
         "",
         f"threaded vector env, native (medians of {results['vector_repeats']} x "
-        f"{results['vector_steps']} steps)     steps/s   / 1 env",
+        f"{results['vector_steps']} steps)     steps/s   / 1 env   cores used",
         f"  1 plain env                                {results['vector_sps_plain']:8.0f}"
-        "      1.00",
+        f"      1.00      {results['vector_cores_plain']:4.2f}",
     ]
     names = [str(n) for n in vector_counts()] + ["subproc_2"]
     for name in names:
@@ -213,7 +220,9 @@ def format_vector(results: dict[str, Any]) -> list[str]:
         )
         if isinstance(sps, float):
             ratio = results[f"vector_ratio_{name}"]
-            lines.append(f"  {label:<43s}{sps:8.0f}      {ratio:4.2f}")
+            used = results.get(f"vector_cores_{name}")
+            shown = f"      {used:4.2f}" if isinstance(used, float) else ""
+            lines.append(f"  {label:<43s}{sps:8.0f}      {ratio:4.2f}{shown}")
         else:
             lines.append(f"  {label:<43s}{sps}")
     lines.append(
