@@ -44,7 +44,7 @@ def _timed_steps(step: Callable[[], None], n_steps: int) -> tuple[float, float]:
 
 
 class _TimedRunModule:
-    """``etsc_gym._native`` whose ``run_ticks`` adds its wall time to ``ns`` (the rest as is)."""
+    """``etsc_gym._native`` whose ``run_ticks`` adds its CPU time to ``ns`` (the rest as is)."""
 
     def __init__(self, module: Any) -> None:
         self._module = module
@@ -54,17 +54,18 @@ class _TimedRunModule:
         return getattr(self._module, name)
 
     def run_ticks(self, *args: Any) -> Any:
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             return self._module.run_ticks(*args)
         finally:
-            self.ns += time.perf_counter_ns() - t0
+            self.ns += time.thread_time_ns() - t0
 
 
 def serial_fraction(n_steps: int) -> dict[str, float]:
     """One native env's step split into the compiled run_ticks call and the glue [µs/step].
 
-    ``vector_serial_fraction`` = glue / step: the share of a step that holds the GIL.
+    CPU time of the stepping thread (``time.thread_time``), so a loaded machine's waits do not
+    count. ``vector_serial_fraction`` = glue / step: the share of a step that holds the GIL.
     """
     from etsc_gym.envs.march import ETSCMarchEnv
     from etsc_gym.sim import stepping
@@ -76,19 +77,19 @@ def serial_fraction(n_steps: int) -> dict[str, float]:
     timed = _TimedRunModule(stepping.run_module())
     saved = stepping._RUN_MODULE
     stepping._RUN_MODULE = timed
-    steps, wall = 0, 0.0
+    steps, cpu = 0, 0.0
     try:
         while steps < n_steps:
-            t0 = time.perf_counter_ns()
+            t0 = time.thread_time_ns()
             _, _, terminated, truncated, _ = env.step(action)
-            wall += (time.perf_counter_ns() - t0) * 1e-9
+            cpu += (time.thread_time_ns() - t0) * 1e-9
             steps += 1
             if terminated or truncated:
                 env.reset()  # outside the timing
     finally:
         stepping._RUN_MODULE = saved
         env.close()
-    step_us = wall / steps * 1e6
+    step_us = cpu / steps * 1e6
     tick_us = timed.ns * 1e-3 / steps
     return {
         "vector_step_us": step_us,
@@ -226,7 +227,7 @@ def format_vector(results: dict[str, Any]) -> list[str]:
         else:
             lines.append(f"  {label:<43s}{sps}")
     lines.append(
-        f"  one step: {results['vector_step_us']:.0f} µs, compiled run_ticks "
+        f"  one step (CPU): {results['vector_step_us']:.0f} µs, compiled run_ticks "
         f"{results['vector_run_ticks_us']:.0f} µs, Python glue {results['vector_glue_us']:.0f}"
         f" µs: serial fraction {results['vector_serial_fraction']:.2f} (speedup <= "
         f"{1.0 / results['vector_serial_fraction']:.1f}x)"
