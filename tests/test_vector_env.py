@@ -188,6 +188,22 @@ def test_bad_arguments_raise(kwargs: dict[str, Any], error: type, match: str) ->
         ETSCMarchVectorEnv(**kwargs)
 
 
+def test_env_error_propagates_and_env_recovers() -> None:
+    """A bad action in one env raises the env's ValueError; after a reset the envs step again."""
+    vec = ETSCMarchVectorEnv(2, episode_duration=1.4)
+    vec.reset(seed=0)
+    actions = np.zeros((2, 28), dtype=np.float32)
+    actions[1, 3] = np.nan
+    with pytest.raises(ValueError, match=r"NaN|finite"):
+        vec.step(actions)
+    obs, _ = vec.reset(seed=0)
+    out = vec.step(np.zeros((2, 28), dtype=np.float32))
+    assert_identical(out[0][0], out[0][1])  # the same deterministic task in both envs
+    assert np.all(np.isfinite(obs)) and not (out[2].any() or out[3].any())
+    vec.close()
+    assert vec.closed
+
+
 def test_registration_and_vectorization_modes() -> None:
     """Every shipped id makes the threaded env by default; sync and async still work alike."""
     for spec in env_specs():
@@ -248,6 +264,8 @@ def test_threaded_vec_env_equals_dummy_vec_env() -> None:
     from etsc_gym.rl.vec_env import ThreadedVecEnv
 
     fns = [_monitored(FAST, i) for i in range(N_ENVS)]
+    with pytest.raises(ValueError, match="num_threads"):
+        ThreadedVecEnv(fns, num_threads=0)
     threaded, dummy = ThreadedVecEnv(fns, num_threads=2), DummyVecEnv(fns)
     assert threaded.num_threads == 2
     for vec in (threaded, dummy):
