@@ -61,6 +61,30 @@ class _TimedRunModule:
             self.ns += time.thread_time_ns() - t0
 
 
+def free_thread_cores(n_threads: int = 2, megabytes: int = 16, rounds: int = 6) -> float:
+    """The cores the machine gives `n_threads` threads of GIL-free work (process CPU / wall).
+
+    Each thread hashes `rounds` x `megabytes` MB with SHA-256 (hashlib releases the GIL for
+    large buffers): the control of the vector env's figures, as parallel as threads can be.
+    """
+    import hashlib
+    import threading
+
+    data = b"\0" * (megabytes << 20)
+
+    def work() -> None:
+        for _ in range(rounds):
+            hashlib.sha256(data).digest()
+
+    threads = [threading.Thread(target=work) for _ in range(n_threads)]
+    t0, c0 = time.perf_counter_ns(), time.process_time_ns()
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    return (time.process_time_ns() - c0) / (time.perf_counter_ns() - t0)
+
+
 def serial_fraction(n_steps: int) -> dict[str, float]:
     """One native env's step split into the compiled run_ticks call and the glue [µs/step].
 
@@ -111,7 +135,9 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
         for each n of :func:`vector_counts`, ``vector_sps_subproc_2`` and
         ``vector_ratio_subproc_2``, ``vector_cores_<name>`` (this process's CPU time over wall
         time while it ran: the cores the machine gave it; a loaded machine, or Linux's
-        autogroup sharing one session's CPU share, gives fewer than the threads), the serial
+        autogroup sharing one session's CPU share, gives fewer than the threads),
+        ``vector_free_thread_cores`` (the same for GIL-free threads, :func:`free_thread_cores`,
+        one per env of the largest n: the most the vector env could use), the serial
         fraction of :func:`serial_fraction`, and the run's ``vector_steps`` and
         ``vector_repeats``; a string saying why for a figure that could not be measured.
     """
@@ -150,6 +176,7 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
         runs["subproc_2"] = (_stepper(subproc, zeros2), 2)
     samples: dict[str, list[float]] = {name: [] for name in runs}
     cores: dict[str, list[float]] = {name: [] for name in runs}
+    free: list[float] = []
     try:
         for step, _ in runs.values():
             step()  # the first step of each outside the timing
@@ -158,6 +185,7 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
                 wall, cpu = _timed_steps(step, n_steps)
                 samples[name].append(envs * n_steps / wall)
                 cores[name].append(cpu / wall)
+            free.append(free_thread_cores(max(counts)))
     finally:
         plain.close()
         for vec in vectors.values():
@@ -166,6 +194,7 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
             subproc.close()
     base = statistics.median(samples["plain"])
     out["vector_sps_plain"] = base
+    out["vector_free_thread_cores"] = statistics.median(free)
     for name, values in samples.items():
         if name != "plain":
             out[f"vector_sps_{name}"] = statistics.median(values)
@@ -226,6 +255,10 @@ def format_vector(results: dict[str, Any]) -> list[str]:
             lines.append(f"  {label:<43s}{sps:8.0f}      {ratio:4.2f}{shown}")
         else:
             lines.append(f"  {label:<43s}{sps}")
+    lines.append(
+        f"  control: {max(vector_counts())} threads of GIL-free work (SHA-256) got "
+        f"{results['vector_free_thread_cores']:.2f} cores"
+    )
     lines.append(
         f"  one step (CPU): {results['vector_step_us']:.0f} µs, compiled run_ticks "
         f"{results['vector_run_ticks_us']:.0f} µs, Python glue {results['vector_glue_us']:.0f}"
