@@ -23,6 +23,7 @@ from etsc_gym.bench.environment import bench_env, bench_humanoid_v5, bench_impor
 from etsc_gym.bench.floor import FLOOR_REPEATS, FLOOR_STEPS, bench_floor
 from etsc_gym.bench.report import format_report
 from etsc_gym.bench.timing import machine_info, number
+from etsc_gym.bench.vector import bench_vector, format_vector
 from etsc_gym.control.config import CONTROLLERS
 
 
@@ -54,6 +55,8 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     if results["backend_native"]:
         say("the floor: 20 mj_step + 10 ticks")
         results.update(bench_floor(20 if quick else FLOOR_STEPS, 2 if quick else FLOOR_REPEATS))
+    say("threaded vector env")
+    results.update(bench_vector(10, 2) if quick else bench_vector(300, 5))
     say("references")
     results.update(bench_mujoco_raw(1000 if quick else 20000))
     results.update(bench_humanoid_v5(100 if quick else 3000))
@@ -72,7 +75,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results, indent=2))
     else:
-        print(format_report(results))
+        print("\n".join([format_report(results), *format_vector(results)]))
     return 0
 
 
