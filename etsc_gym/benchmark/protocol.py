@@ -30,8 +30,10 @@ from etsc_gym.control.planner import MarchConfig
 from etsc_gym.sim.randomization import N_BODIES, EpisodeDraw, Pushes, Randomization
 
 __all__ = [
+    "LATENCY_KWARGS",
     "PHASES",
     "PROTOCOLS",
+    "REALISM_KWARGS",
     "SPLITS",
     "BenchEpisode",
     "Protocol",
@@ -48,6 +50,48 @@ PHASES: tuple[tuple[str, str, float], ...] = (
     ("mid_swing", "S", 0.5),
     ("late_swing", "S", 0.8),
 )
+
+
+#: The hardware-realism env kwargs a protocol may set (``Protocol.realism``; docs/realism.md):
+#: name -> (type, lowest, highest) for the numbers, the valid names for ``on_qp_failure``.
+REALISM_KWARGS: dict[str, tuple[type, float, float] | tuple[str, ...]] = {
+    "action_delay_ticks": (int, 0, 1000),
+    "observation_delay_ticks": (int, 0, 1000),
+    "observation_history": (int, 1, 64),
+    "actuator_time_constant": (float, 0.0, 1.0),
+    "on_qp_failure": ("hold_last", "terminate", "zero_force"),
+}
+
+
+def _realism(values: Any) -> tuple[tuple[str, Any], ...]:
+    """``Protocol.realism`` validated: (name, value) pairs of :data:`REALISM_KWARGS`, sorted."""
+    try:
+        pairs = dict(values)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"Protocol.realism must be (name, value) pairs, got {values!r}"
+        ) from None
+    out: list[tuple[str, Any]] = []
+    for name in sorted(pairs):
+        value = pairs[name]
+        if name not in REALISM_KWARGS:
+            raise ValueError(
+                f"Protocol.realism: unknown env kwarg {name!r}; valid: {sorted(REALISM_KWARGS)}"
+            )
+        spec = REALISM_KWARGS[name]
+        if isinstance(spec[0], type):
+            kind, lo, hi = spec
+            ok = not isinstance(value, bool) and isinstance(value, int if kind is int else (int, float))
+            if not ok or not (math.isfinite(value) and lo <= value <= hi):
+                what = "an int" if kind is int else "a number"
+                raise ValueError(
+                    f"Protocol.realism: {name} must be {what} in [{lo}, {hi}], got {value!r}"
+                )
+            value = kind(value)
+        elif value not in spec:
+            raise ValueError(f"Protocol.realism: {name} must be one of {spec}, got {value!r}")
+        out.append((name, value))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -164,6 +208,10 @@ class Protocol:
         friction_range: the env's floor and sole friction range.
         order_seed: seed of the fixed order of the cells in a split's episode list (so that
             the first N episodes spread over the grid).
+        realism: hardware-realism env kwargs, (name, value) pairs of :data:`REALISM_KWARGS`
+            (e.g. ``(("action_delay_ticks", 2),)``; empty: the env's defaults, no latency). They
+            change the env, not the episodes: a protocol differing from another only here has
+            the same episodes (seeds, pushes, draws).
     """
 
     name: str
@@ -180,6 +228,7 @@ class Protocol:
     mass_randomization: float = 0.1
     friction_range: tuple[float, float] = (0.5, 1.0)
     order_seed: int = 20261219
+    realism: tuple[tuple[str, Any], ...] = ()
     _march: MarchConfig = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -197,6 +246,7 @@ class Protocol:
         spans = sorted((bases[s], bases[s] + counts[s] * self.n_cells) for s in SPLITS)
         if spans[0][1] > spans[1][0]:
             raise ValueError("Protocol.seed_base: the splits' seeds overlap")
+        object.__setattr__(self, "realism", _realism(self.realism))
         march = MarchConfig(duration=self.episode_duration)
         object.__setattr__(self, "_march", march)
         last_onset = max(self.onset_time(p) for p in self.phases)
@@ -276,6 +326,7 @@ class Protocol:
             "reset_noise_scale": self.reset_noise_scale,
             "mass_randomization": self.mass_randomization,
             "friction_range": self.friction_range,
+            **dict(self.realism),
         }
 
     def randomization(self, episode: BenchEpisode) -> ScheduledPush:
@@ -304,15 +355,28 @@ class Protocol:
             "seeds_per_cell": dict(self.seeds_per_cell),
             "episodes": {s: self.n_episodes(s) for s in SPLITS},
             "env_id": "ETSCMarch-v0",
+            "realism": dict(self.realism),
             "env_kwargs": {
                 k: list(v) if isinstance(v, tuple) else v for k, v in self.env_kwargs().items()
             },
         }
 
 
-#: The registered protocols by name.
+_PUSH_V1 = Protocol(name="push-v1", version=1, impulses_Ns=(5.0, 7.5, 10.0, 12.5, 15.0))
+#: The latency of ``ETSCMarchPushLatency-v0`` (envs/ETSCMarchPushLatency-v0.json): 4 ms action
+#: delay, 2 ms observation delay, 4 ms motor lag, the last 2 observations observed.
+LATENCY_KWARGS: tuple[tuple[str, Any], ...] = (
+    ("action_delay_ticks", 2),
+    ("observation_delay_ticks", 1),
+    ("actuator_time_constant", 0.004),
+    ("observation_history", 2),
+)
+
+#: The registered protocols by name. ``push-latency-v1`` is ``push-v1``'s episodes (the same
+#: seeds, pushes and draws) on the latency of ``ETSCMarchPushLatency-v0``.
 PROTOCOLS: dict[str, Protocol] = {
-    "push-v1": Protocol(name="push-v1", version=1, impulses_Ns=(5.0, 7.5, 10.0, 12.5, 15.0)),
+    "push-v1": _PUSH_V1,
+    "push-latency-v1": replace(_PUSH_V1, name="push-latency-v1", realism=LATENCY_KWARGS),
 }
 
 

@@ -40,6 +40,11 @@ METRIC_KEYS: tuple[str, ...] = (
     "foot_slip_max_m",
     "torque_rms_Nm",
     "qp_failures",
+    "torque_saturation_frac",
+    "torque_over_limit_max_Nm",
+    "task_jacobian_sigma_min",
+    "qp_iterations_mean",
+    "qp_kkt_residual_max",
 )
 
 
@@ -75,7 +80,7 @@ def run_bench_episode(
     record: dict[str, Any] = {
         k: v for k, v in episode.to_json().items() if k not in ("split", "replicate")
     }
-    record.update({k: metrics[k] for k in METRIC_KEYS})
+    record.update({k: metrics[k] for k in METRIC_KEYS if k in metrics})
     return record
 
 
