@@ -24,6 +24,7 @@ from etsc_gym.benchmark.agents import (
 )
 from etsc_gym.benchmark.protocol import (
     PROTOCOLS,
+    REALISM_KWARGS,
     SPLITS,
     Protocol,
     ScheduledPush,
@@ -34,12 +35,14 @@ from etsc_gym.benchmark.scorecard import (
     build_scorecard,
     critical_impulse,
     group_scores,
+    markdown,
     wilson,
 )
 from etsc_gym.cli import main
 from etsc_gym.control.config import Gains
 from etsc_gym.control.presets import load_preset, preset_names
 from etsc_gym.envs.march.spaces import gains_from_action
+from etsc_gym.sim.health import HEALTH_COLUMNS
 from etsc_gym.sim.randomization import Randomization
 
 PUSH = get_protocol("push-v1")
@@ -108,7 +111,43 @@ def test_unknown_protocol_and_split_are_clear_errors() -> None:
         get_protocol("push-v9")
     with pytest.raises(ValueError, match=r"unknown split 'train'.*validation"):
         PUSH.episodes("train")
-    assert sorted(PROTOCOLS) == ["push-v1"]
+    assert sorted(PROTOCOLS) == ["push-latency-v1", "push-v1"]
+
+
+def test_latency_protocol_is_push_v1_on_the_latency_variant() -> None:
+    """push-latency-v1: push-v1's episodes, plus ETSCMarchPushLatency-v0's realism kwargs."""
+    latency = get_protocol("push-latency-v1")
+    spec = json.loads((REPO / "envs" / "ETSCMarchPushLatency-v0.json").read_text())["kwargs"]
+    realism = {k: spec[k] for k in REALISM_KWARGS if k in spec}
+    assert realism and dict(latency.realism) == realism
+    for split in SPLITS:
+        assert latency.episodes(split) == PUSH.episodes(split)
+        e = PUSH.episodes(split)[7]
+        assert latency.randomization(e) == PUSH.randomization(e)
+    assert latency.env_kwargs() == {**PUSH.env_kwargs(), **realism}
+    assert latency.to_json()["realism"] == realism and PUSH.to_json()["realism"] == {}
+    env = runner.make_env(AnalyticAgent("osc"), latency)
+    unwrapped: Any = env.unwrapped
+    assert {k: getattr(unwrapped, k) for k in realism} == realism
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("realism", "message"),
+    [
+        ((("action_delay", 2),), "unknown env kwarg 'action_delay'"),
+        ((("action_delay_ticks", -1),), r"action_delay_ticks must be an int in \[0, 1000\]"),
+        ((("action_delay_ticks", 1.5),), "action_delay_ticks must be an int"),
+        ((("observation_history", 0),), "observation_history must be an int in"),
+        ((("actuator_time_constant", math.nan),), "actuator_time_constant must be a number"),
+        ((("on_qp_failure", "retry"),), "on_qp_failure must be one of"),
+        ((3,), "must be \\(name, value\\) pairs"),
+    ],
+)
+def test_bad_protocol_realism_is_a_clear_error(realism: Any, message: str) -> None:
+    """A bad Protocol.realism raises ValueError naming the kwarg and what is valid."""
+    with pytest.raises(ValueError, match=message):
+        Protocol(name="x", version=1, impulses_Ns=(5.0,), realism=realism)
 
 
 # ------------------------------------------------------------------ agents
@@ -232,6 +271,66 @@ def test_scorecard_falls_equal_a_direct_replay() -> None:
     env.close()
     assert card["agents"]["osc"]["falls"] == falls
     assert card["agents"]["osc"]["episodes"] == len(indices)
+
+
+class _InfoRecorder(gym.Wrapper):
+    """Keeps every step's info of the episodes run through it."""
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        self.episodes: list[list[dict[str, Any]]] = []
+
+    def reset(self, **kwargs: Any) -> Any:
+        self.episodes.append([])
+        return self.env.reset(**kwargs)
+
+    def step(self, action: Any) -> Any:
+        out = self.env.step(action)
+        self.episodes[-1].append(out[4])
+        return out
+
+
+@pytest.mark.parametrize("name", ["push-v1", "push-latency-v1"])
+def test_scorecard_health_is_the_aggregate_of_the_step_infos(name: str) -> None:
+    """The scorecard's health equals a direct aggregation of every step info of its episodes."""
+    protocol = get_protocol(name)
+    episodes = [e for e in protocol.episodes("test") if e.impulse_Ns >= 12.5][:3]
+    agent = AnalyticAgent("kdc")
+    env = _InfoRecorder(runner.make_env(agent, protocol))
+    records = [runner.run_bench_episode(env, protocol, e, None) for e in episodes]
+    env.close()
+    health = build_scorecard(protocol, "test", {"kdc": records})["agents"]["kdc"]["health"]
+    steps = [i for ep in env.episodes for i in ep]
+    ticks = np.array([i["ticks"] for i in steps], dtype=float)
+    sat = np.array([i["torque_saturation_frac"] for i in steps])
+    assert health["torque_saturation_frac"] == pytest.approx(float(ticks @ sat / ticks.sum()))
+    assert health["torque_saturation_frac"] > 0  # the pushes saturate KDC's torques
+    assert health["torque_over_limit_max_Nm"] == max(i["torque_over_limit_max"] for i in steps)
+    assert health["task_jacobian_sigma_min"] == min(i["task_jacobian_sigma_min"] for i in steps)
+    assert health["qp_iterations_mean"] == pytest.approx(
+        float(np.mean([i["qp_iterations"] for i in steps]))
+    )
+    assert health["qp_kkt_residual_max"] == max(i["qp_kkt_residual"] for i in steps)
+    assert health["qp_fallbacks"] == sum(ep[-1]["qp_fallbacks"] for ep in env.episodes)
+
+
+def test_records_without_health_still_score() -> None:
+    """Episode records written before the health metrics existed give None, not an error."""
+    records = run_agents(
+        {"osc": AnalyticAgent("osc")}, PUSH, "test", limit=2, serial=True, progress=False
+    )["osc"]
+    new_keys = {c[1] for c in HEALTH_COLUMNS} - {"qp_failures"}
+    old = [{k: v for k, v in r.items() if k not in new_keys} for r in records]
+    assert all("qp_kkt_residual_max" in r for r in records)
+    card = build_scorecard(PUSH, "test", {"osc": old, "new": records}, reference="osc")
+    assert all(v is None for k, v in card["agents"]["osc"]["health"].items() if k != "qp_fallbacks")
+    assert card["agents"]["new"]["health"]["task_jacobian_sigma_min"] > 0
+    text = markdown(card)
+    assert "| osc | - | - | - | - | - | 0 |" in text
+    card.pop("paired")
+    del card["agents"]["osc"]["health"], card["agents"]["new"]["health"]
+    card["paired"] = {}
+    assert "Controller health" not in markdown(card)  # a scorecard written before it
 
 
 def test_callable_zero_residual_is_the_baseline() -> None:

@@ -14,7 +14,12 @@ from scipy.optimize import minimize, nnls
 
 from etsc_gym.control.qp import ContactQP, ContactQPConfig, ContactQPResult, daqp_backend
 from etsc_gym.control.qp.daqp_backend import DaqpBackend
-from etsc_gym.control.qp.formulation import foot_wrench_map, friction_constraints
+from etsc_gym.control.qp.formulation import (
+    foot_wrench_map,
+    friction_constraints,
+    kkt_residual,
+    project_onto_pyramid,
+)
 from etsc_gym.control.qp.osqp_backend import OsqpBackend
 
 MASS = 46.0
@@ -763,3 +768,100 @@ def test_restored_osqp_qp_continues_to_its_tolerance(how):
         J_o = objective(cfg, b, Q_c, offsets, r_o.point_forces)
         J_c = objective(cfg, b, Q_c, offsets, r_c.point_forces)
         assert abs(J_c - J_o) <= 1e-3 * J_o
+
+
+# ---- 9: the KKT residual -------------------------------------------------------------------
+
+#: KKT residual of an exact solution (scaled units: force / force_scale): round-off only.
+KKT_TOL = 1e-7
+
+
+def random_feasible_points(rng: np.random.Generator, n: int, mu: float, f_max: float | None):
+    """(n, 3) points of one point's constraint set, a quarter of them on its faces or edges."""
+    top = 2.0 if f_max is None else f_max
+    fz = rng.uniform(0.0, top, n)
+    z = np.stack([mu * fz * rng.uniform(-1, 1, n), mu * fz * rng.uniform(-1, 1, n), fz], axis=1)
+    edge = rng.random(n) < 0.25
+    z[edge, 0] = mu * z[edge, 2] * np.sign(z[edge, 0])
+    if f_max is not None:
+        cap = rng.random(n) < 0.25
+        z[cap] *= f_max / z[cap, 2:3]
+    return z
+
+
+@pytest.mark.parametrize("f_max", [None, 1.5])
+def test_pyramid_projection_is_the_nearest_feasible_point(f_max):
+    """Π_C(y) is feasible, fixes feasible points and satisfies (y - p)·(z - p) <= 0 for z in C."""
+    mu = 0.7
+    rng = np.random.default_rng(3)
+    y = rng.normal(0.0, 2.0, (400, 3))
+    p = project_onto_pyramid(y, mu, f_max)
+    tol = 1e-9
+    assert (np.abs(p[:, :2]) <= mu * p[:, 2:3] + tol).all()
+    if f_max is not None:
+        assert (p[:, 2] <= f_max + tol).all()
+    z = random_feasible_points(rng, 300, mu, f_max)
+    inner = np.einsum("ik,jk->ij", y - p, z) - np.sum((y - p) * p, axis=1)[:, None]
+    assert inner.max() <= tol * (1 + np.abs(y).max()), inner.max()
+    feasible = random_feasible_points(rng, 200, mu, f_max)
+    np.testing.assert_allclose(project_onto_pyramid(feasible, mu, f_max), feasible, atol=1e-12)
+
+
+@pytest.mark.parametrize("f_max", [None, 300.0])
+def test_kkt_residual_vanishes_at_the_optimum_and_not_at_other_points(f_max):
+    """At the solution of random QPs the residual is ~0; at feasible points off it, it is not."""
+    cfg = ContactQPConfig(f_max=f_max)
+    qp = ContactQP(cfg)
+    rng = np.random.default_rng(11)
+    f_scaled = None if f_max is None else f_max / cfg.force_scale
+    for trial in range(18):
+        feet = MODES[trial % 3]
+        b, Q_c, offsets = random_problem(rng, feet, hard=trial % 2 == 1)
+        res = qp.solve(b, Q_c, offsets, feet)
+        assert res.solved
+        r_opt = qp.kkt_residual()
+        assert 0.0 <= r_opt <= KKT_TOL, (trial, r_opt)
+        # The formula on the same data agrees with the solver's own residual.
+        problem = qp._modes[feet].problem
+        x = res.point_forces.reshape(-1) / cfg.force_scale
+        assert kkt_residual(problem.P, problem.q, x, cfg.mu, f_scaled) == r_opt
+        # A feasible point a fifth of the way to a random feasible point is not optimal.
+        z = random_feasible_points(rng, x.size // 3, cfg.mu, f_scaled).reshape(-1)
+        r_off = kkt_residual(problem.P, problem.q, 0.8 * x + 0.2 * z, cfg.mu, f_scaled)
+        assert r_off > 1e3 * KKT_TOL, (trial, r_off)
+
+
+def test_kkt_residual_of_fallbacks_and_without_contact():
+    """Zero-force fallback forces under a weight demand have a large residual; none is 0."""
+    qp = ContactQP(ContactQPConfig(on_failure="zero_force"))
+    assert qp.kkt_residual() == 0.0
+    b, Q_c, offsets = symmetric_double_stance()
+    assert qp.solve(b, Q_c, offsets, (0, 1)).solved
+    assert qp.kkt_residual() <= KKT_TOL
+    qp.inject_failures = 1
+    assert not qp.solve(b, Q_c, offsets, (0, 1)).solved
+    assert qp.kkt_residual() > 1e3 * KKT_TOL
+    qp.reset()
+    assert qp.kkt_residual() == 0.0
+
+
+@pytest.mark.parametrize("f_max", [None, 0.8])
+def test_native_kkt_residual_is_the_python_formula(f_max):
+    """etsc_gym._native.qp_kkt_residual equals formulation.kkt_residual at random data and x."""
+    native = pytest.importorskip("etsc_gym._native")
+    rng = np.random.default_rng(4)
+    for trial in range(40):
+        n = 3 * (4 if trial % 2 else 8)
+        K = rng.normal(size=(n + 2, n))
+        P = K.T @ K + 1e-6 * np.eye(n)
+        q, x = rng.normal(size=n), rng.normal(scale=0.5 + trial % 3, size=n)
+        want = kkt_residual(P, q, x, 0.7, f_max)
+        got = native.qp_kkt_residual(P, q, x, 0.7, f_max)
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-14), trial
+    x[0] = np.nan
+    assert native.qp_kkt_residual(P, q, x, 0.7, f_max) == kkt_residual(P, q, x, 0.7, f_max)
+    assert math.isinf(kkt_residual(P, q, x, 0.7, f_max))
+    with pytest.raises(ValueError, match="multiple of 3"):
+        native.qp_kkt_residual(P[:5, :5], q[:5], x[:5], 0.7, f_max)
+    with pytest.raises(ValueError, match="mu"):
+        native.qp_kkt_residual(P, q, x, -1.0, f_max)

@@ -36,10 +36,13 @@ HEALTH_KEYS = (
     "qp_failed",
     "qp_fallbacks",
     "qp_iterations",
+    "qp_kkt_residual",
     "task_jacobian_sigma_min",
     "torque_saturation_frac",
     "torque_over_limit_max",
 )
+#: KKT residual of a solved contact QP (scaled units, force / 100 N): round-off only.
+KKT_TOL = 1e-7
 
 
 def _actions(env: ETSCMarchEnv, steps: int, seed: int, scale: float = 0.5) -> list[np.ndarray]:
@@ -397,6 +400,26 @@ def test_health_agrees_between_backends_and_with_an_oracle(robot: Robot) -> None
         assert py.torque_over_limit_peak == max(0.0, excess)
         assert math.isclose(py.torque_over_limit_peak, nat.torque_over_limit_peak, abs_tol=1e-6)
         assert py.qp_iterations >= 1 and nat.qp_iterations >= 1
+        # Both solve the same QP (15), by daqp and by the C++ active set: both at its optimum.
+        assert 0.0 <= py.qp_kkt_residual() <= KKT_TOL
+        assert 0.0 <= nat.qp_kkt_residual() <= KKT_TOL
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_kkt_residual_in_info_is_small_when_solved_and_large_on_a_fallback(backend: str) -> None:
+    """info's qp_kkt_residual: ~0 after solved QPs, large when the step's last QP fell back."""
+    env = ETSCMarchEnv(on_qp_failure="zero_force", backend=backend)
+    _, info = env.reset(seed=0)
+    assert info["qp_kkt_residual"] == 0.0
+    for _ in range(3):
+        _, _, _, _, info = env.step(env.baseline_action())
+        assert not info["qp_failed"] and 0.0 <= info["qp_kkt_residual"] <= KKT_TOL
+    env.active_controller.qp.inject_failures = env.control_ticks_per_step
+    _, _, _, _, info = env.step(env.baseline_action())
+    assert info["qp_failed"] and info["qp_kkt_residual"] > 1e3 * KKT_TOL
+    _, _, _, _, info = env.step(env.baseline_action())
+    assert not info["qp_failed"] and info["qp_kkt_residual"] <= KKT_TOL
+    env.close()
 
 
 def test_health_in_info_and_vector_env() -> None:
@@ -465,4 +488,5 @@ def test_evaluate_health_columns_aggregate_the_step_infos() -> None:
     assert metrics["qp_iterations_mean"] == pytest.approx(
         float(np.mean([i["qp_iterations"] for i in infos]))
     )
+    assert metrics["qp_kkt_residual_max"] == max(i["qp_kkt_residual"] for i in infos)
     env.close()

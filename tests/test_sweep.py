@@ -287,3 +287,47 @@ def test_seed_is_the_same_episode_in_every_cell() -> None:
     np.testing.assert_allclose(3.0 * a.pushes.forces, b.pushes.forces, rtol=1e-15)
     np.testing.assert_array_equal(a.mass_scale, b.mass_scale)
     assert a.friction == b.friction
+
+
+def test_record_health_is_the_aggregate_of_its_ticks() -> None:
+    """A record's health equals a direct tick-by-tick replay of the same simulation."""
+    from etsc_gym.control.config import ControllerConfig
+    from etsc_gym.control.march_config import MarchConfig
+    from etsc_gym.sim.simulation import MarchSimulation
+    from etsc_gym.study.sweep_report import cell_summary
+
+    grid = SweepGrid(duration=2.0, pushes=(300.0,), mass_randomization=0.05)
+    key = RunKey("kdc", -0.5, 300.0, 0)
+    record = sweep.simulate_run(grid, key)
+    assert record["error"] is None
+    march = MarchConfig(duration=2.0, touchdown_velocity=-0.5)
+    sim = MarchSimulation(ControllerConfig(kind="kdc"), march)
+    sim.reset(march=march, draw=sweep._randomization(grid, 300.0).draw(run_rng(0), 2.0, -0.5))
+    c = sim.controller
+    c.torque_over_limit_peak = 0.0
+    sat0 = c.torque_saturations
+    sigma, kkt, iters = [], [], []
+    for _ in range(round(2.0 / sim.dt)):
+        if sim.control_step() is None:
+            break
+        sigma.append(c.task_jacobian_sigma_min())
+        kkt.append(c.qp_kkt_residual())
+        iters.append(c.qp_iterations)
+    assert record["ticks"] == len(sigma)
+    assert record["torque_saturation_frac"] == (c.torque_saturations - sat0) / len(sigma)
+    assert record["torque_over_limit_max_Nm"] == c.torque_over_limit_peak
+    assert record["task_jacobian_sigma_min"] == min(sigma) > 0
+    assert record["qp_kkt_residual_max"] == max(kkt)
+    assert record["qp_iterations_mean"] == pytest.approx(float(np.mean(iters)))
+    # The cell's health over two runs: tick-weighted, extreme, total.
+    other = {**record, "ticks": 10, "duration_s": 0.02, "torque_saturation_frac": 1.0}
+    health = cell_summary([record, other])["health"]
+    w = np.array([record["ticks"], 10.0])
+    sat = np.array([record["torque_saturation_frac"], 1.0])
+    assert health["torque_saturation_frac"] == pytest.approx(float(w @ sat / w.sum()))
+    assert health["qp_fallbacks"] == 2 * record["qp_failures"]
+    assert health["task_jacobian_sigma_min"] == record["task_jacobian_sigma_min"]
+    # Records written before the health metrics: "-" in the report, no error.
+    grid_json = SweepGrid(controllers=("kdc",), touchdown_velocities=(-0.5,), pushes=(300.0,))
+    text = markdown({"grid": grid_json.to_json(), "records": [_fake_record(grid_json, key)]})
+    assert "### max KKT residual" in text and "| -0.5 | 300 | - |" in text

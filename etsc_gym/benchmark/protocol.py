@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -52,15 +53,39 @@ PHASES: tuple[tuple[str, str, float], ...] = (
 )
 
 
-#: The hardware-realism env kwargs a protocol may set (``Protocol.realism``; docs/realism.md):
-#: name -> (type, lowest, highest) for the numbers, the valid names for ``on_qp_failure``.
-REALISM_KWARGS: dict[str, tuple[type, float, float] | tuple[str, ...]] = {
-    "action_delay_ticks": (int, 0, 1000),
-    "observation_delay_ticks": (int, 0, 1000),
-    "observation_history": (int, 1, 64),
-    "actuator_time_constant": (float, 0.0, 1.0),
+#: The hardware-realism env kwargs a protocol may set (``Protocol.realism``; docs/realism.md),
+#: with their valid values: numbers (integral?, lowest, highest) or names.
+_REALISM_NUMBERS: dict[str, tuple[bool, float, float]] = {
+    "action_delay_ticks": (True, 0, 1000),
+    "observation_delay_ticks": (True, 0, 1000),
+    "observation_history": (True, 1, 64),
+    "actuator_time_constant": (False, 0.0, 1.0),
+}
+_REALISM_CHOICES: dict[str, tuple[str, ...]] = {
     "on_qp_failure": ("hold_last", "terminate", "zero_force"),
 }
+#: The names of the realism kwargs.
+REALISM_KWARGS: tuple[str, ...] = (*_REALISM_NUMBERS, *_REALISM_CHOICES)
+
+
+def _realism_value(name: str, value: Any) -> Any:
+    """One realism kwarg validated (ValueError naming it and what is valid)."""
+    if name in _REALISM_CHOICES:
+        choices = _REALISM_CHOICES[name]
+        if not isinstance(value, str) or value not in choices:
+            raise ValueError(f"Protocol.realism: {name} must be one of {choices}, got {value!r}")
+        return value
+    if name not in _REALISM_NUMBERS:
+        raise ValueError(
+            f"Protocol.realism: unknown env kwarg {name!r}; valid: {list(REALISM_KWARGS)}"
+        )
+    integral, lo, hi = _REALISM_NUMBERS[name]
+    kind = numbers.Integral if integral else numbers.Real
+    ok = isinstance(value, kind) and not isinstance(value, bool)
+    if not ok or not (math.isfinite(value) and lo <= value <= hi):
+        what = "an int" if integral else "a number"
+        raise ValueError(f"Protocol.realism: {name} must be {what} in [{lo}, {hi}], got {value!r}")
+    return int(value) if integral else float(value)
 
 
 def _realism(values: Any) -> tuple[tuple[str, Any], ...]:
@@ -68,30 +93,8 @@ def _realism(values: Any) -> tuple[tuple[str, Any], ...]:
     try:
         pairs = dict(values)
     except (TypeError, ValueError):
-        raise ValueError(
-            f"Protocol.realism must be (name, value) pairs, got {values!r}"
-        ) from None
-    out: list[tuple[str, Any]] = []
-    for name in sorted(pairs):
-        value = pairs[name]
-        if name not in REALISM_KWARGS:
-            raise ValueError(
-                f"Protocol.realism: unknown env kwarg {name!r}; valid: {sorted(REALISM_KWARGS)}"
-            )
-        spec = REALISM_KWARGS[name]
-        if isinstance(spec[0], type):
-            kind, lo, hi = spec
-            ok = not isinstance(value, bool) and isinstance(value, int if kind is int else (int, float))
-            if not ok or not (math.isfinite(value) and lo <= value <= hi):
-                what = "an int" if kind is int else "a number"
-                raise ValueError(
-                    f"Protocol.realism: {name} must be {what} in [{lo}, {hi}], got {value!r}"
-                )
-            value = kind(value)
-        elif value not in spec:
-            raise ValueError(f"Protocol.realism: {name} must be one of {spec}, got {value!r}")
-        out.append((name, value))
-    return tuple(out)
+        raise ValueError(f"Protocol.realism must be (name, value) pairs, got {values!r}") from None
+    return tuple((str(name), _realism_value(name, pairs[name])) for name in sorted(pairs, key=str))
 
 
 @dataclass(frozen=True)

@@ -80,7 +80,7 @@ def run_bench_episode(
     record: dict[str, Any] = {
         k: v for k, v in episode.to_json().items() if k not in ("split", "replicate")
     }
-    record.update({k: metrics[k] for k in METRIC_KEYS if k in metrics})
+    record.update({k: metrics[k] for k in METRIC_KEYS})
     return record
 
 

@@ -9,7 +9,11 @@ Per agent: falls and the fall rate with its Wilson 95 % interval; the fall rate 
 (the survival curve), per direction and per gait phase; the critical impulse J50 [N s] at
 which half the episodes fall (:func:`critical_impulse`), pooled and per direction; the means
 of the CoM error, foot slip, null-space error and torque (95 % bootstrap intervals); QP
-failures. Against a reference agent, on the same episodes: the difference in fall rate with
+failures; the controller's health over its episodes (``health``:
+:func:`etsc_gym.sim.health.aggregate_health`, the aggregation ``etsc-gym evaluate`` uses:
+tick-weighted mean saturation, max torque over the limit, min σ_min(Ĵ_T), mean QP iterations
+per step, max KKT residual, total QP fallbacks; a key is None when the records predate it).
+Against a reference agent, on the same episodes: the difference in fall rate with
 a paired bootstrap interval, the exact McNemar test on the discordant episodes
 (``binomtest(b, b + c, 1/2)``) and paired bootstrap intervals of the metric differences. For
 agents trained with several seeds (names ``<stem>_seed<N>``): the interquartile mean over
@@ -31,6 +35,7 @@ from scipy.optimize import isotonic_regression
 
 from etsc_gym.benchmark.agents import seed_groups
 from etsc_gym.benchmark.protocol import Protocol
+from etsc_gym.sim.health import HEALTH_COLUMNS, aggregate_health
 
 __all__ = [
     "METRICS",
@@ -151,6 +156,7 @@ def agent_scores(protocol: Protocol, records: list[dict[str, Any]]) -> dict[str,
         "by_phase": by_phase,
         "qp_failures": int(sum(int(r["qp_failures"]) for r in ok)),
         "episodes_with_qp_failures": int(sum(int(r["qp_failures"]) > 0 for r in ok)),
+        "health": aggregate_health(ok),
     }
     for key, *_ in METRICS:
         x = np.array([float(r[key]) for r in ok])
@@ -353,6 +359,29 @@ def _j50(value: float | None, censored: str | None, protocol: dict[str, Any]) ->
     return {"below": f"< {levels[0]:g}", "above": f"> {levels[-1]:g}"}.get(str(censored), "-")
 
 
+def _health_lines(card: dict[str, Any]) -> list[str]:
+    """The controller-health table (none for a scorecard written before it existed)."""
+    rows = [(name, a["health"]) for name, a in card["agents"].items() if "health" in a]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "Controller health over the episodes (saturated ticks: tick-weighted mean fraction; "
+        "QP iterations: mean per step; KKT residual in the QP's scaled units; - where the "
+        "records predate the metric):",
+        "",
+        "| agent | " + " | ".join(c[3] for c in HEALTH_COLUMNS) + " |",
+        "|---|" + "---|" * len(HEALTH_COLUMNS),
+    ]
+    for name, health in rows:
+        cells = [
+            "-" if health.get(key) is None else fmt.format(health[key])
+            for key, _, _, _, fmt in HEALTH_COLUMNS
+        ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(card: dict[str, Any]) -> str:
     """The scorecard as Markdown tables."""
     proto = card["protocol_definition"]
@@ -379,6 +408,7 @@ def markdown(card: dict[str, Any]) -> str:
             f"{a['null_error_rms']:.3f} | {a['torque_rms_Nm']:.1f} | {a['qp_failures']} | "
             f"{a['errors']} |"
         )
+    lines += _health_lines(card)
     impulses = proto["impulses_Ns"]
     lines += [
         "",

@@ -147,6 +147,7 @@ class WholeBodyController:
         self.torque_over_limit_peak = 0.0
         #: Active-set iterations of the last tick's QP solve (0 without contact).
         self.qp_iterations = 0
+        self._qp_contact = False  # whether the last tick solved the QP (a foot in contact)
         self._J_hat_T: np.ndarray | None = None  # Ĵ_T of the last tick's state
         #: Optional stage timer (see :class:`TickTimer`); None: no timing.
         self.timer: TickTimer | None = None
@@ -178,6 +179,15 @@ class WholeBodyController:
     def set_gains(self, gains: Gains) -> None:
         """Use other gains from the next tick on (the environments' gains action)."""
         self.gains = gains
+
+    def qp_kkt_residual(self) -> float:
+        """The KKT residual of the last tick's contact QP (15) at its returned forces.
+
+        :meth:`ContactQP.kkt_residual` (the natural residual in the QP's scaled units, force /
+        force_scale): about 0 at an exact solution, large for a fallback's forces; 0 when the
+        last tick had no contact (no QP) or before the first tick.
+        """
+        return self.qp.kkt_residual() if self._qp_contact else 0.0
 
     def task_jacobian_sigma_min(self) -> float:
         """σ_min(Ĵ_T) at the last tick's state: the distance from a singular posture.
@@ -347,6 +357,7 @@ class WholeBodyController:
     ) -> tuple[np.ndarray, np.ndarray, str, bool]:
         """λ̃^opt in the m task rows (zero for feet not in contact) from the QP (15)."""
         lambda_tilde = np.zeros(M_TASK)
+        self._qp_contact = bool(feet)
         if not feet:
             self.qp_iterations = 0
             return lambda_tilde, b.copy(), "no_contact", True

@@ -380,6 +380,10 @@ class NativeController:
         """Active-set iterations of the last tick's QP solve (0 without contact)."""
         return int(self._core.qp_iterations)
 
+    def qp_kkt_residual(self) -> float:
+        """The KKT residual of the last tick's contact QP (the C++ tick's; see the Python twin)."""
+        return float(self._core.qp_kkt_residual())
+
     def task_jacobian_sigma_min(self) -> float:
         """σ_min(Ĵ_T) at the last tick's state, computed in C++ (0 before the first tick)."""
         return float(self._core.task_jacobian_sigma_min())

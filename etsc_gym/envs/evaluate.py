@@ -12,7 +12,8 @@ horizontal drift of a foot in contact from its reference), ``torque_rms_Nm`` (RM
 joints and ticks), ``qp_failures``, the controller's health (``torque_saturation_frac``: the
 fraction of ticks with a saturated joint, ``torque_over_limit_max_Nm``: the largest excess of a
 commanded torque over its limit, ``task_jacobian_sigma_min``: the smallest σ_min(Ĵ_T) of the
-episode's steps, ``qp_iterations_mean``: QP iterations per step) and ``reward_<term>`` sums.
+episode's steps, ``qp_iterations_mean``: QP iterations per step, ``qp_kkt_residual_max``: the
+largest KKT residual of the steps' last QPs) and ``reward_<term>`` sums.
 
 To evaluate something else than the baseline pass ``policy``: a callable mapping an observation
 to an action (e.g. a trained RL policy's ``predict``).
@@ -44,6 +45,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str, float], ...] = (
     ("torque_over_limit_max_Nm", "over lim [N m]", "{:14.3f}", 1.0),
     ("task_jacobian_sigma_min", "min sigma(J_T)", "{:14.5f}", 1.0),
     ("qp_iterations_mean", "QP iters", "{:8.2f}", 1.0),
+    ("qp_kkt_residual_max", "max KKT res", "{:11.2e}", 1.0),
 )
 
 
@@ -78,7 +80,7 @@ def run_episode(
     length = ticks = 0
     com_sq = null_sq = tau_sq = 0.0
     slip = 0.0
-    saturated = over_limit = qp_iterations = 0.0
+    saturated = over_limit = qp_iterations = kkt = 0.0
     sigma_min = math.inf
     terms: dict[str, float] = {}
     info: dict[str, Any] = {}
@@ -101,6 +103,7 @@ def run_episode(
         over_limit = max(over_limit, float(info["torque_over_limit_max"]))
         sigma_min = min(sigma_min, float(info["task_jacobian_sigma_min"]))
         qp_iterations += float(info["qp_iterations"])
+        kkt = max(kkt, float(info["qp_kkt_residual"]))
         for key, value in info.items():
             if key.startswith("reward_"):
                 terms[key] = terms.get(key, 0.0) + float(value)
@@ -120,6 +123,7 @@ def run_episode(
         "torque_over_limit_max_Nm": over_limit,
         "task_jacobian_sigma_min": sigma_min if math.isfinite(sigma_min) else 0.0,
         "qp_iterations_mean": qp_iterations / max(length, 1),
+        "qp_kkt_residual_max": kkt,
         "controller": str(info.get("controller", unwrapped.controller_kind)),
         **terms,
     }

@@ -51,6 +51,11 @@ Mechanism measures of a record (besides :func:`~etsc_gym.sim.metrics.run_metrics
   ended in a fall (the failure check's two criteria; None if it did not fall).
 - ``time_since_push_s`` and ``time_since_touchdown_s``: at the onset of a fall, the time since
   the start of the last push and since the last planned touchdown (None if none or no fall).
+- The controller's health over every tick (the env's info keys, aggregated as
+  ``etsc-gym evaluate`` does; :mod:`etsc_gym.sim.health`): ``torque_saturation_frac`` (ticks
+  with a clipped torque / ticks), ``torque_over_limit_max_Nm``, ``task_jacobian_sigma_min``
+  (the smallest σ_min(Ĵ_T)), ``qp_iterations_mean`` (per tick), ``qp_kkt_residual_max`` and
+  ``qp_failures``.
 """
 
 from __future__ import annotations
@@ -158,6 +163,10 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     pelvis = sim.model.body("pelvis").id
     z0 = float(sim.data.subtree_com[1, 2])
     last_out: Any = None
+    controller = sim.controller
+    controller.torque_over_limit_peak = 0.0
+    saturations0 = controller.torque_saturations
+    sigma_min, kkt_max, qp_iterations, health_ticks = math.inf, 0.0, 0, 0
     for k in range(n_ticks):
         t = sim.time
         tick = sim.control_step()
@@ -165,6 +174,11 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
             break
         out = tick.output
         last_out = out
+        # Controller health of every tick (docs/realism.md; etsc_gym.sim.health).
+        sigma_min = min(sigma_min, controller.task_jacobian_sigma_min())
+        kkt_max = max(kkt_max, controller.qp_kkt_residual())
+        qp_iterations += controller.qp_iterations
+        health_ticks += 1
         if k % COUPLING_EVERY == 0:
             c = coupling(robot, pin_data, out.state, out.space)
             coupling_t.append(t)
@@ -218,6 +232,14 @@ def _simulate(grid: SweepGrid, key: RunKey) -> dict[str, Any]:
     ):
         value = metrics[name]
         record[name] = value if isinstance(value, (bool, int)) else _num(value)
+    ticks = max(health_ticks, 1)
+    record.update(
+        torque_saturation_frac=_num((controller.torque_saturations - saturations0) / ticks),
+        torque_over_limit_max_Nm=_num(controller.torque_over_limit_peak),
+        task_jacobian_sigma_min=_num(sigma_min) if math.isfinite(sigma_min) else 0.0,
+        qp_iterations_mean=_num(qp_iterations / ticks),
+        qp_kkt_residual_max=_num(kkt_max),
+    )
 
     t_log = arrays["t"]
     onset = _onset_time(t_log, np.asarray(tilts), np.asarray(com_z), z0) if sim.fell else None

@@ -3,7 +3,10 @@
 Survival of a cell (controller, touchdown speed, push) is the fraction of its seeds that neither
 fell nor diverged, with a 95 % Wilson score interval (``scipy.stats.binomtest``); records with an
 ``error`` are left out of it and counted apart. The tracking metrics are averaged over the runs
-that survived (a run that fell is shorter and ends in the fall), the mechanism measures of the
+that survived (a run that fell is shorter and ends in the fall), the controller's health over all
+the cell's runs (:func:`etsc_gym.sim.health.aggregate_health`, as ``etsc-gym evaluate`` and
+the benchmark aggregate it; "-" for records written before a metric existed), the mechanism
+measures of the
 ``*_onset`` window (up to the start of the fall) over the runs that fell. The *limit* of a
 controller along one axis is the largest value up to which every cell of the axis keeps a
 survival of at least
@@ -23,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from etsc_gym.sim.health import HEALTH_COLUMNS, aggregate_health
 from etsc_gym.study.report import CLAIMS
 from etsc_gym.study.sweep_grid import ONSET_WINDOW, PUSH_WINDOW
 
@@ -115,6 +119,7 @@ def cell_summary(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         out[key] = _mean([r.get(key) for r in alive])
     for key, _, _, _ in MECHANISM:
         out[key] = _mean([r.get(key) for r in fallen])
+    out["health"] = aggregate_health(ok, steps_key="ticks")
     return out
 
 
@@ -348,6 +353,29 @@ def markdown(data: dict[str, Any]) -> str:
         for v in speeds:
             for f in pushes:
                 row = [_fmt(summaries[(c, v, f)][key], fmt, scale) for c in controllers]
+                lines.append(f"| {v:g} | {f:g} | " + " | ".join(row) + " |")
+        lines.append("")
+
+    lines += [
+        "## Controller health",
+        "",
+        "Over all the runs of a cell (survived or not): the tick-weighted mean fraction of "
+        "ticks with a clipped torque, the largest torque over its limit, the smallest "
+        "σ_min(Ĵ_T), the mean QP iterations per tick, the largest KKT residual of the contact "
+        "QP (scaled units) and the QP fallbacks; - where the records predate the metric.",
+        "",
+    ]
+    for key, _, _, title, fmt in HEALTH_COLUMNS:
+        lines += [
+            f"### {title}",
+            "",
+            "| touchdown [m/s] | push [N] | " + " | ".join(c.upper() for c in controllers) + " |",
+            "|---|---|" + "---|" * len(controllers),
+        ]
+        for v in speeds:
+            for f in pushes:
+                values = [summaries[(c, v, f)]["health"][key] for c in controllers]
+                row = ["-" if x is None else fmt.format(x) for x in values]
                 lines.append(f"| {v:g} | {f:g} | " + " | ".join(row) + " |")
         lines.append("")
 

@@ -387,6 +387,28 @@ NB_MODULE(_native, mod) {
 
   bind_sim(mod);
   bind_runner(mod);
+  mod.def(
+      "qp_kkt_residual",
+      [](const Array2 &P, const Array1 &q, const Array1 &x, double mu,
+         std::optional<double> f_max) {
+        const size_t n = x.shape(0);
+        if (P.shape(0) != n || P.shape(1) != n || q.shape(0) != n || n % 3 != 0) {
+          throw std::invalid_argument(
+              "qp_kkt_residual: x and q must have shape (n,), P (n, n), n a multiple of 3; got "
+              "P (" + std::to_string(P.shape(0)) + ", " + std::to_string(P.shape(1)) +
+              "), q (" + std::to_string(q.shape(0)) + ",), x (" + std::to_string(n) + ",)");
+        }
+        const auto N = static_cast<Eigen::Index>(n);
+        const Mat Pm = Eigen::Map<const RowMat>(P.data(), N, N);
+        const Vec qv = Eigen::Map<const Vec>(q.data(), N), xv = Eigen::Map<const Vec>(x.data(), N);
+        const double m = finite_number("mu", mu, true);
+        const double fm = f_max ? finite_number("f_max", *f_max, true) : 0.0;
+        return etsc::kkt_natural_residual(Pm, qv, xv, m, fm);
+      },
+      "P"_a, "q"_a, "x"_a, "mu"_a, "f_max"_a.none(),
+      "The natural KKT residual ||x - Proj_C(x - (P x + q))||_inf of the scaled contact QP "
+      "(15) at x (3 per point), C the per-point friction pyramid (f_max: the scaled normal "
+      "bound, or None); +inf for non-finite data.");
 
   nb::class_<Native>(mod, "Controller")
       .def(nb::new_(&make_native), "mjcf"_a, "foot_frames"_a, "hand_frames"_a, "corners"_a,
@@ -494,6 +516,14 @@ NB_MODULE(_native, mod) {
           },
           "max over the ticks since it was set of max_i (|τ_i| - τ_max,i) before clipping, "
           "floored at the value set (0: none over the limit) [N m].")
+      .def(
+          "qp_kkt_residual",
+          [](Native &s) {
+            if (s.ctl.output().qp_status == "no_contact") return 0.0;
+            return s.ctl.qp().kkt_residual(s.ctl.qp_result().forces);
+          },
+          "KKT residual of the last tick's contact QP (15) at its returned forces (natural "
+          "residual, scaled units: force / qp_force_scale); 0 without contact or before a solve.")
       .def("task_jacobian_sigma_min",
            [](const Native &s) { return s.ctl.task_jacobian_sigma_min(); },
            "σ_min of Ĵ_T (the task Jacobian's joint block) at the last tick's state; 0 before "

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include <Eigen/Cholesky>
 
@@ -15,7 +16,64 @@ constexpr int PDAS_ROUNDS = 3;
 constexpr int POINTS_PER_FOOT = 4;
 
 int sign_of(double x) { return (x > 0.0) - (x < 0.0); }
+
+// Euclidean projection of y onto one point's constraint set {|f_x|, |f_y| <= μ f_z,
+// f_z <= f_max (f_max > 0)}: the closest feasible of the projections of y onto the affine
+// hulls of the set's faces (the projection lies in the relative interior of one of them).
+void project_point(const double *y, double mu, double f_max, double *out) {
+  const double tol = 1e-12 * (1.0 + std::abs(y[0]) + std::abs(y[1]) + std::abs(y[2]));
+  const bool cap = f_max > 0.0;
+  double best = std::numeric_limits<double>::infinity();
+  auto consider = [&](double cx, double cy, double cz) {
+    if (std::abs(cx) > mu * cz + tol || std::abs(cy) > mu * cz + tol) return;
+    if (cap && cz > f_max + tol) return;
+    const double d = (cx - y[0]) * (cx - y[0]) + (cy - y[1]) * (cy - y[1]) +
+                     (cz - y[2]) * (cz - y[2]);
+    if (d < best) {
+      best = d;
+      out[0] = cx, out[1] = cy, out[2] = cz;
+    }
+  };
+  consider(y[0], y[1], y[2]);  // the interior
+  consider(0.0, 0.0, 0.0);     // the apex
+  const double nn = 1.0 + mu * mu, dd = 1.0 + 2.0 * mu * mu;
+  for (int s = -1; s <= 1; s += 2) {
+    // side faces s f_x = μ f_z and s f_y = μ f_z (normal (s, 0, -μ) resp. (0, s, -μ))
+    const double ax = (s * y[0] - mu * y[2]) / nn, ay = (s * y[1] - mu * y[2]) / nn;
+    consider(y[0] - s * ax, y[1], y[2] + mu * ax);
+    consider(y[0], y[1] - s * ay, y[2] + mu * ay);
+    for (int t = -1; t <= 1; t += 2) {  // side edges along (s μ, t μ, 1)
+      const double a = std::max(0.0, (s * mu * y[0] + t * mu * y[1] + y[2]) / dd);
+      consider(s * mu * a, t * mu * a, a);
+      if (cap) consider(s * mu * f_max, t * mu * f_max, f_max);  // cap corners
+    }
+    if (cap) {  // cap edges
+      consider(s * mu * f_max, y[1], f_max);
+      consider(y[0], s * mu * f_max, f_max);
+    }
+  }
+  if (cap) consider(y[0], y[1], f_max);  // the cap
+}
 }  // namespace
+
+double kkt_natural_residual(const Mat &P, const Vec &q, const Vec &x, double mu,
+                            double f_max_scaled) {
+  const Eigen::Index n = x.size();
+  if (n % 3 != 0 || P.rows() != n || P.cols() != n || q.size() != n) {
+    throw std::invalid_argument("kkt_natural_residual: P must be (n, n), q and x (n), n = 3 k");
+  }
+  if (!P.allFinite() || !q.allFinite() || !x.allFinite()) {
+    return std::numeric_limits<double>::infinity();
+  }
+  const Vec y = x - (P * x + q);
+  double r = 0.0;
+  for (Eigen::Index i = 0; i < n; i += 3) {
+    double p[3];
+    project_point(y.data() + i, mu, f_max_scaled, p);
+    for (int c = 0; c < 3; ++c) r = std::max(r, std::abs(x[i + c] - p[c]));
+  }
+  return r;
+}
 
 struct ProxState {
   proxsuite::proxqp::dense::QP<double> qp;
@@ -53,6 +111,21 @@ void ModeWorkspace::setup(int k_feet) {
 
 void ContactQP::reset() {
   for (int i = 0; i < 3; ++i) ready_[i] = false;
+  last_mode_ = 0;
+}
+
+double ContactQP::kkt_residual(const Mat &forces) const {
+  if (last_mode_ == 0) return 0.0;
+  const ModeWorkspace &ws = modes_[last_mode_ - 1];
+  if (forces.rows() != ws.n_pts || forces.cols() != 3) {
+    throw std::invalid_argument("kkt_residual: forces must be (" + std::to_string(ws.n_pts) +
+                                ", 3), the last solve's");
+  }
+  Vec x(ws.n);
+  for (int i = 0; i < ws.n_pts; ++i)
+    for (int c = 0; c < 3; ++c) x[3 * i + c] = forces(i, c) / cfg_.force_scale;
+  const double f_max = cfg_.has_f_max() ? cfg_.f_max / cfg_.force_scale : 0.0;
+  return kkt_natural_residual(ws.P, ws.q, x, cfg_.mu, f_max);
 }
 
 void ContactQP::build(ModeWorkspace &ws, const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
@@ -442,6 +515,7 @@ void ContactQP::solve_impl(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c,
     ready_[mode - 1] = true;
   }
   build(ws, b, Q_c, p);
+  last_mode_ = mode;
   if (!ws.P.allFinite() || !ws.q.allFinite()) {
     const bool finite = b.allFinite() && Q_c.allFinite() && p.allFinite();
     fallback(ws, finite ? "non-finite QP data" : "non-finite input", b, Q_c, p, 0, out);
@@ -531,6 +605,7 @@ void ContactQP::import_warm_start(const std::array<ModeWarmStart, 3> &warm) {
     ready_[i] = w.ready;
     if (!w.ready) continue;
     ModeWorkspace &ws = modes_[i];
+    last_mode_ = 0;  // the workspaces' QP data are gone
     ws.setup(i == 2 ? 2 : 1);  // also drops ProxQP's state: a cold start on the next solve
     ws.last = w.last;
     ws.has_last = w.has_last;

@@ -75,6 +75,15 @@ struct ModeWorkspace {
   void setup(int k_feet);
 };
 
+// The KKT residual of (15) at the scaled point forces x (x = f / force_scale, 3 per point):
+// the natural residual ‖x - Π_C(x - (P x + q))‖_∞, Π_C the Euclidean projection onto the
+// per-point constraints C (|f_x|, |f_y| <= μ f_z, 0 <= f_z, f_z <= f_max / force_scale when
+// f_max_scaled > 0). 0 exactly at the QP's minimiser (P positive definite), > 0 elsewhere;
+// in the QP's scaled units (force / force_scale, a step of 1 along -∇). Non-finite data give
+// +inf. The Python twin is etsc_gym.control.qp.formulation.kkt_residual.
+double kkt_natural_residual(const Mat &P, const Vec &q, const Vec &x, double mu,
+                            double f_max_scaled);
+
 class ContactQP {
  public:
   explicit ContactQP(const QPConfig &cfg) : cfg_(cfg) {}
@@ -83,6 +92,9 @@ class ContactQP {
   void solve(const Eigen::Matrix<double, 6, 1> &b, const Mat &Q_c, const Mat &p, int mode,
              QPResult &out);
   void reset();
+  // kkt_natural_residual of the last solve's QP data at `forces` [N] (QPResult::forces of that
+  // solve, fallback forces included); 0 before any solve since the last reset or import.
+  double kkt_residual(const Mat &forces) const;
   const QPConfig &config() const { return cfg_; }
   long solves = 0, failures = 0;
   long last_solve_ns = 0;  // duration of the last solve (building the data included)
@@ -129,6 +141,7 @@ class ContactQP {
   QPConfig cfg_;
   ModeWorkspace modes_[3];
   bool ready_[3] = {false, false, false};
+  int last_mode_ = 0;  // contact mode of the last solve's QP data in modes_ (0: none)
 };
 
 }  // namespace etsc

@@ -152,6 +152,75 @@ def project_onto_constraints(forces: FloatArray, mu: float, f_max: float | None)
         np.maximum(col, -bound, out=col)
 
 
+def _face_projections(y: FloatArray, mu: float, f_max: float | None) -> FloatArray:
+    """Projections of points y (n, 3) onto the affine hulls of one point's constraint faces.
+
+    The faces of {|f_x|, |f_y| <= μ f_z, f_z <= f_max}: the interior, the apex, the four side
+    faces and side edges, and with f_max the cap, its four edges and four corners. Returns
+    (n, m, 3) candidates.
+    """
+    n = y.shape[0]
+    cands = [y, np.zeros_like(y)]
+    nn, dd = 1.0 + mu * mu, 1.0 + 2.0 * mu * mu
+    yx, yy, yz = y[:, 0], y[:, 1], y[:, 2]
+    for s in (-1.0, 1.0):
+        ax = (s * yx - mu * yz) / nn
+        ay = (s * yy - mu * yz) / nn
+        cands.append(np.stack([yx - s * ax, yy, yz + mu * ax], axis=1))
+        cands.append(np.stack([yx, yy - s * ay, yz + mu * ay], axis=1))
+        for t in (-1.0, 1.0):
+            a = np.maximum(0.0, (s * mu * yx + t * mu * yy + yz) / dd)
+            cands.append(np.stack([s * mu * a, t * mu * a, a], axis=1))
+            if f_max is not None:
+                cands.append(np.tile([s * mu * f_max, t * mu * f_max, f_max], (n, 1)))
+        if f_max is not None:
+            cands.append(np.stack([np.full(n, s * mu * f_max), yy, np.full(n, f_max)], axis=1))
+            cands.append(np.stack([yx, np.full(n, s * mu * f_max), np.full(n, f_max)], axis=1))
+    if f_max is not None:
+        cands.append(np.stack([yx, yy, np.full(n, f_max)], axis=1))
+    return np.stack(cands, axis=1)
+
+
+def project_onto_pyramid(y: FloatArray, mu: float, f_max: float | None) -> FloatArray:
+    """Euclidean projection of point forces y (n, 3) onto each point's constraints of (15).
+
+    The constraint set of a point is {|f_x|, |f_y| <= μ f_z, 0 <= f_z (<= f_max)}, in the
+    units of y. Unlike :func:`project_onto_constraints` (a clipping, not the nearest point),
+    this is the nearest feasible point: the closest feasible of the projections onto the
+    affine hulls of the set's faces (the nearest point lies inside one face).
+    """
+    y = np.asarray(y, dtype=float)
+    cands = _face_projections(y, mu, f_max)
+    tol = 1e-12 * (1.0 + np.abs(y).sum(axis=1))[:, None]
+    bound = mu * cands[..., 2] + tol
+    ok = (np.abs(cands[..., 0]) <= bound) & (np.abs(cands[..., 1]) <= bound)
+    if f_max is not None:
+        ok &= cands[..., 2] <= f_max + tol
+    dist = np.where(ok, ((cands - y[:, None, :]) ** 2).sum(axis=2), np.inf)
+    best = np.argmin(dist, axis=1)
+    return cands[np.arange(y.shape[0]), best]
+
+
+def kkt_residual(
+    P: FloatArray, q: FloatArray, x: FloatArray, mu: float, f_max_scaled: float | None
+) -> float:
+    """The KKT residual of the scaled QP (15) at x: ‖x - Π_C(x - (P x + q))‖_∞.
+
+    The natural residual: Π_C is the Euclidean projection onto the per-point constraints
+    (:func:`project_onto_pyramid`, with the scaled bound ``f_max_scaled`` = f_max /
+    force_scale or None), P x + q the gradient. It is 0 exactly at the minimiser of the convex
+    QP and positive elsewhere; it is in the QP's scaled units (force / force_scale, a step of
+    1 along the negative gradient). Non-finite data give +inf. The C++ twin is
+    ``etsc_gym._native.qp_kkt_residual``.
+    """
+    P, q, x = (np.asarray(a, dtype=float) for a in (P, q, x))
+    if not (np.isfinite(P).all() and np.isfinite(q).all() and np.isfinite(x).all()):
+        return math.inf
+    y = (x - (P @ x + q)).reshape(-1, 3)
+    proj = project_onto_pyramid(y, mu, f_max_scaled)
+    return float(np.max(np.abs(x.reshape(-1, 3) - proj), initial=0.0))
+
+
 class QPProblem:
     """The scaled QP (15) of one contact mode: fixed structure, P and q refilled every tick.
 

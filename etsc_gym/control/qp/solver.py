@@ -26,6 +26,7 @@ from etsc_gym.control.qp.formulation import (
     CONTACT_MODES,
     N_POINTS_PER_FOOT,
     QPProblem,
+    kkt_residual,
     project_onto_constraints,
 )
 from etsc_gym.frozen import fast_frozen
@@ -122,6 +123,8 @@ class ContactQP:
         #: Fault injection: the next ``inject_failures`` solves use the fallback (status
         #: "fallback:injected"), for testing the failure policies end to end.
         self.inject_failures = 0
+        # The mode and the forces [N] of the last solve (for kkt_residual).
+        self._last: tuple[tuple[int, ...], FloatArray] | None = None
 
     # ---- counters --------------------------------------------------------------------------
 
@@ -143,6 +146,25 @@ class ContactQP:
     def reset(self) -> None:
         """Forget all solvers, warm starts and last solutions; keep the counters."""
         self._modes.clear()
+        self._last = None
+
+    def kkt_residual(self) -> float:
+        """The KKT residual of the last solve's QP at its returned forces (fallback included).
+
+        :func:`~etsc_gym.control.qp.formulation.kkt_residual` (the natural residual, in the
+        scaled units: force / force_scale) of the last :meth:`solve_stacked`'s P, q at the
+        returned point forces / force_scale; 0 before any solve since the last reset.
+        """
+        if self._last is None:
+            return 0.0
+        feet, forces = self._last
+        problem = self._modes[feet].problem
+        cfg = self.config
+        f_max = None if cfg.f_max is None else cfg.f_max / cfg.force_scale
+        with np.errstate(all="ignore"):
+            return kkt_residual(
+                problem.P, problem.q, forces.reshape(-1) / cfg.force_scale, cfg.mu, f_max
+            )
 
     def reset_counters(self) -> None:
         """Zero all counters and ``failure_reasons``."""
@@ -313,6 +335,7 @@ class ContactQP:
         iters: int,
     ) -> ContactQPResult:
         lam = np.dot(problem.G, forces.reshape(-1))
+        self._last = (problem.feet, forces)
         return fast_frozen(
             ContactQPResult,
             {

@@ -215,7 +215,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     Controller health, every step (from the controllers' own counters, no recomputation):
     `qp_failed` (a QP of the step used its fallback), `qp_fallbacks` (fallbacks this episode,
     = `qp_failures`), `qp_iterations` (active-set iterations of the last tick's QP, 0 without
-    contact), `task_jacobian_sigma_min` (σ_min of Ĵ_T, the task Jacobian's 18 x 22 joint
+    contact), `qp_kkt_residual` (the KKT residual of the last tick's QP (15) at its returned
+    forces: the natural residual ‖x - Π_C(x - ∇)‖_∞ in the QP's scaled units, force / 100 N;
+    ~1e-9 or less at a solution, large for a fallback's forces, 0 without contact),
+    `task_jacobian_sigma_min` (σ_min of Ĵ_T, the task Jacobian's 18 x 22 joint
     block, at the last tick's state: the distance from a singular posture such as straight
     knees; about 0.06 standing), `torque_saturation_frac` (fraction of the step's ticks on
     which a commanded joint torque exceeded its motor limit and was clipped) and
@@ -813,6 +816,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "qp_failed": bool(qp_failed),
             "qp_fallbacks": self.sim.qp_failures,
             "qp_iterations": int(active.qp_iterations),
+            "qp_kkt_residual": float(active.qp_kkt_residual()),
             "task_jacobian_sigma_min": float(active.task_jacobian_sigma_min()),
             "torque_saturation_frac": saturated / ticks if ticks else 0.0,
             "torque_over_limit_max": max(c.torque_over_limit_peak for c in held),
@@ -827,6 +831,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "qp_failed": False,
             "qp_fallbacks": 0,
             "qp_iterations": 0,
+            "qp_kkt_residual": 0.0,
             "task_jacobian_sigma_min": sigma,
             "torque_saturation_frac": 0.0,
             "torque_over_limit_max": 0.0,
