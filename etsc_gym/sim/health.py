@@ -32,7 +32,7 @@ HEALTH_COLUMNS: tuple[tuple[str, str, str, str, str], ...] = (
         "torque_over_limit_max_Nm",
         "max",
         "over limit max [N m]",
-        "{:.1f}",
+        "{:.3g}",
     ),
     ("task_jacobian_sigma_min", "task_jacobian_sigma_min", "min", "min σ(Ĵ_T)", "{:.4f}"),
     ("qp_iterations_mean", "qp_iterations_mean", "step_mean", "QP iterations", "{:.2f}"),
