@@ -3,8 +3,9 @@
 ``push-latency-v1`` has ``push-v1``'s episodes (the same seeds, pushes and draws) on the
 latency of ``ETSCMarchPushLatency-v0``, so episode ``i`` of an agent's two runs is a pair. From
 the episode records of two ``etsc-gym benchmark`` runs (``OUT/episodes/<agent>.json``), per
-agent in both: the fall rates, their difference (latency minus none) with the paired
-bootstrap 95 % interval and the exact McNemar p of the scorecard
+agent in both (in the order of the push-latency-v1 run's scorecard): the fall rates, their
+difference (latency minus none) with the paired bootstrap 95 % interval and the exact McNemar
+p of the scorecard
 (:func:`etsc_gym.benchmark.scorecard.paired_scores`), and the episodes only one run fell in.
 docs/realism.md shows the table::
 
@@ -26,7 +27,12 @@ from etsc_gym.benchmark.scorecard import paired_scores
 def load_records(out: Path, protocol: str) -> dict[str, list[dict[str, Any]]]:
     """Agent name -> records of a benchmark run directory (checked to be of ``protocol``)."""
     runs: dict[str, list[dict[str, Any]]] = {}
-    for path in sorted((out / "episodes").glob("*.json")):
+    paths = sorted((out / "episodes").glob("*.json"))
+    card = out / "scorecard.json"
+    if card.is_file():  # the scorecard's agent order
+        order = list(json.loads(card.read_text())["agents"])
+        paths.sort(key=lambda p: order.index(p.stem) if p.stem in order else len(order))
+    for path in paths:
         data = json.loads(path.read_text())
         if data["protocol"] != protocol:
             raise SystemExit(f"{path} is a run of {data['protocol']!r}, expected {protocol!r}")
@@ -41,7 +47,7 @@ def compare(
 ) -> dict[str, Any]:
     """Per agent in both runs: fall rates and the paired difference (latency minus none)."""
     out: dict[str, Any] = {}
-    for name in [a for a in base if a in latency]:
+    for name in [a for a in latency if a in base]:
         p = paired_scores(latency[name], base[name], "push-v1")
         pairs = p["episodes"]
         fell_latency = sum(bool(r["fell"]) for r in latency[name] if "error" not in r)
