@@ -217,7 +217,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     = `qp_failures`), `qp_iterations` (active-set iterations of the last tick's QP, 0 without
     contact), `qp_kkt_residual` (the KKT residual of the last tick's QP (15) at its returned
     forces: the natural residual ‖x - Π_C(x - ∇)‖_∞ in the QP's scaled units, force / 100 N;
-    ~1e-9 or less at a solution, large for a fallback's forces, 0 without contact),
+    round-off (about 1e-13) at a solution, large for a fallback's forces, 0 without contact),
     `task_jacobian_sigma_min` (σ_min of Ĵ_T, the task Jacobian's 18 x 22 joint
     block, at the last tick's state: the distance from a singular posture such as straight
     knees; about 0.06 standing), `torque_saturation_frac` (fraction of the step's ticks on
