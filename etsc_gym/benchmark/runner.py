@@ -40,6 +40,11 @@ METRIC_KEYS: tuple[str, ...] = (
     "foot_slip_max_m",
     "torque_rms_Nm",
     "qp_failures",
+    "torque_saturation_frac",
+    "torque_over_limit_max_Nm",
+    "task_jacobian_sigma_min",
+    "qp_iterations_mean",
+    "qp_kkt_residual_max",
 )
 
 
