@@ -41,12 +41,14 @@ __all__ = [
 ]
 
 Policy = Callable[[np.ndarray], np.ndarray]
-#: The env kwargs an agent may set (how its action acts); the protocol sets all the others.
+#: The env kwargs an agent may set (how its action acts, what it observes); the protocol sets
+#: all the others.
 AGENT_ENV_KWARGS: tuple[str, ...] = (
     "residual_scale",
     "gain_range",
     "control_ticks_per_step",
     "gains_preset",
+    "observation_history",
 )
 _SEED_RE = re.compile(r"(.+)_seed(\d+)$")
 

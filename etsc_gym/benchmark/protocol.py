@@ -35,6 +35,7 @@ __all__ = [
     "SPLITS",
     "BenchEpisode",
     "Protocol",
+    "RandomPush",
     "ScheduledPush",
     "get_protocol",
 ]
@@ -88,6 +89,54 @@ class ScheduledPush(Randomization):
         """The parent's draw (masses, friction) with the one scheduled push."""
         base = super().draw(rng, episode_duration, touchdown_velocity, n_bodies=n_bodies)
         pushes = Pushes(np.array([self.push_time]), np.array([self.force]), self.push_duration)
+        return replace(base, pushes=pushes)
+
+
+@dataclass(frozen=True)
+class RandomPush(Randomization):
+    """A :class:`Randomization` with one push drawn per episode: the protocol's training draw.
+
+    The parent's fields draw the masses and the friction as usual (``push_force`` must stay
+    0); :meth:`draw` then draws, from the same generator (the env's seeded ``np_random``),
+    the impulse ~ U(``impulse_range``) [N s], the direction ~ U(0, 360) [deg] (world frame,
+    0 = +x) and the onset ~ U(``onset_range``) [s], and adds one force of magnitude
+    ``impulse / push_duration`` [N] on the chest from the onset for ``push_duration`` [s].
+    """
+
+    impulse_range: tuple[float, float] = (0.0, 0.0)
+    onset_range: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.push_force != 0.0:
+            raise ValueError("RandomPush.push_force must be 0 (its push is drawn per episode)")
+        for name, hi in (("impulse_range", 1e3), ("onset_range", 600.0)):
+            lo_hi = tuple(float(x) for x in getattr(self, name))
+            if len(lo_hi) != 2 or not all(math.isfinite(x) and 0 <= x <= hi for x in lo_hi):
+                raise ValueError(
+                    f"RandomPush.{name} must be 2 numbers in [0, {hi:g}], got "
+                    f"{getattr(self, name)!r}"
+                )
+            if lo_hi[1] < lo_hi[0]:
+                raise ValueError(f"RandomPush.{name} must be (lo, hi) with lo <= hi, got {lo_hi}")
+            object.__setattr__(self, name, lo_hi)
+
+    def draw(
+        self,
+        rng: np.random.Generator,
+        episode_duration: float,
+        touchdown_velocity: float,
+        *,
+        n_bodies: int = N_BODIES,
+    ) -> EpisodeDraw:
+        """The parent's draw (masses, friction), then impulse, direction and onset."""
+        base = super().draw(rng, episode_duration, touchdown_velocity, n_bodies=n_bodies)
+        impulse = float(rng.uniform(*self.impulse_range))
+        angle = float(rng.uniform(0.0, 2.0 * math.pi))
+        onset = float(rng.uniform(*self.onset_range))
+        magnitude = impulse / self.push_duration
+        force = (magnitude * math.cos(angle), magnitude * math.sin(angle), 0.0)
+        pushes = Pushes(np.array([onset]), np.array([force]), self.push_duration)
         return replace(base, pushes=pushes)
 
 
@@ -289,6 +338,28 @@ class Protocol:
             push_time=episode.push_time_s,
             force=(magnitude * math.cos(angle), magnitude * math.sin(angle), 0.0),
         )
+
+    def training_randomization(self) -> RandomPush:
+        """The env's `randomization` for training on the protocol's distribution.
+
+        Every episode is like the protocol's (the same masses and friction draws, one chest
+        push of ``push_duration``), its push drawn from the grid's ranges instead of a cell:
+        impulse ~ U(lowest, highest impulse), direction ~ U(0, 360) deg, onset ~ U(earliest,
+        latest onset of the protocol's phases). Reset the env with seeds below
+        :meth:`min_split_seed` (the splits' seeds never train).
+        """
+        onsets = [self.onset_time(p) for p in self.phases]
+        return RandomPush(
+            push_duration=self.push_duration,
+            mass_randomization=self.mass_randomization,
+            friction_range=self.friction_range,
+            impulse_range=(self.impulses_Ns[0], self.impulses_Ns[-1]),
+            onset_range=(min(onsets), max(onsets)),
+        )
+
+    def min_split_seed(self) -> int:
+        """The lowest episode seed of any split (training seeds must stay below it)."""
+        return min(base for _, base in self.seed_base)
 
     def to_json(self) -> dict[str, Any]:
         """The protocol's definition as a JSON object."""

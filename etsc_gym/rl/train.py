@@ -51,6 +51,17 @@ BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
 RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library versions
 LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
+#: The env of a run on a benchmark protocol (`TrainConfig.protocol`).
+PROTOCOL_ENV_ID = "ETSCMarch-v0"
+#: The env kwargs of the pushes and draws, which a protocol sets itself.
+PUSH_KWARGS: tuple[str, ...] = (
+    "push_force",
+    "push_duration",
+    "push_interval",
+    "touchdown_velocity_range",
+)
+#: The evaluation env of a run is seeded seed + this.
+EVAL_SEED_OFFSET = 10_000
 _CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
 
@@ -84,6 +95,13 @@ class TrainConfig:
         initial_action: the untrained policy's constant mean action, in [-1, 1] per component
             and of the action mode's dimension (checked on construction, and against the env's
             action space when the model is built); None: zero, the analytic baseline.
+        protocol: a benchmark protocol's name (e.g. "push-v1"), or None. With a protocol the
+            run trains on its distribution: ``env_id`` must be "ETSCMarch-v0", the env gets
+            the protocol's env kwargs (`env_kwargs` may add only the agent's and the reward's
+            settings, not the protocol's nor the push's) and its training randomization (one
+            chest push per episode drawn from the grid's ranges, see
+            `etsc_gym.benchmark.protocol.Protocol.training_randomization`); every env seed
+            (seed + i, and seed + 10000 + i of the evaluation env) stays below the splits'.
     """
 
     env_id: str = "ETSCMarchPush-v0"
@@ -112,6 +130,7 @@ class TrainConfig:
     initial_action: tuple[float, ...] | None = None
     train_freq: int = 1
     gradient_steps: int = 1
+    protocol: str | None = None
 
     def __post_init__(self) -> None:
         if self.initial_action is not None:
@@ -150,24 +169,67 @@ class TrainConfig:
         if self.env_id not in gym.registry:
             known = sorted(k for k in gym.registry if k.startswith("ETSC"))
             raise ValueError(f"unknown env_id {self.env_id!r}; registered: {known}")
+        if self.protocol is not None:
+            self._check_protocol()
+
+    def _check_protocol(self) -> None:
+        from etsc_gym.benchmark.protocol import get_protocol
+
+        protocol = get_protocol(str(self.protocol))  # ValueError naming the registered ones
+        if self.env_id != PROTOCOL_ENV_ID:
+            raise ValueError(
+                f"TrainConfig.env_id must be {PROTOCOL_ENV_ID!r} with a protocol, got "
+                f"{self.env_id!r}"
+            )
+        theirs = sorted(set(self.env_kwargs) & (set(protocol.env_kwargs()) | set(PUSH_KWARGS)))
+        if theirs:
+            raise ValueError(
+                f"TrainConfig.env_kwargs {theirs} are set by the protocol {protocol.name!r}; "
+                "with a protocol env_kwargs may set only the agent's and the reward's settings"
+            )
+        top = max(self.seed + self.n_envs, self.seed + EVAL_SEED_OFFSET + 1)
+        if self.seed < 0 or top > protocol.min_split_seed():
+            raise ValueError(
+                f"TrainConfig.seed {self.seed} would reset envs with seeds up to {top - 1}; "
+                f"with the protocol {protocol.name!r} they must stay in [0, "
+                f"{protocol.min_split_seed()}) (below the splits' seeds)"
+            )
 
     def env_kwargs_full(self) -> dict[str, Any]:
-        """Keyword arguments passed to gymnasium.make."""
-        return {"action_mode": self.action_mode, "controller": self.controller, **self.env_kwargs}
+        """Keyword arguments passed to gymnasium.make (with a protocol, its env kwargs too)."""
+        base: dict[str, Any] = {}
+        if self.protocol is not None:
+            from etsc_gym.benchmark.protocol import get_protocol
+
+            base = get_protocol(self.protocol).env_kwargs()
+        return {
+            "action_mode": self.action_mode,
+            "controller": self.controller,
+            **base,
+            **self.env_kwargs,
+        }
+
+    def make_env(self) -> gym.Env[Any, Any]:
+        """One env of the run (with a protocol: its training randomization set)."""
+        env = gym.make(self.env_id, **self.env_kwargs_full())
+        if self.protocol is not None:
+            from etsc_gym.benchmark.protocol import get_protocol
+
+            env.unwrapped.randomization = get_protocol(self.protocol).training_randomization()  # type: ignore[attr-defined]
+        return env
 
 
 def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
     """n_envs Monitor-wrapped environments, in subprocesses when n_envs > 1, seeded seed + i."""
-    kwargs = config.env_kwargs_full()
     register_envs()
     # Build one env here first: a bad argument then raises its ValueError in this process
     # instead of killing the subprocess workers.
-    gym.make(config.env_id, **kwargs).close()
+    config.make_env().close()
 
     def factory(rank: int) -> Any:
         def make() -> gym.Env[Any, Any]:
             register_envs()  # in a spawned worker too
-            env = Monitor(gym.make(config.env_id, **kwargs))
+            env = Monitor(config.make_env())
             env.reset(seed=seed + rank)
             env.action_space.seed(seed + rank)
             return env
@@ -338,7 +400,7 @@ def train(
     (out / CONFIG_FILE).write_text(json.dumps(_config_json(config), indent=2) + "\n")
     (out / RUN_INFO_FILE).write_text(json.dumps(run_info(), indent=2) + "\n")
     env = make_vec_env(config, config.n_envs, config.seed)
-    eval_env = make_vec_env(config, 1, config.seed + 10_000)
+    eval_env = make_vec_env(config, 1, config.seed + EVAL_SEED_OFFSET)
     algo = PPO if config.algo == "ppo" else SAC
     model: BaseAlgorithm
     if resume is not None:
