@@ -37,6 +37,7 @@ __all__ = [
     "build_scorecard",
     "critical_impulse",
     "markdown",
+    "probability_of_improvement",
     "wilson",
     "write_scorecard",
 ]
@@ -209,6 +210,61 @@ def _prob_improvement(xs: list[np.ndarray], ys: list[np.ndarray]) -> float:
     return float(np.mean(values))
 
 
+def probability_of_improvement(
+    x: np.ndarray, y: np.ndarray, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, list[float]]:
+    """P(X > Y) of Agarwal et al. 2021 with its stratified bootstrap 95 % interval.
+
+    ``x`` (m, tasks) and ``y`` (k, tasks) are the scores of m runs of one algorithm and k of
+    another on the same tasks (here: a grid cell's survival rate). The point estimate is the
+    mean over tasks of P(X_t > Y_t) + P(X_t = Y_t) / 2, the Mann-Whitney U statistic of the
+    task's m and k scores divided by m k. The interval is scipy's percentile bootstrap with
+    the runs resampled within each task (stratified), both sides independently; a side with
+    one run is held fixed (resampling one run gives it back). ([p, p] without tasks, or with
+    one run on both sides.)
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1] or 0 in x.shape[:1] + y.shape[:1]:
+        raise ValueError(
+            f"x and y must be (runs, tasks) arrays with the same tasks and >= 1 run, got "
+            f"{x.shape} and {y.shape}"
+        )
+    n_tasks = x.shape[1]
+    if n_tasks == 0:
+        return float("nan"), [float("nan"), float("nan")]
+    xs = [x[:, t] for t in range(n_tasks)]
+    ys = [y[:, t] for t in range(n_tasks)]
+    point = _prob_improvement(xs, ys)
+    m, k = x.shape[0], y.shape[0]
+    free_x, free_y = m > 1, k > 1
+
+    def poi(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        it = iter(samples)
+        a = np.stack([next(it) for _ in range(n_tasks)], axis=-2) if free_x else np.stack(xs)
+        b = np.stack([next(it) for _ in range(n_tasks)], axis=-2) if free_y else np.stack(ys)
+        if a.ndim < b.ndim:
+            a = np.broadcast_to(a, (*b.shape[:-2], *a.shape))
+        if b.ndim < a.ndim:
+            b = np.broadcast_to(b, (*a.shape[:-2], *b.shape))
+        gt = (a[..., :, None] > b[..., None, :]).sum(axis=(-1, -2))
+        eq = (a[..., :, None] == b[..., None, :]).sum(axis=(-1, -2))
+        return np.asarray(((gt + 0.5 * eq) / (m * k)).mean(axis=-1))
+
+    data = (*(xs if free_x else ()), *(ys if free_y else ()))
+    if not data:
+        return point, [point, point]
+    res = stats.bootstrap(
+        data,
+        poi,
+        n_resamples=n_resamples,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+        vectorized=True,
+    )
+    return point, [float(res.confidence_interval.low), float(res.confidence_interval.high)]
+
+
 def group_scores(
     members: dict[str, list[dict[str, Any]]],
     reference: dict[str, list[dict[str, Any]]],
@@ -249,43 +305,12 @@ def group_scores(
     if reference_name is not None:
         ref = np.array([_cell_survival(r, n_cells) for r in reference.values()])
         tasks = [c for c in tasks if np.isfinite(ref[:, c]).all()]
-        xs = [scores[:, c] for c in tasks]
-        ys = [ref[:, c] for c in tasks]
-        m, k = len(members), len(reference)
-
-        # Scipy cannot resample a one-run sample (a single reference run): such a side is
-        # held fixed, which is what resampling one run would give anyway.
-        free_x, free_y = m > 1, k > 1
-
-        def poi(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
-            it = iter(samples)
-            x = np.stack([next(it) for _ in tasks], axis=-2) if free_x else np.stack(xs)
-            y = np.stack([next(it) for _ in tasks], axis=-2) if free_y else np.stack(ys)
-            if x.ndim < y.ndim:
-                x = np.broadcast_to(x, (*y.shape[:-2], *x.shape))
-            if y.ndim < x.ndim:
-                y = np.broadcast_to(y, (*x.shape[:-2], *y.shape))
-            gt = (x[..., :, None] > y[..., None, :]).sum(axis=(-1, -2))
-            eq = (x[..., :, None] == y[..., None, :]).sum(axis=(-1, -2))
-            return np.asarray(((gt + 0.5 * eq) / (m * k)).mean(axis=-1))
-
-        point_p = _prob_improvement(xs, ys)
-        ci_p = [point_p, point_p]
-        data = (*(xs if free_x else ()), *(ys if free_y else ()))
-        if data and tasks:
-            res = stats.bootstrap(
-                data,
-                poi,
-                n_resamples=N_RESAMPLES,
-                method="percentile",
-                random_state=np.random.default_rng(BOOTSTRAP_SEED),
-                vectorized=True,
-            )
-            ci_p = [float(res.confidence_interval.low), float(res.confidence_interval.high)]
+        point_p, ci_p = probability_of_improvement(scores[:, tasks], ref[:, tasks])
         out.update(
             reference=reference_name,
             prob_improvement=point_p,
             prob_improvement_ci=ci_p,
+            prob_improvement_tasks=len(tasks),
         )
     return out
 
