@@ -21,6 +21,10 @@ One command reproduces it (``etsc-gym rl-experiment --config CONFIG.json``):
    as ``summary.json``, ``summary.md`` and plots into the summary directory, the per-episode
    details into ``out/``.
 
+With a ``protocol`` in the config the experiment runs on that benchmark instead (its training
+distribution, learning curves on its validation split, test on its test split, against the best
+analytic agent): :mod:`etsc_gym.rl.benchmark_experiment`.
+
 The config is JSON (see ``experiments/rl_experiment.json``): ``{"train": {TrainConfig fields},
 "seeds": [0, 1, 2], "validation_seed": 10000, "validation_episodes": 20, "test_seed": 20000,
 "test_episodes": 100, ...}``; see :class:`ExperimentConfig`.
@@ -67,6 +71,12 @@ def run_experiment(
     from etsc_gym.rl.train import config_from_dict, train_seeds
 
     backend = resolve_backend(backend, address)
+    if config.protocol is not None:
+        from etsc_gym.rl.benchmark_experiment import run_benchmark_experiment
+
+        return run_benchmark_experiment(
+            config, out, summary_dir, backend=backend, address=address, train_only=train_only
+        )
     if config.compute_backend is not None:
         os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
     compute_backend = resolve_compute_backend()

@@ -53,6 +53,18 @@ class ExperimentConfig:
             episode records the backend it ran on and a mismatch is an error). None: whatever
             ``ETSC_GYM_BACKEND`` says (else `DEFAULT_BACKEND` of that module).
         description: free text, copied into the summary.
+        protocol: None, or a benchmark protocol's name (e.g. "push-v1"): the experiment on
+            the benchmark (`etsc_gym.rl.benchmark_experiment`). The seeds train on the
+            protocol's training distribution (`train`'s ``protocol`` is set to it), every
+            checkpoint is scored on the first `validation_limit` episodes of its validation
+            split (the learning curve), the best analytic agent is chosen on the same
+            episodes among `baselines` and `references`, and the selected policies and that
+            agent are scored on the first `test_limit` episodes of its test split (None:
+            all). `validation_seed`, `validation_episodes`, `test_seed` and `test_episodes`
+            are then unused (the protocol fixes the episodes), and a reference may be a
+            gains preset, ``{"preset": NAME}``.
+        validation_limit, test_limit: with a protocol, the episodes scored per split (the
+            first N; None: the whole split).
     """
 
     train: dict[str, Any] = field(default_factory=dict)
@@ -68,6 +80,9 @@ class ExperimentConfig:
     cpus_per_seed: float | None = None
     compute_backend: str | None = None
     description: str = ""
+    protocol: str | None = None
+    validation_limit: int | None = None
+    test_limit: int | None = None
 
     def __post_init__(self) -> None:
         from etsc_gym.control.config import CONTROLLERS
@@ -104,7 +119,10 @@ class ExperimentConfig:
                 f"ExperimentConfig.references must be a JSON object, got {self.references!r}"
             )
         for name in self.references:
-            reference_agent(name, self.references[name], self.baselines)
+            if self.protocol is not None and "preset" in self.references[name]:
+                preset_reference(name, self.references[name], self.baselines)
+            else:
+                reference_agent(name, self.references[name], self.baselines)
         if self.cpus_per_seed is not None and not (
             isinstance(self.cpus_per_seed, (int, float))
             and math.isfinite(self.cpus_per_seed)
@@ -120,7 +138,27 @@ class ExperimentConfig:
                 f"ExperimentConfig.compute_backend must be None or one of {COMPUTE_BACKENDS}, "
                 f"got {self.compute_backend!r}"
             )
+        if self.protocol is not None:
+            self._check_protocol()
         config_from_dict(self.train)  # validates the training run
+
+    def _check_protocol(self) -> None:
+        from etsc_gym.benchmark.protocol import get_protocol
+
+        protocol = get_protocol(str(self.protocol))  # ValueError naming the registered ones
+        for name in ("validation_limit", "test_limit"):
+            value = getattr(self, name)
+            if value is not None:
+                _int_at_least(name, value, 2)
+        if self.train.get("protocol", protocol.name) != protocol.name:
+            raise ValueError(
+                f"ExperimentConfig.train.protocol {self.train['protocol']!r} differs from "
+                f"ExperimentConfig.protocol {protocol.name!r} (leave it out: it is set)"
+            )
+        train = dict(self.train)
+        train["protocol"] = protocol.name
+        train.setdefault("env_id", "ETSCMarch-v0")
+        object.__setattr__(self, "train", train)
 
     @classmethod
     def from_json(cls, path: Path) -> ExperimentConfig:
@@ -143,6 +181,31 @@ class ExperimentConfig:
 
 
 REFERENCE_KEYS: tuple[str, ...] = ("controller", "action_mode", "action", "description")
+#: The keys of a preset reference (an experiment with a protocol only).
+PRESET_REFERENCE_KEYS: tuple[str, ...] = ("preset", "description")
+
+
+def preset_reference(name: str, spec: Any, baselines: tuple[str, ...] = ()) -> str:
+    """The preset name of a ``{"preset": NAME}`` reference (ValueError naming the fault)."""
+    from etsc_gym.control.presets import preset_names
+
+    if not isinstance(name, str) or not name or name in baselines or name.startswith("seed"):
+        raise ValueError(
+            f"reference name {name!r} must be a non-empty string that is neither a baseline "
+            f"{baselines} nor starts with 'seed' (the policies' names)"
+        )
+    unknown = sorted(set(spec) - set(PRESET_REFERENCE_KEYS))
+    if unknown:
+        raise ValueError(
+            f"reference {name!r}: unknown keys {unknown}; a preset reference has "
+            f"{list(PRESET_REFERENCE_KEYS)} (description optional)"
+        )
+    if spec["preset"] not in preset_names():
+        raise ValueError(
+            f"reference {name!r}: preset must be one of {list(preset_names())}, "
+            f"got {spec['preset']!r}"
+        )
+    return str(spec["preset"])
 
 
 def reference_agent(name: str, spec: Any, baselines: tuple[str, ...] = ()) -> Agent:

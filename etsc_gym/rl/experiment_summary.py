@@ -33,7 +33,11 @@ def _label(row: dict[str, Any]) -> str:
 
 
 def markdown_summary(summary: dict[str, Any]) -> str:
-    """The summary's tables in Markdown."""
+    """The summary's tables in Markdown (a benchmark experiment's: `benchmark_markdown`)."""
+    if summary.get("protocol") is not None:
+        from etsc_gym.rl.benchmark_summary import benchmark_markdown
+
+        return benchmark_markdown(summary)
     n = summary["test_episodes"]
     s0 = summary["test_seed"]
     base = summary["baselines"]

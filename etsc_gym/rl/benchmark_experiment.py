@@ -1,0 +1,339 @@
+"""The RL experiment on a benchmark protocol: learning curves, selection and test on its splits.
+
+``etsc-gym rl-experiment --config CONFIG.json`` runs it when the config names a ``protocol``
+(see :class:`etsc_gym.rl.experiment_config.ExperimentConfig`; ``experiments/rl_benchmark.json``
+is the real one). Its stages, each kept when already done (a re-run with the same ``--out``
+resumes):
+
+1. **train** every seed on the protocol's training distribution (``ETSCMarch-v0`` with the
+   protocol's env kwargs, one chest push per episode drawn from the grid's ranges, seeds below
+   the splits'; :func:`etsc_gym.rl.train.train_seeds`, Ray tasks), a checkpoint every
+   ``train.checkpoint_every`` steps;
+2. **curve**: every checkpoint of every seed, every baseline and every reference on the first
+   ``validation_limit`` validation episodes with the benchmark runner
+   (:func:`etsc_gym.benchmark.runner.run_agents`: Ray tasks over episode chunks, resumable);
+   the best analytic agent is the candidate with the fewest falls (ties: the lower mean CoM
+   error); each seed's policy is its checkpoint chosen by the config's ``selection`` rule
+   (:func:`etsc_gym.rl.selection.select_policy`; "falls_com_held" keeps the checkpoints whose
+   mean CoM error is at most the best analytic agent's);
+3. **test**: the selected policies and the best analytic agent on the first ``test_limit``
+   test episodes (None: the whole split);
+4. **report**: the test scorecard against the best analytic agent
+   (:func:`etsc_gym.benchmark.scorecard.build_scorecard`: per seed the paired bootstrap
+   interval of the fall difference, of the CoM error difference, McNemar's exact test; over
+   the seeds the probability of improvement over the grid cells with its stratified bootstrap
+   interval), the verdict per seed and over the seeds, the time of every stage, written by
+   :func:`etsc_gym.rl.benchmark_summary.write_benchmark_summary`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from etsc_gym.benchmark.agents import Agent, AnalyticAgent, PolicyAgent
+from etsc_gym.benchmark.protocol import Protocol, get_protocol
+from etsc_gym.benchmark.runner import run_agents
+from etsc_gym.benchmark.scorecard import build_scorecard
+from etsc_gym.rl.experiment_config import ExperimentConfig, preset_reference
+from etsc_gym.rl.selection import com_held, select_policy
+
+__all__ = [
+    "POLICY_PREFIX",
+    "analytic_candidates",
+    "best_analytic",
+    "curve_rows",
+    "run_benchmark_experiment",
+]
+
+#: The test scorecard's name of seed k's selected policy: POLICY_PREFIX + k (a seed group).
+POLICY_PREFIX = "policy_seed"
+#: Episodes per runner job.
+CHUNK = 8
+
+
+def analytic_candidates(config: ExperimentConfig) -> dict[str, AnalyticAgent]:
+    """The baselines and the references as benchmark agents (the best analytic's candidates)."""
+    out: dict[str, AnalyticAgent] = {kind: AnalyticAgent(kind) for kind in config.baselines}
+    for name, spec in config.references.items():
+        if "preset" in spec:
+            preset = preset_reference(name, spec, config.baselines)
+            from etsc_gym.control.presets import load_preset
+
+            out[name] = AnalyticAgent(load_preset(preset).controller, preset=preset)
+        else:
+            out[name] = AnalyticAgent(
+                spec["controller"], spec["action_mode"], tuple(spec["action"])
+            )
+    return out
+
+
+def _mean(records: list[dict[str, Any]], key: str) -> float:
+    ok = [float(r[key]) for r in records if "error" not in r]
+    return sum(ok) / len(ok) if ok else float("nan")
+
+
+def validation_row(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Falls, episodes, errors, mean return and mean CoM error [m] of validation records."""
+    ok = [r for r in records if "error" not in r]
+    return {
+        "episodes": len(ok),
+        "errors": len(records) - len(ok),
+        "falls": sum(bool(r["fell"]) for r in ok),
+        "return": _mean(records, "return"),
+        "com_error_rms_m": _mean(records, "com_error_rms_m"),
+    }
+
+
+def best_analytic(rows: dict[str, dict[str, Any]]) -> str:
+    """The candidate with the fewest validation falls; ties: the lower mean CoM error."""
+    return min(rows, key=lambda n: (rows[n]["falls"], rows[n]["com_error_rms_m"]))
+
+
+def curve_rows(run: Path) -> list[tuple[int, Path]]:
+    """(steps, checkpoint file) of every checkpoint of a run, by steps (the learning curve)."""
+    from etsc_gym.rl.train import checkpoint_steps
+
+    found = [(checkpoint_steps(p), p) for p in (run / "checkpoints").glob("model_*_steps.zip")]
+    rows = sorted((s, p) for s, p in found if s is not None)
+    if not rows:
+        raise FileNotFoundError(f"no checkpoints model_<N>_steps.zip in {run / 'checkpoints'}")
+    return rows
+
+
+def _curve_name(seed: int, steps: int) -> str:
+    return f"seed{seed}_at_{steps}"
+
+
+def run_benchmark_experiment(
+    config: ExperimentConfig,
+    out: Path,
+    summary_dir: Path | None = None,
+    backend: str = "ray",
+    address: str | None = None,
+    train_only: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train, score the curves, select, test and report (module docs); returns the summary.
+
+    Args:
+        config: the experiment (its ``protocol`` set).
+        out: the runs (out/seed<k>/), the runner's episodes (out/validation/, out/test/).
+        summary_dir: where summary.json, summary.md and the figures go (default out).
+        backend: "ray" or "serial" (resolved by the caller).
+        address: join this Ray cluster instead of starting a local one.
+        train_only: stop after training.
+        progress: the runner's progress bars.
+    """
+    from etsc_gym.control.native import BACKEND_ENV
+    from etsc_gym.control.native import resolve_backend as resolve_compute_backend
+    from etsc_gym.rl.benchmark_summary import write_benchmark_summary
+    from etsc_gym.rl.train import config_from_dict, train_seeds
+
+    if config.protocol is None:
+        raise ValueError("run_benchmark_experiment needs a config with a protocol")
+    protocol: Protocol = get_protocol(config.protocol)
+    if config.compute_backend is not None:
+        os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
+    compute_backend = resolve_compute_backend()
+    summary_dir = summary_dir or out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
+    train_config = config_from_dict(config.train)
+    serial = backend == "serial"
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    runs = train_seeds(
+        train_config,
+        list(config.seeds),
+        out,
+        backend=backend,
+        address=address,
+        skip_done=True,
+        cpus_per_seed=config.cpus_per_seed,
+    )
+    timings["train_s"] = time.perf_counter() - t0
+    if train_only:
+        return {"runs": [str(r) for r in runs], "timings_s": timings}
+
+    # ---------------------------------------------------------------- curves on validation
+    t0 = time.perf_counter()
+    candidates = analytic_candidates(config)
+    checkpoints = {seed: curve_rows(run) for seed, run in zip(config.seeds, runs, strict=True)}
+    agents: dict[str, Agent] = dict(candidates)
+    for seed, rows in checkpoints.items():
+        for steps, path in rows:
+            agents[_curve_name(seed, steps)] = PolicyAgent(str(path))
+    val_limit = config.validation_limit
+    validation = run_agents(
+        agents,
+        protocol,
+        "validation",
+        out=out / "validation",
+        limit=val_limit,
+        serial=serial,
+        address=address,
+        chunk=CHUNK,
+        progress=progress,
+    )
+    timings["curve_s"] = time.perf_counter() - t0
+
+    val_candidates = {name: validation_row(validation[name]) for name in candidates}
+    best = best_analytic(val_candidates)
+    com_limit = (
+        float(val_candidates[best]["com_error_rms_m"])
+        if config.selection == "falls_com_held"
+        else None
+    )
+    curves: dict[int, list[dict[str, Any]]] = {}
+    selected: dict[int, dict[str, Any]] = {}
+    for seed, rows in checkpoints.items():
+        run = runs[config.seeds.index(seed)]
+        curve = []
+        for order, (steps, path) in enumerate(rows):
+            row = validation_row(validation[_curve_name(seed, steps)])
+            curve.append(
+                {"steps": steps, "path": str(path.relative_to(run)), "order": order, **row}
+            )
+        curves[seed] = curve
+        selected[seed] = select_policy(curve, com_limit)
+
+    # ---------------------------------------------------------------- test
+    t0 = time.perf_counter()
+    test_agents: dict[str, Agent] = {
+        f"{POLICY_PREFIX}{seed}": PolicyAgent(str(runs[i] / selected[seed]["path"]))
+        for i, seed in enumerate(config.seeds)
+    }
+    test_agents[best] = candidates[best]
+    test = run_agents(
+        test_agents,
+        protocol,
+        "test",
+        out=out / "test",
+        limit=config.test_limit,
+        serial=serial,
+        address=address,
+        chunk=CHUNK,
+        progress=progress,
+    )
+    timings["test_s"] = time.perf_counter() - t0
+
+    # ---------------------------------------------------------------- report
+    t0 = time.perf_counter()
+    card = build_scorecard(
+        protocol,
+        "test",
+        test,
+        reference=best,
+        agent_specs={name: a.describe() for name, a in test_agents.items()},
+        limit=config.test_limit,
+    )
+    (out / "test_scorecard.json").write_text(json.dumps(card, indent=2) + "\n")
+    seeds = []
+    for i, seed in enumerate(config.seeds):
+        name = f"{POLICY_PREFIX}{seed}"
+        paired = card["paired"][name]
+        fewer = paired["falls_diff_ci"] is not None and paired["falls_diff_ci"][1] < 0
+        com_ok = (
+            paired["com_error_rms_m_diff_ci"] is not None
+            and paired["com_error_rms_m_diff_ci"][0] <= 0
+        )
+        seeds.append(
+            {
+                "seed": seed,
+                "run": str(runs[i]),
+                "selected": selected[seed],
+                "com_held_on_validation": com_held(selected[seed], com_limit),
+                "validation": curves[seed],
+                "learning_curve": [
+                    {k: r[k] for k in ("steps", "falls", "episodes", "com_error_rms_m")}
+                    for r in curves[seed]
+                ],
+                "policy": card["agents"][name],
+                "best_baseline": best,
+                "paired_falls_vs_best": {
+                    "diff": paired["falls_diff"],
+                    "ci": paired["falls_diff_ci"],
+                },
+                "paired_com_error_vs_best_m": {
+                    "diff": paired["com_error_rms_m_diff"],
+                    "ci": paired["com_error_rms_m_diff_ci"],
+                },
+                "mcnemar_vs_best": {
+                    "only_policy_fell": paired["only_agent_fell"],
+                    "only_best_fell": paired["only_reference_fell"],
+                    "p": paired["mcnemar_p"],
+                },
+                "paired_vs_best": paired,
+                "fewer_falls_resolved": bool(fewer),
+                "com_not_resolvably_worse": bool(com_ok),
+                "target_met": bool(fewer and com_ok),
+            }
+        )
+    group = card["groups"].get(POLICY_PREFIX.removesuffix("_seed"))
+    aggregate: dict[str, Any] | None = None
+    if group is not None:
+        aggregate = {
+            "method": (
+                "probability of improvement P(policy > best analytic agent) (Agarwal et al. "
+                "2021): the mean over the test split's grid cells of the Mann-Whitney U / (m n) "
+                "of the seeds' and the agent's cell survival rates, with a stratified "
+                "percentile bootstrap 95 % interval (seeds resampled within each cell); IQM "
+                "of the cell survival over (seed, cell)"
+            ),
+            "tasks": "grid cells",
+            **group,
+            "above_half": bool(group["prob_improvement_ci"][0] > 0.5),
+        }
+    references = {
+        name: {
+            "spec": candidates[name].describe(),
+            "validation": val_candidates[name],
+        }
+        for name in candidates
+    }
+    target_every_seed = all(s["target_met"] for s in seeds)
+    summary: dict[str, Any] = {
+        "protocol": protocol.name,
+        "protocol_version": protocol.version,
+        "env_id": train_config.env_id,
+        "env_kwargs": train_config.env_kwargs_full(),
+        "timesteps_per_seed": train_config.timesteps,
+        "checkpoint_every": train_config.checkpoint_every,
+        "test_episodes": card["episodes"],
+        "test_seed": dict(protocol.seed_base)["test"],
+        "test_limit": config.test_limit,
+        "validation_episodes": min(val_limit or 10**9, protocol.n_episodes("validation")),
+        "validation_seed": dict(protocol.seed_base)["validation"],
+        "validation_limit": val_limit,
+        "baselines": list(config.baselines),
+        "selection": {
+            "rule": config.selection,
+            "candidates": "the checkpoints of the learning curve",
+            "com_limit_m": com_limit,
+        },
+        "best_analytic_agent": {
+            "name": best,
+            "rule": "fewest validation falls, ties: lower mean CoM error",
+            "spec": candidates[best].describe(),
+            "validation": val_candidates[best],
+            "test": card["agents"][best],
+        },
+        "seeds": seeds,
+        "target_met_every_seed": target_every_seed,
+        "aggregate": aggregate,
+        "target_met": bool(target_every_seed and aggregate is not None and aggregate["above_half"]),
+        "references": references,
+        "beats_references_every_seed": {best: target_every_seed},
+        "config": config.to_json(),
+        "parallel": backend,
+        "compute_backend": compute_backend,
+        "timings_s": timings,
+    }
+    timings["report_s"] = time.perf_counter() - t0
+    write_benchmark_summary(summary, summary_dir)
+    return summary

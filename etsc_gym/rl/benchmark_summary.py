@@ -1,0 +1,164 @@
+"""The report of the RL experiment on a benchmark: summary.json, summary.md, figures.
+
+:func:`write_benchmark_summary` writes what
+:func:`etsc_gym.rl.benchmark_experiment.run_benchmark_experiment` returns: ``summary.json``,
+``summary.md`` (:func:`benchmark_markdown`) and, with matplotlib, ``learning_curves.png``
+(validation falls against environment steps per seed, the best analytic agent's level as a
+line) and ``test_falls.png`` (test falls of every selected policy and of that agent, Wilson
+95 % intervals).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["benchmark_markdown", "plot_benchmark", "write_benchmark_summary"]
+
+
+def _ci(ci: list[float] | None, mult: float, digits: int) -> str:
+    if ci is None:
+        return "-"
+    return f"[{mult * ci[0]:+.{digits}f}, {mult * ci[1]:+.{digits}f}]"
+
+
+def benchmark_markdown(summary: dict[str, Any]) -> str:
+    """The summary as Markdown: the protocol, the best analytic agent, the verdict per seed."""
+    best = summary["best_analytic_agent"]
+    val_eps = summary["validation_episodes"]
+    lines = [
+        f"# RL on `{summary['protocol']}` v{summary['protocol_version']}",
+        "",
+        f"{len(summary['seeds'])} seeds x {summary['timesteps_per_seed']:,} env steps, a "
+        f"checkpoint every {summary['checkpoint_every']:,}; every checkpoint scored on the "
+        f"first {val_eps} validation episodes; selection rule `{summary['selection']['rule']}`; "
+        f"test on {summary['test_episodes']} test episodes.",
+        "",
+        "Best analytic agent on the same validation episodes (fewest falls, ties: lower CoM "
+        f"error): **{best['name']}**.",
+        "",
+        "| candidate | validation falls | CoM RMS [mm] |",
+        "|---|---|---|",
+    ]
+    for name, ref in summary["references"].items():
+        v = ref["validation"]
+        lines.append(
+            f"| {name} | {v['falls']}/{v['episodes']} | {1e3 * v['com_error_rms_m']:.2f} |"
+        )
+    bt = best["test"]
+    lines += [
+        "",
+        f"Test split, against {best['name']} ({bt['falls']}/{bt['episodes']} falls, CoM RMS "
+        f"{1e3 * bt['com_error_rms_m']:.2f} mm); paired bootstrap 95 % intervals, policy minus "
+        "agent:",
+        "",
+        "| seed | selected (steps) | test falls | fall rate diff [pp] | CoM diff [mm] | "
+        "McNemar p | target met |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for s in summary["seeds"]:
+        p = s["policy"]
+        f = s["paired_falls_vs_best"]
+        c = s["paired_com_error_vs_best_m"]
+        lines.append(
+            f"| {s['seed']} | {s['selected']['steps']:,} | {p['falls']}/{p['episodes']} | "
+            f"{100 * f['diff']:+.1f} {_ci(f['ci'], 100, 1)} | {1e3 * c['diff']:+.2f} "
+            f"{_ci(c['ci'], 1e3, 2)} | {s['mcnemar_vs_best']['p']:.3g} | "
+            f"{'yes' if s['target_met'] else 'no'} |"
+        )
+    agg = summary["aggregate"]
+    if agg is not None:
+        lo, hi = agg["prob_improvement_ci"]
+        lines += [
+            "",
+            f"Over the seeds: P(policy > {best['name']}) = {agg['prob_improvement']:.3f} "
+            f"[{lo:.3f}, {hi:.3f}] over {agg['prob_improvement_tasks']} grid cells "
+            f"(stratified bootstrap 95 %); IQM cell survival {agg['iqm_survival']:.3f}.",
+        ]
+    lines += [
+        "",
+        f"Target met (every seed, and the probability of improvement above 1/2): "
+        f"**{'yes' if summary['target_met'] else 'no'}**.",
+        "",
+        "Learning curves (validation falls per checkpoint):",
+        "",
+        "| seed | "
+        + " | ".join(f"{r['steps']:,}" for r in summary["seeds"][0]["learning_curve"])
+        + " |",
+        "|---|" + "---|" * len(summary["seeds"][0]["learning_curve"]),
+    ]
+    for s in summary["seeds"]:
+        lines.append(
+            f"| {s['seed']} | " + " | ".join(str(r["falls"]) for r in s["learning_curve"]) + " |"
+        )
+    t = summary["timings_s"]
+    lines += [
+        "",
+        "Time per stage [s]: "
+        + ", ".join(f"{k.removesuffix('_s')} {v:.0f}" for k, v in t.items())
+        + f" (jobs: {summary['parallel']}, compute backend: {summary['compute_backend']}).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def plot_benchmark(summary: dict[str, Any], out: Path) -> list[Path]:
+    """learning_curves.png and test_falls.png (module docs)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from etsc_gym.benchmark.scorecard import wilson
+
+    best = summary["best_analytic_agent"]
+    paths = []
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for s in summary["seeds"]:
+        x = [r["steps"] for r in s["learning_curve"]]
+        y = [r["falls"] for r in s["learning_curve"]]
+        ax.plot(x, y, marker="o", label=f"seed {s['seed']}")
+        sel = s["selected"]
+        ax.plot([sel["steps"]], [sel["falls"]], marker="*", markersize=14, color="k")
+    ax.axhline(best["validation"]["falls"], color="k", ls="--", label=f"{best['name']}")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(f"validation falls (of {summary['validation_episodes']})")
+    ax.set_title(f"{summary['protocol']} validation: learning curves (star: selected)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(out / "learning_curves.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    names = [f"seed {s['seed']}" for s in summary["seeds"]] + [best["name"]]
+    cards = [s["policy"] for s in summary["seeds"]] + [best["test"]]
+    rates = [100 * c["falls"] / max(c["episodes"], 1) for c in cards]
+    cis = [wilson(c["falls"], c["episodes"]) for c in cards]
+    err = [
+        [r - 100 * lo for r, (lo, _) in zip(rates, cis, strict=True)],
+        [100 * hi - r for r, (_, hi) in zip(rates, cis, strict=True)],
+    ]
+    ax.bar(names, rates, yerr=err, capsize=4, color=["C0"] * len(summary["seeds"]) + ["0.5"])
+    ax.set_ylabel("test fall rate [%] (Wilson 95 %)")
+    ax.set_title(f"{summary['protocol']} test, {summary['test_episodes']} episodes")
+    fig.tight_layout()
+    paths.append(out / "test_falls.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def write_benchmark_summary(summary: dict[str, Any], out: Path) -> list[Path]:
+    """summary.json, summary.md and the figures (without matplotlib: no figures)."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "summary.json", out / "summary.md"]
+    paths[0].write_text(json.dumps(summary, indent=2) + "\n")
+    paths[1].write_text(benchmark_markdown(summary))
+    try:
+        paths += plot_benchmark(summary, out)
+    except ImportError as exc:  # matplotlib is the "plots" extra
+        print(f"figures skipped: {exc}", file=sys.stderr)
+    return paths

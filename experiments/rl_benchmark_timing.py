@@ -1,0 +1,116 @@
+"""Time the RL experiment on the benchmark at a small budget and project the full run.
+
+    python experiments/rl_benchmark_timing.py --config experiments/rl_benchmark.json --steps 20480
+
+Measures, in this process and on one core: env-only steps/s of the config's training env
+(the zero action, i.e. the analytic start), PPO's steps/s on the same env for ``--steps``
+steps (the learner's share is the difference), and the per-episode time of a benchmark episode
+of the analytic agent and of a policy. Projects the full run's stages from the config: training
+(seeds x timesteps on ``--cores`` cores), the curve (checkpoints x validation episodes plus the
+candidates), the test (policies + 1 agent x test episodes). Prints the machine load (uptime),
+which the projection does not correct for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    """Measure and print (module docs)."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", default="experiments/rl_benchmark.json")
+    parser.add_argument("--steps", type=int, default=20480, help="PPO steps timed")
+    parser.add_argument("--env-steps", type=int, default=5000, help="env-only steps timed")
+    parser.add_argument("--episodes", type=int, default=8, help="benchmark episodes timed")
+    parser.add_argument("--cores", type=int, default=2, help="cores of the full run")
+    args = parser.parse_args()
+
+    os.environ.setdefault("ETSC_GYM_BACKEND", "native")
+    from etsc_gym.benchmark.agents import Agent, AnalyticAgent, PolicyAgent
+    from etsc_gym.benchmark.protocol import get_protocol
+    from etsc_gym.benchmark.runner import run_agents
+    from etsc_gym.envs.march.spaces import action_dim
+    from etsc_gym.rl.experiment_config import ExperimentConfig
+    from etsc_gym.rl.train import config_from_dict, make_vec_env, train
+
+    config = ExperimentConfig.from_json(Path(args.config))
+    tc = config_from_dict(config.train)
+    protocol = get_protocol(str(config.protocol))
+    print("load before:", os.getloadavg())
+
+    env = make_vec_env(tc, 1, 0)
+    env.reset()
+    zero = np.zeros((1, action_dim(tc.action_mode)), dtype=np.float32)
+    t0 = time.perf_counter()
+    for _ in range(args.env_steps):
+        env.step(zero)
+    env_rate = args.env_steps / (time.perf_counter() - t0)
+    env.close()
+    print(f"env only: {env_rate:.0f} steps/s ({args.env_steps} steps)")
+
+    tmp = Path(tempfile.mkdtemp(prefix="rl_timing_"))
+    try:
+        import dataclasses
+
+        short = dataclasses.replace(
+            tc, timesteps=args.steps, checkpoint_every=args.steps, eval_every=10**9
+        )
+        t0 = time.perf_counter()
+        train(short, tmp / "run", progress_bar=False)
+        ppo_s = time.perf_counter() - t0
+        ppo_rate = args.steps / ppo_s
+        learner = max(0.0, 1.0 - ppo_rate / env_rate)
+        print(
+            f"PPO: {ppo_rate:.0f} steps/s ({args.steps} steps in {ppo_s:.0f} s), "
+            f"learner share {learner:.0%}"
+        )
+
+        agents: dict[str, Agent] = {
+            "analytic": AnalyticAgent(tc.controller),
+            "policy": PolicyAgent(str(tmp / "run")),
+        }
+        times = {}
+        for name, agent in agents.items():
+            t0 = time.perf_counter()
+            run_agents(
+                {name: agent},
+                protocol,
+                "validation",
+                limit=args.episodes,
+                serial=True,
+                progress=False,
+            )
+            times[name] = (time.perf_counter() - t0) / args.episodes
+            print(f"benchmark episode, {name}: {times[name]:.2f} s")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    seeds = len(config.seeds)
+    ckpts = tc.timesteps // tc.checkpoint_every
+    val = config.validation_limit or protocol.n_episodes("validation")
+    test = config.test_limit or protocol.n_episodes("test")
+    candidates = len(config.baselines) + len(config.references)
+    cores = args.cores
+    stages = {
+        "train": seeds * tc.timesteps / ppo_rate / cores,
+        "curve": (seeds * ckpts * times["policy"] + candidates * times["analytic"]) * val / cores,
+        "test": (seeds * times["policy"] + times["analytic"]) * test / cores,
+    }
+    # 3 seeds on 2 cores: the seeds share the cores (cpus_per_seed 0.66), so the total is the
+    # work over the cores; a 2-then-1 schedule would take 2 / 1.5 as long.
+    stages["total"] = sum(stages.values())
+    print("load after:", os.getloadavg())
+    print(json.dumps({k: round(v / 60, 1) for k, v in stages.items()}, indent=1), "(minutes)")
+
+
+if __name__ == "__main__":
+    main()

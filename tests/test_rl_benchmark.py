@@ -1,0 +1,224 @@
+"""RL on the benchmark: the training distribution, P(improvement), the smoke experiment."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from etsc_gym.benchmark.protocol import RandomPush, ScheduledPush, get_protocol
+from etsc_gym.benchmark.scorecard import probability_of_improvement
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+PROTOCOL = get_protocol("push-v1")
+
+
+def test_training_pushes_cover_the_grid_ranges() -> None:
+    """Drawn training pushes span the grid's impulses, all directions and the onset window."""
+    rand = PROTOCOL.training_randomization()
+    rng = np.random.default_rng(0)
+    impulses, angles, onsets = [], [], []
+    for _ in range(400):
+        draw = rand.draw(rng, PROTOCOL.episode_duration, -0.5)
+        assert len(draw.pushes) == 1 and draw.pushes.duration == PROTOCOL.push_duration
+        force = draw.pushes.forces[0]
+        assert force[2] == 0.0
+        impulses.append(float(np.hypot(force[0], force[1])) * PROTOCOL.push_duration)
+        angles.append(math.degrees(math.atan2(force[1], force[0])) % 360.0)
+        onsets.append(float(draw.pushes.start_times[0]))
+    lo, hi = PROTOCOL.impulses_Ns[0], PROTOCOL.impulses_Ns[-1]
+    first = min(PROTOCOL.onset_time(p) for p in PROTOCOL.phases)
+    last = max(PROTOCOL.onset_time(p) for p in PROTOCOL.phases)
+    assert lo - 1e-9 <= min(impulses) < lo + 0.5 and hi - 0.5 < max(impulses) <= hi + 1e-9
+    assert first <= min(onsets) < first + 0.05 and last - 0.05 < max(onsets) <= last
+    sectors = np.histogram(angles, bins=PROTOCOL.directions, range=(0.0, 360.0))[0]
+    assert sectors.min() > 0.5 * 400 / PROTOCOL.directions  # every grid direction's sector
+    # Each grid cell's (impulse, onset) lies inside the drawn ranges.
+    for j, _, phase in PROTOCOL.cells():
+        assert min(impulses) - 0.5 <= j <= max(impulses) + 0.5
+        assert min(onsets) - 0.05 <= PROTOCOL.onset_time(phase) <= max(onsets) + 0.05
+
+
+def test_training_draw_is_the_protocols_otherwise() -> None:
+    """Masses and friction are drawn as in a protocol episode (same generator, same values)."""
+    rand = PROTOCOL.training_randomization()
+    episode = PROTOCOL.episodes("validation")[0]
+    sched = PROTOCOL.randomization(episode)
+    assert isinstance(rand, RandomPush) and isinstance(sched, ScheduledPush)
+    for seed in range(5):
+        a = rand.draw(np.random.default_rng(seed), PROTOCOL.episode_duration, -0.5)
+        b = sched.draw(np.random.default_rng(seed), PROTOCOL.episode_duration, -0.5)
+        assert a.mass_scale is not None and b.mass_scale is not None
+        assert np.array_equal(a.mass_scale, b.mass_scale) and a.friction == b.friction
+        assert a.touchdown_velocity == b.touchdown_velocity
+
+
+def test_training_env_is_the_protocol_env() -> None:
+    """A protocol run's env has the protocol's kwargs and its training draw; misuse raises."""
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.train import TrainConfig
+
+    config = TrainConfig(
+        env_id="ETSCMarch-v0",
+        protocol="push-v1",
+        action_mode="gains",
+        controller="osc",
+        env_kwargs={"com_weight": 2.0, "observation_history": 2},
+    )
+    env = config.make_env()
+    try:
+        inner: Any = env.unwrapped
+        for key, value in PROTOCOL.env_kwargs().items():
+            got = getattr(inner, key)
+            assert (tuple(got) if isinstance(got, tuple) else got) == value
+        assert inner.randomization == PROTOCOL.training_randomization()
+        assert inner.observation_history == 2 and inner.weights["com"] == 2.0
+        _, info = env.reset(seed=7)
+        params = info["episode_params"]
+        assert params["push_start_times"].shape == (1,) and params["push_forces"].shape == (1, 3)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="set by the protocol"):
+        TrainConfig(env_id="ETSCMarch-v0", protocol="push-v1", env_kwargs={"push_force": 1.0})
+    with pytest.raises(ValueError, match="must be 'ETSCMarch-v0'"):
+        TrainConfig(env_id="ETSCMarchPush-v0", protocol="push-v1")
+    with pytest.raises(ValueError, match="below the splits"):
+        TrainConfig(env_id="ETSCMarch-v0", protocol="push-v1", seed=999_999)
+    with pytest.raises(ValueError, match="unknown protocol"):
+        TrainConfig(env_id="ETSCMarch-v0", protocol="push-v0")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_probability_of_improvement_is_mann_whitney(seed: int) -> None:
+    """P(X > Y) is the mean over tasks of scipy's Mann-Whitney U / (m n); its interval holds it."""
+    rng = np.random.default_rng(seed)
+    m, k, tasks = int(rng.integers(2, 5)), int(rng.integers(1, 4)), int(rng.integers(1, 7))
+    x = rng.integers(0, 3, size=(m, tasks)) / 2.0  # survival rates of 2-episode cells: ties
+    y = rng.integers(0, 3, size=(k, tasks)) / 2.0
+    direct = np.mean(
+        [stats.mannwhitneyu(x[:, t], y[:, t]).statistic / (m * k) for t in range(tasks)]
+    )
+    point, ci = probability_of_improvement(x, y, n_resamples=200)
+    assert point == pytest.approx(direct, abs=1e-12)
+    assert 0.0 <= ci[0] <= point <= ci[1] <= 1.0
+
+
+def test_probability_of_improvement_extremes() -> None:
+    """Always better: 1; always worse: 0; identical: 1/2; mismatched tasks raise."""
+    hi, lo = np.ones((3, 4)), np.zeros((1, 4))
+    assert probability_of_improvement(hi, lo)[0] == 1.0
+    assert probability_of_improvement(lo, hi)[0] == 0.0
+    assert probability_of_improvement(hi, hi)[0] == 0.5
+    with pytest.raises(ValueError, match="same tasks"):
+        probability_of_improvement(np.ones((2, 3)), np.ones((2, 4)))
+
+
+@pytest.mark.parametrize("name", ["rl_benchmark.json", "rl_benchmark_smoke.json"])
+def test_shipped_benchmark_configs_are_valid(name: str) -> None:
+    """The benchmark experiment configs construct and round-trip; the real one is the issue's."""
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.experiment_config import ExperimentConfig
+
+    config = ExperimentConfig.from_json(EXPERIMENTS / name)
+    assert config.protocol == "push-v1" and config.train["protocol"] == "push-v1"
+    assert ExperimentConfig(**config.to_json()) == config
+    if name == "rl_benchmark.json":
+        assert len(config.seeds) == 3 and config.train["timesteps"] >= 1_000_000
+        assert config.train["checkpoint_every"] == 100_000 and config.validation_limit == 160
+        assert config.test_limit is None
+        assert {s["preset"] for s in config.references.values()} == {
+            "kdc_tuned",
+            "idc_tuned",
+            "osc_tuned",
+            "osc_full_tuned",
+        }
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.experiment import run_experiment
+    from etsc_gym.rl.experiment_config import ExperimentConfig
+
+    out = tmp_path_factory.mktemp("rl_benchmark")
+    config = ExperimentConfig.from_json(EXPERIMENTS / "rl_benchmark_smoke.json")
+    run_experiment(config, out, backend="serial")
+    data: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    data["_out"] = str(out)
+    return data
+
+
+def test_smoke_summary_keys(smoke: dict[str, Any]) -> None:
+    """summary.json has the classic keys plus the protocol, budget, best agent and aggregate."""
+    for key in (
+        "env_id",
+        "env_kwargs",
+        "test_episodes",
+        "test_seed",
+        "validation_episodes",
+        "validation_seed",
+        "baselines",
+        "seeds",
+        "target_met_every_seed",
+        "references",
+        "beats_references_every_seed",
+        "config",
+        "parallel",
+        "compute_backend",
+        "timings_s",
+        "protocol",
+        "protocol_version",
+        "timesteps_per_seed",
+        "best_analytic_agent",
+        "aggregate",
+    ):
+        assert key in smoke, key
+    assert set(smoke["timings_s"]) >= {"train_s", "curve_s", "test_s", "report_s"}
+    assert smoke["protocol"] == "push-v1" and smoke["timesteps_per_seed"] == 1024
+    config = smoke["config"]
+    assert smoke["test_episodes"] == config["test_limit"]
+    assert smoke["validation_episodes"] == config["validation_limit"]
+    out = Path(smoke["_out"])
+    for f in ("summary.md", "learning_curves.png", "test_falls.png"):
+        assert (out / f).is_file(), f
+
+
+def test_smoke_curve_and_selection(smoke: dict[str, Any]) -> None:
+    """One curve point per checkpoint; the selected one is the validation-best under the rule."""
+    from etsc_gym.rl.selection import select_policy
+
+    limit = smoke["selection"]["com_limit_m"]
+    for row in smoke["seeds"]:
+        ckpts = sorted((Path(row["run"]) / "checkpoints").glob("model_*_steps.zip"))
+        assert len(row["learning_curve"]) == len(ckpts) == 2
+        assert [r["steps"] for r in row["learning_curve"]] == [512, 1024]
+        assert all(r["episodes"] == smoke["validation_episodes"] for r in row["learning_curve"])
+        assert row["selected"] == select_policy(row["validation"], limit)
+        held = [r for r in row["validation"] if limit is None or r["com_error_rms_m"] <= limit]
+        assert row["selected"]["falls"] == min(r["falls"] for r in held or row["validation"])
+
+
+def test_smoke_best_agent_and_aggregate(smoke: dict[str, Any]) -> None:
+    """The best analytic agent is the validation-best candidate; P(improvement) is in its CI."""
+    refs = smoke["references"]
+    best = smoke["best_analytic_agent"]
+    key = {
+        n: (r["validation"]["falls"], r["validation"]["com_error_rms_m"]) for n, r in refs.items()
+    }
+    assert best["name"] == min(key, key=key.__getitem__)
+    assert set(refs) == {"osc", "osc_tuned"}
+    agg = smoke["aggregate"]
+    p, (lo, hi) = agg["prob_improvement"], agg["prob_improvement_ci"]
+    assert 0.0 <= lo <= p <= hi <= 1.0
+    assert agg["prob_improvement_tasks"] >= 1 and agg["reference"] == best["name"]
+    for row in smoke["seeds"]:
+        assert row["best_baseline"] == best["name"]
+        assert row["target_met"] == (
+            row["fewer_falls_resolved"] and row["com_not_resolvably_worse"]
+        )
+        assert row["paired_vs_best"]["episodes"] == smoke["test_episodes"]
