@@ -769,7 +769,10 @@ def build_parser() -> argparse.ArgumentParser:
             "The residual-RL experiment of docs/rl.md in one command: train every seed (Ray "
             "tasks), select each seed's checkpoint on the validation episodes, evaluate the "
             "selected policies and every analytic baseline on the held-out test episodes, "
-            "write summary.json, summary.md and plots. Seeds already trained are kept."
+            "write summary.json, summary.md and plots. Seeds already trained are kept. With a "
+            "'protocol' in the config (experiments/rl_benchmark.json) every stage runs on the "
+            "benchmark: learning curves and selection on its validation split, the test on its "
+            "test split against the best analytic agent; finished episodes are kept too."
         ),
     )
     ex.add_argument("--config", required=True, help="experiment config (JSON)")

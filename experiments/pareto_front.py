@@ -2,7 +2,7 @@ r"""Falls against CoM error: the learned policies beside the front of constant a
 
     python experiments/tune_gains.py --episodes 100 --seed 20000 --com -0.5 -0.25 0 0.25 0.5 \
         --base 0 0.25 0.5 0.75 --out docs/rl/front_test.json
-    python experiments/pareto_front.py docs/rl/front_test.json docs/rl/summary.json \
+    python experiments/pareto_front.py docs/rl/front_test.json docs/rl/tuned/summary.json \
         docs/rl/gains/summary.json docs/rl/matched/summary.json docs/rl/residual/summary.json \
         --labels "gains from osc_tuned" "gains from nominal" "gains from osc_stiff" \
         "residual on OSC" --out docs/rl/front.png

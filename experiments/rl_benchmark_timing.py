@@ -3,12 +3,14 @@
     python experiments/rl_benchmark_timing.py --config experiments/rl_benchmark.json --steps 20480
 
 Measures, in this process and on one core: env-only steps/s of the config's training env
-(the zero action, i.e. the analytic start), PPO's steps/s on the same env for ``--steps``
-steps (the learner's share is the difference), and the per-episode time of a benchmark episode
-of the analytic agent and of a policy. Projects the full run's stages from the config: training
-(seeds x timesteps on ``--cores`` cores), the curve (checkpoints x validation episodes plus the
-candidates), the test (policies + 1 agent x test episodes). Prints the machine load (uptime),
-which the projection does not correct for.
+(the zero action, i.e. the analytic start); PPO's steps/s on the same env for ``--steps``
+steps, with the time spent inside the env's ``step`` counted during that run (so the learner's
+share, everything but the env: SB3's per-step inference, normalization, buffers and the
+gradient updates, is measured under the same load); and the per-episode time of a benchmark
+episode of the analytic agent and of a policy. Projects the full run's stages from the config:
+training (seeds x timesteps on ``--cores`` cores), the curve (checkpoints x validation
+episodes plus the candidates), the test (policies + 1 agent x test episodes). Prints the
+machine load (os.getloadavg), which the projection does not correct for.
 """
 
 from __future__ import annotations
@@ -20,8 +22,25 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
+
+
+class _Timed(gym.Wrapper):
+    """Adds the wall time of every step() to spent[0]."""
+
+    def __init__(self, env: Any, spent: list[float]) -> None:
+        super().__init__(env)
+        self.spent = spent
+
+    def step(self, action: Any) -> Any:
+        """The env's step, timed."""
+        t0 = time.perf_counter()
+        out = self.env.step(action)
+        self.spent[0] += time.perf_counter() - t0
+        return out
 
 
 def main() -> None:
@@ -40,7 +59,7 @@ def main() -> None:
     from etsc_gym.benchmark.runner import run_agents
     from etsc_gym.envs.march.spaces import action_dim
     from etsc_gym.rl.experiment_config import ExperimentConfig
-    from etsc_gym.rl.train import config_from_dict, make_vec_env, train
+    from etsc_gym.rl.train import TrainConfig, config_from_dict, make_vec_env, train
 
     config = ExperimentConfig.from_json(Path(args.config))
     tc = config_from_dict(config.train)
@@ -64,13 +83,24 @@ def main() -> None:
         short = dataclasses.replace(
             tc, timesteps=args.steps, checkpoint_every=args.steps, eval_every=10**9
         )
+        spent = [0.0]
+        make_env = TrainConfig.make_env
+
+        def timed_env(self: TrainConfig) -> Any:
+            return _Timed(make_env(self), spent)
+
+        TrainConfig.make_env = timed_env  # type: ignore[method-assign]
         t0 = time.perf_counter()
-        train(short, tmp / "run", progress_bar=False)
+        try:
+            train(short, tmp / "run", progress_bar=False)
+        finally:
+            TrainConfig.make_env = make_env  # type: ignore[method-assign]
         ppo_s = time.perf_counter() - t0
         ppo_rate = args.steps / ppo_s
-        learner = max(0.0, 1.0 - ppo_rate / env_rate)
+        learner = 1.0 - spent[0] / ppo_s
         print(
-            f"PPO: {ppo_rate:.0f} steps/s ({args.steps} steps in {ppo_s:.0f} s), "
+            f"PPO: {ppo_rate:.0f} steps/s ({args.steps} steps in {ppo_s:.0f} s, of which "
+            f"{spent[0]:.0f} s in env.step: {args.steps / spent[0]:.0f} env steps/s), "
             f"learner share {learner:.0%}"
         )
 
@@ -108,6 +138,11 @@ def main() -> None:
     # 3 seeds on 2 cores: the seeds share the cores (cpus_per_seed 0.66), so the total is the
     # work over the cores; a 2-then-1 schedule would take 2 / 1.5 as long.
     stages["total"] = sum(stages.values())
+    budget = 2.5 * 3600
+    print(
+        f"fits 2.5 h at this load: {stages['total'] <= budget}; it needs the machine "
+        f"{stages['total'] / budget:.2f}x as fast as now"
+    )
     print("load after:", os.getloadavg())
     print(json.dumps({k: round(v / 60, 1) for k, v in stages.items()}, indent=1), "(minutes)")
 

@@ -1,6 +1,6 @@
 r"""Ship each seed's selected policy of an rl-experiment under experiments/policies/.
 
-    python experiments/ship_policies.py runs/rl_hard --summary docs/rl/summary.json \
+    python experiments/ship_policies.py runs/rl_hard --summary docs/rl/residual/summary.json \
         --prefix hard_ppo_osc --episode 20005
 
 For every seed of the summary, its selected policy file (``seeds[i].selected.path`` in the run

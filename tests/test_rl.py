@@ -288,7 +288,7 @@ HARD_EPISODES: dict[str, tuple[int, float, int, bool]] = {
     "hard_ppo_osc_seed0": (20005, 1547.0330542789804, 300, False),
     "hard_ppo_osc_seed1": (20005, 1549.1567520425167, 300, False),
     "hard_ppo_osc_seed2": (20005, 1597.9670994595465, 300, False),
-    # The gains policies started from the hand-tuned gains (docs/rl/summary.json); OSC falls
+    # The gains policies started from the hand-tuned gains (docs/rl/tuned/summary.json); OSC falls
     # after 276 steps on 20005 and after 200 on 20003.
     "hard_ppo_gains_osc_seed0": (20005, 1850.4450100127976, 300, False),
     "hard_ppo_gains_osc_seed1": (20003, 1626.2725438796995, 300, False),

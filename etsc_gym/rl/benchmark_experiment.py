@@ -51,8 +51,6 @@ __all__ = [
 
 #: The test scorecard's name of seed k's selected policy: POLICY_PREFIX + k (a seed group).
 POLICY_PREFIX = "policy_seed"
-#: Episodes per runner job.
-CHUNK = 8
 
 
 def analytic_candidates(config: ExperimentConfig) -> dict[str, AnalyticAgent]:
@@ -177,7 +175,7 @@ def run_benchmark_experiment(
         limit=val_limit,
         serial=serial,
         address=address,
-        chunk=CHUNK,
+        chunk=config.chunk,
         progress=progress,
     )
     timings["curve_s"] = time.perf_counter() - t0
@@ -217,7 +215,7 @@ def run_benchmark_experiment(
         limit=config.test_limit,
         serial=serial,
         address=address,
-        chunk=CHUNK,
+        chunk=config.chunk,
         progress=progress,
     )
     timings["test_s"] = time.perf_counter() - t0
@@ -307,7 +305,7 @@ def run_benchmark_experiment(
         "test_episodes": card["episodes"],
         "test_seed": dict(protocol.seed_base)["test"],
         "test_limit": config.test_limit,
-        "validation_episodes": min(val_limit or 10**9, protocol.n_episodes("validation")),
+        "validation_episodes": len(validation[best]),
         "validation_seed": dict(protocol.seed_base)["validation"],
         "validation_limit": val_limit,
         "baselines": list(config.baselines),

@@ -44,7 +44,7 @@ class ExperimentConfig:
             among the candidates whose mean CoM error is at most that of the best baseline
             (fewest falls) on the same validation episodes, which are then run for every
             baseline too (see `select_policy`).
-        chunk: episodes per evaluation job.
+        chunk: episodes per evaluation job (with a protocol too: per runner job).
         cpus_per_seed: CPUs each training task requests from Ray (None: the run's n_envs).
         compute_backend: the simulations' backend, "python" or "native" (see
             `etsc_gym.control.native`): `run_experiment` sets ``ETSC_GYM_BACKEND`` to it before
