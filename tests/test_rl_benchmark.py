@@ -222,3 +222,23 @@ def test_smoke_best_agent_and_aggregate(smoke: dict[str, Any]) -> None:
             row["fewer_falls_resolved"] and row["com_not_resolvably_worse"]
         )
         assert row["paired_vs_best"]["episodes"] == smoke["test_episodes"]
+
+
+def test_bad_benchmark_configs_are_clear_errors() -> None:
+    """Protocol-only keys without a protocol, unknown presets and protocols raise by name."""
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.experiment_config import ExperimentConfig
+
+    train = {"env_id": "ETSCMarch-v0", "timesteps": 8}
+    with pytest.raises(ValueError, match="needs `protocol`"):
+        ExperimentConfig(train=train, validation_limit=8)
+    with pytest.raises(ValueError, match="needs the config's `protocol`"):
+        ExperimentConfig(train=train, references={"t": {"preset": "osc_tuned"}})
+    with pytest.raises(ValueError, match="preset must be one of"):
+        ExperimentConfig(train=train, protocol="push-v1", references={"t": {"preset": "nope"}})
+    with pytest.raises(ValueError, match="unknown protocol"):
+        ExperimentConfig(train=train, protocol="push-v9")
+    with pytest.raises(ValueError, match="differs from"):
+        ExperimentConfig(train={**train, "protocol": "other"}, protocol="push-v1")
+    with pytest.raises(ValueError, match="test_limit must be an int >= 2"):
+        ExperimentConfig(train=train, protocol="push-v1", test_limit=1)

@@ -140,6 +140,13 @@ class ExperimentConfig:
             )
         if self.protocol is not None:
             self._check_protocol()
+        else:
+            for name in ("validation_limit", "test_limit"):
+                if getattr(self, name) is not None:
+                    raise ValueError(
+                        f"ExperimentConfig.{name} counts a protocol's episodes: it needs "
+                        "`protocol` (without one, set validation_episodes / test_episodes)"
+                    )
         config_from_dict(self.train)  # validates the training run
 
     def _check_protocol(self) -> None:
@@ -220,6 +227,11 @@ def reference_agent(name: str, spec: Any, baselines: tuple[str, ...] = ()) -> Ag
         )
     if not isinstance(spec, dict):
         raise ValueError(f"reference {name!r} must be a JSON object, got {spec!r}")
+    if "preset" in spec:
+        raise ValueError(
+            f"reference {name!r}: a preset reference ({{'preset': NAME}}) needs the config's "
+            "`protocol` (the benchmark's agents); without one give controller, action_mode, action"
+        )
     unknown = sorted(set(spec) - set(REFERENCE_KEYS))
     missing = [k for k in ("controller", "action_mode", "action") if k not in spec]
     if unknown or missing:
