@@ -22,7 +22,8 @@ resumes):
    (:func:`etsc_gym.benchmark.scorecard.build_scorecard`: per seed the paired bootstrap
    interval of the fall difference, of the CoM error difference, McNemar's exact test; over
    the seeds the probability of improvement over the grid cells with its stratified bootstrap
-   interval), the verdict per seed and over the seeds, the time of every stage, written by
+   interval), the verdict per seed and over the seeds, the time of every stage (summed over
+   the sittings of a resumed run, ``OUT/timings.json``), written by
    :func:`etsc_gym.rl.benchmark_summary.write_benchmark_summary`.
 """
 
@@ -49,6 +50,8 @@ __all__ = [
     "run_benchmark_experiment",
 ]
 
+#: The wall time of every stage [s], summed over the sittings of a resumed run (in OUT).
+TIMINGS_FILE = "timings.json"
 #: The test scorecard's name of seed k's selected policy: POLICY_PREFIX + k (a seed group).
 POLICY_PREFIX = "policy_seed"
 
@@ -142,7 +145,16 @@ def run_benchmark_experiment(
     (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
     train_config = config_from_dict(config.train)
     serial = backend == "serial"
+    timings_file = out / TIMINGS_FILE
+    earlier: dict[str, float] = (
+        json.loads(timings_file.read_text()) if timings_file.is_file() else {}
+    )
     timings: dict[str, float] = {}
+
+    def stage_done(name: str, t0: float) -> None:
+        # The stage's wall time summed over the sittings of a resumed run.
+        timings[name] = float(earlier.get(name, 0.0)) + time.perf_counter() - t0
+        timings_file.write_text(json.dumps({**earlier, **timings}, indent=2) + "\n")
 
     t0 = time.perf_counter()
     runs = train_seeds(
@@ -154,7 +166,7 @@ def run_benchmark_experiment(
         skip_done=True,
         cpus_per_seed=config.cpus_per_seed,
     )
-    timings["train_s"] = time.perf_counter() - t0
+    stage_done("train_s", t0)
     if train_only:
         return {"runs": [str(r) for r in runs], "timings_s": timings}
 
@@ -178,7 +190,7 @@ def run_benchmark_experiment(
         chunk=config.chunk,
         progress=progress,
     )
-    timings["curve_s"] = time.perf_counter() - t0
+    stage_done("curve_s", t0)
 
     val_candidates = {name: validation_row(validation[name]) for name in candidates}
     best = best_analytic(val_candidates)
@@ -218,7 +230,7 @@ def run_benchmark_experiment(
         chunk=config.chunk,
         progress=progress,
     )
-    timings["test_s"] = time.perf_counter() - t0
+    stage_done("test_s", t0)
 
     # ---------------------------------------------------------------- report
     t0 = time.perf_counter()
@@ -332,6 +344,6 @@ def run_benchmark_experiment(
         "compute_backend": compute_backend,
         "timings_s": timings,
     }
-    timings["report_s"] = time.perf_counter() - t0
+    stage_done("report_s", t0)
     write_benchmark_summary(summary, summary_dir)
     return summary
