@@ -242,3 +242,31 @@ def test_bad_benchmark_configs_are_clear_errors() -> None:
         ExperimentConfig(train={**train, "protocol": "other"}, protocol="push-v1")
     with pytest.raises(ValueError, match="test_limit must be an int >= 2"):
         ExperimentConfig(train=train, protocol="push-v1", test_limit=1)
+
+
+def test_ppo_settings_reach_the_model() -> None:
+    """The Zoo's PPO settings of the config (clip, entropy, value, grad norm, ReLU) reach SB3."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from etsc_gym.rl.experiment_config import ExperimentConfig
+    from etsc_gym.rl.train import build_model, config_from_dict
+
+    config = ExperimentConfig.from_json(EXPERIMENTS / "rl_benchmark.json")
+    train = config_from_dict(config.train)
+    vec = DummyVecEnv([train.make_env])
+    try:
+        model: Any = build_model(train, vec, log_dir=None)
+        assert model.clip_range(1.0) == train.clip_range == 0.3
+        assert model.ent_coef == train.ent_coef and model.vf_coef == train.vf_coef
+        assert model.max_grad_norm == train.max_grad_norm == 2.0
+        acts = {type(m) for m in model.policy.mlp_extractor.modules()}
+        assert torch.nn.ReLU in acts and torch.nn.Tanh not in acts
+        assert model.policy.ortho_init is False
+    finally:
+        vec.close()
+    with pytest.raises(ValueError, match="activation"):
+        config_from_dict({**config.train, "activation": "gelu"})
+    with pytest.raises(ValueError, match="clip_range"):
+        config_from_dict({**config.train, "clip_range": 0})

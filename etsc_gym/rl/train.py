@@ -51,6 +51,8 @@ BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
 RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library versions
 LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
+#: The hidden layers' activation functions (`TrainConfig.activation`).
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 #: The env of a run on a benchmark protocol (`TrainConfig.protocol`).
 PROTOCOL_ENV_ID = "ETSCMarch-v0"
 #: The env kwargs of the pushes and draws, which a protocol sets itself.
@@ -95,6 +97,11 @@ class TrainConfig:
         initial_action: the untrained policy's constant mean action, in [-1, 1] per component
             and of the action mode's dimension (checked on construction, and against the env's
             action space when the model is built); None: zero, the analytic baseline.
+        clip_range, ent_coef, vf_coef, max_grad_norm: PPO only: the clip range, the entropy
+            and value loss coefficients and the gradient norm limit (SB3's; defaults SB3's).
+        activation: the hidden layers' activation, "tanh" (SB3's default) or "relu".
+        ortho_init: PPO only: SB3's orthogonal initialization of the hidden layers (default
+            True, SB3's); the policy's output layer is zeroed either way.
         protocol: a benchmark protocol's name (e.g. "push-v1"), or None. With a protocol the
             run trains on its distribution: ``env_id`` must be "ETSCMarch-v0", the env gets
             the protocol's env kwargs (`env_kwargs` may add only the agent's and the reward's
@@ -130,6 +137,12 @@ class TrainConfig:
     initial_action: tuple[float, ...] | None = None
     train_freq: int = 1
     gradient_steps: int = 1
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    activation: str = "tanh"
+    ortho_init: bool = True
     protocol: str | None = None
 
     def __post_init__(self) -> None:
@@ -160,6 +173,31 @@ class TrainConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0 < value <= 1):
                 raise ValueError(f"TrainConfig.{name} must be in (0, 1], got {value!r}")
+        for name, lo, hi in (
+            ("clip_range", 0.0, 10.0),
+            ("ent_coef", 0.0, 10.0),
+            ("vf_coef", 0.0, 100.0),
+            ("max_grad_norm", 0.0, 1e6),
+        ):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and lo <= value <= hi) or (
+                name in ("clip_range", "max_grad_norm") and value == 0
+            ):
+                raise ValueError(
+                    f"TrainConfig.{name} must be a number in "
+                    f"{'(' if name in ('clip_range', 'max_grad_norm') else '['}{lo:g}, {hi:g}], "
+                    f"got {value!r}"
+                )
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"TrainConfig.activation must be one of {tuple(ACTIVATIONS)}, got "
+                f"{self.activation!r}"
+            )
+        if not isinstance(self.ortho_init, bool):
+            raise ValueError(
+                f"TrainConfig.ortho_init must be true or false, got {self.ortho_init!r}"
+            )
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if self.target_kl is not None and not (
@@ -318,7 +356,10 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             tensorboard_log = None
         else:
             tensorboard_log = str(log_dir / "tb")
-    policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    policy_kwargs: dict[str, Any] = {
+        "net_arch": list(config.net_arch),
+        "activation_fn": ACTIVATIONS[config.activation],
+    }
     common: dict[str, Any] = {
         "learning_rate": learning_rate_schedule(config),
         "gamma": config.gamma,
@@ -330,6 +371,7 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
     model: BaseAlgorithm
     if config.algo == "ppo":
         policy_kwargs["log_std_init"] = config.log_std_init
+        policy_kwargs["ortho_init"] = config.ortho_init
         model = PPO(
             "MlpPolicy",
             env,
@@ -338,6 +380,10 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             gae_lambda=config.gae_lambda,
             n_epochs=config.n_epochs,
             target_kl=config.target_kl,
+            clip_range=config.clip_range,
+            ent_coef=config.ent_coef,
+            vf_coef=config.vf_coef,
+            max_grad_norm=config.max_grad_norm,
             policy_kwargs=policy_kwargs,
             **common,
         )
