@@ -122,6 +122,11 @@ def plot_benchmark(summary: dict[str, Any], out: Path) -> list[Path]:
         sel = s["selected"]
         ax.plot([sel["steps"]], [sel["falls"]], marker="*", markersize=14, color="k")
     ax.axhline(best["validation"]["falls"], color="k", ls="--", label=f"{best['name']}")
+    top = max(
+        [best["validation"]["falls"]]
+        + [r["falls"] for s in summary["seeds"] for r in s["learning_curve"]]
+    )
+    ax.set_ylim(0, 1.1 * max(top, 1))
     ax.set_xlabel("environment steps")
     ax.set_ylabel(f"validation falls (of {summary['validation_episodes']})")
     ax.set_title(f"{summary['protocol']} validation: learning curves (star: selected)")
