@@ -179,7 +179,7 @@ def test_smoke_summary_keys(smoke: dict[str, Any]) -> None:
     ):
         assert key in smoke, key
     assert set(smoke["timings_s"]) >= {"train_s", "curve_s", "test_s", "report_s"}
-    assert smoke["protocol"] == "push-v1" and smoke["timesteps_per_seed"] == 1024
+    assert smoke["protocol"] == "push-v1" and smoke["timesteps_per_seed"] == 512
     config = smoke["config"]
     assert smoke["test_episodes"] == config["test_limit"]
     assert smoke["validation_episodes"] == config["validation_limit"]
@@ -196,7 +196,7 @@ def test_smoke_curve_and_selection(smoke: dict[str, Any]) -> None:
     for row in smoke["seeds"]:
         ckpts = sorted((Path(row["run"]) / "checkpoints").glob("model_*_steps.zip"))
         assert len(row["learning_curve"]) == len(ckpts) == 2
-        assert [r["steps"] for r in row["learning_curve"]] == [512, 1024]
+        assert [r["steps"] for r in row["learning_curve"]] == [256, 512]
         assert all(r["episodes"] == smoke["validation_episodes"] for r in row["learning_curve"])
         assert row["selected"] == select_policy(row["validation"], limit)
         held = [r for r in row["validation"] if limit is None or r["com_error_rms_m"] <= limit]
