@@ -56,6 +56,19 @@ RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library
 LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
 #: The SB3 VecEnv classes of `TrainConfig.vec_env` (with n_envs > 1; one env is a DummyVecEnv).
 VEC_ENVS: tuple[str, ...] = ("subproc", "dummy", "threaded")
+#: The hidden layers' activation functions (`TrainConfig.activation`).
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
+#: The env of a run on a benchmark protocol (`TrainConfig.protocol`).
+PROTOCOL_ENV_ID = "ETSCMarch-v0"
+#: The env kwargs of the pushes and draws, which a protocol sets itself.
+PUSH_KWARGS: tuple[str, ...] = (
+    "push_force",
+    "push_duration",
+    "push_interval",
+    "touchdown_velocity_range",
+)
+#: The evaluation env of a run is seeded seed + this.
+EVAL_SEED_OFFSET = 10_000
 _CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
 
@@ -92,6 +105,18 @@ class TrainConfig:
         initial_action: the untrained policy's constant mean action, in [-1, 1] per component
             and of the action mode's dimension (checked on construction, and against the env's
             action space when the model is built); None: zero, the analytic baseline.
+        clip_range, ent_coef, vf_coef, max_grad_norm: PPO only: the clip range, the entropy
+            and value loss coefficients and the gradient norm limit (SB3's; defaults SB3's).
+        activation: the hidden layers' activation, "tanh" (SB3's default) or "relu".
+        ortho_init: PPO only: SB3's orthogonal initialization of the hidden layers (default
+            True, SB3's); the policy's output layer is zeroed either way.
+        protocol: a benchmark protocol's name (e.g. "push-v1"), or None. With a protocol the
+            run trains on its distribution: ``env_id`` must be "ETSCMarch-v0", the env gets
+            the protocol's env kwargs (`env_kwargs` may add only the agent's and the reward's
+            settings, not the protocol's nor the push's) and its training randomization (one
+            chest push per episode drawn from the grid's ranges, see
+            `etsc_gym.benchmark.protocol.Protocol.training_randomization`); every env seed
+            (seed + i, and seed + 10000 + i of the evaluation env) stays below the splits'.
     """
 
     env_id: str = "ETSCMarchPush-v0"
@@ -121,6 +146,13 @@ class TrainConfig:
     initial_action: tuple[float, ...] | None = None
     train_freq: int = 1
     gradient_steps: int = 1
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    activation: str = "tanh"
+    ortho_init: bool = True
+    protocol: str | None = None
 
     def __post_init__(self) -> None:
         if self.initial_action is not None:
@@ -152,6 +184,31 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be in (0, 1], got {value!r}")
         if self.vec_env not in VEC_ENVS:
             raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {self.vec_env!r}")
+        for name, lo, hi in (
+            ("clip_range", 0.0, 10.0),
+            ("ent_coef", 0.0, 10.0),
+            ("vf_coef", 0.0, 100.0),
+            ("max_grad_norm", 0.0, 1e6),
+        ):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and lo <= value <= hi) or (
+                name in ("clip_range", "max_grad_norm") and value == 0
+            ):
+                raise ValueError(
+                    f"TrainConfig.{name} must be a number in "
+                    f"{'(' if name in ('clip_range', 'max_grad_norm') else '['}{lo:g}, {hi:g}], "
+                    f"got {value!r}"
+                )
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"TrainConfig.activation must be one of {tuple(ACTIVATIONS)}, got "
+                f"{self.activation!r}"
+            )
+        if not isinstance(self.ortho_init, bool):
+            raise ValueError(
+                f"TrainConfig.ortho_init must be true or false, got {self.ortho_init!r}"
+            )
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if self.target_kl is not None and not (
@@ -161,10 +218,54 @@ class TrainConfig:
         if self.env_id not in gym.registry:
             known = sorted(k for k in gym.registry if k.startswith("ETSC"))
             raise ValueError(f"unknown env_id {self.env_id!r}; registered: {known}")
+        if self.protocol is not None:
+            self._check_protocol()
+
+    def _check_protocol(self) -> None:
+        from etsc_gym.benchmark.protocol import get_protocol
+
+        protocol = get_protocol(str(self.protocol))  # ValueError naming the registered ones
+        if self.env_id != PROTOCOL_ENV_ID:
+            raise ValueError(
+                f"TrainConfig.env_id must be {PROTOCOL_ENV_ID!r} with a protocol, got "
+                f"{self.env_id!r}"
+            )
+        theirs = sorted(set(self.env_kwargs) & (set(protocol.env_kwargs()) | set(PUSH_KWARGS)))
+        if theirs:
+            raise ValueError(
+                f"TrainConfig.env_kwargs {theirs} are set by the protocol {protocol.name!r}; "
+                "with a protocol env_kwargs may set only the agent's and the reward's settings"
+            )
+        top = max(self.seed + self.n_envs, self.seed + EVAL_SEED_OFFSET + 1)
+        if self.seed < 0 or top > protocol.min_split_seed():
+            raise ValueError(
+                f"TrainConfig.seed {self.seed} would reset envs with seeds up to {top - 1}; "
+                f"with the protocol {protocol.name!r} they must stay in [0, "
+                f"{protocol.min_split_seed()}) (below the splits' seeds)"
+            )
 
     def env_kwargs_full(self) -> dict[str, Any]:
-        """Keyword arguments passed to gymnasium.make."""
-        return {"action_mode": self.action_mode, "controller": self.controller, **self.env_kwargs}
+        """Keyword arguments passed to gymnasium.make (with a protocol, its env kwargs too)."""
+        base: dict[str, Any] = {}
+        if self.protocol is not None:
+            from etsc_gym.benchmark.protocol import get_protocol
+
+            base = get_protocol(self.protocol).env_kwargs()
+        return {
+            "action_mode": self.action_mode,
+            "controller": self.controller,
+            **base,
+            **self.env_kwargs,
+        }
+
+    def make_env(self) -> gym.Env[Any, Any]:
+        """One env of the run (with a protocol: its training randomization set)."""
+        env = gym.make(self.env_id, **self.env_kwargs_full())
+        if self.protocol is not None:
+            from etsc_gym.benchmark.protocol import get_protocol
+
+            env.unwrapped.randomization = get_protocol(self.protocol).training_randomization()  # type: ignore[attr-defined]
+        return env
 
 
 def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
@@ -173,16 +274,15 @@ def make_vec_env(config: TrainConfig, n_envs: int, seed: int) -> VecEnv:
     With n_envs > 1: in subprocesses ("subproc"), one after the other ("dummy") or by threads
     ("threaded"); one env is a DummyVecEnv.
     """
-    kwargs = config.env_kwargs_full()
     register_envs()
     # Build one env here first: a bad argument then raises its ValueError in this process
     # instead of killing the subprocess workers.
-    gym.make(config.env_id, **kwargs).close()
+    config.make_env().close()
 
     def factory(rank: int) -> Any:
         def make() -> gym.Env[Any, Any]:
             register_envs()  # in a spawned worker too
-            env = Monitor(gym.make(config.env_id, **kwargs))
+            env = Monitor(config.make_env())
             env.reset(seed=seed + rank)
             env.action_space.seed(seed + rank)
             return env
@@ -277,7 +377,10 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             tensorboard_log = None
         else:
             tensorboard_log = str(log_dir / "tb")
-    policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
+    policy_kwargs: dict[str, Any] = {
+        "net_arch": list(config.net_arch),
+        "activation_fn": ACTIVATIONS[config.activation],
+    }
     common: dict[str, Any] = {
         "learning_rate": learning_rate_schedule(config),
         "gamma": config.gamma,
@@ -289,6 +392,7 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
     model: BaseAlgorithm
     if config.algo == "ppo":
         policy_kwargs["log_std_init"] = config.log_std_init
+        policy_kwargs["ortho_init"] = config.ortho_init
         model = PPO(
             "MlpPolicy",
             env,
@@ -297,6 +401,10 @@ def build_model(config: TrainConfig, env: VecEnv, log_dir: Path | None) -> BaseA
             gae_lambda=config.gae_lambda,
             n_epochs=config.n_epochs,
             target_kl=config.target_kl,
+            clip_range=config.clip_range,
+            ent_coef=config.ent_coef,
+            vf_coef=config.vf_coef,
+            max_grad_norm=config.max_grad_norm,
             policy_kwargs=policy_kwargs,
             **common,
         )
@@ -359,7 +467,7 @@ def train(
     (out / CONFIG_FILE).write_text(json.dumps(_config_json(config), indent=2) + "\n")
     (out / RUN_INFO_FILE).write_text(json.dumps(run_info(), indent=2) + "\n")
     env = make_vec_env(config, config.n_envs, config.seed)
-    eval_env = make_vec_env(config, 1, config.seed + 10_000)
+    eval_env = make_vec_env(config, 1, config.seed + EVAL_SEED_OFFSET)
     algo = PPO if config.algo == "ppo" else SAC
     model: BaseAlgorithm
     if resume is not None:
