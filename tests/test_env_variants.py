@@ -87,7 +87,7 @@ def test_defaults_reproduce_nominal_bitwise() -> None:
         assert not env.unwrapped.sim.data.xfrc_applied.any()  # type: ignore[attr-defined]
     params = first[0][1]["episode_params"]
     assert params["touchdown_velocity"] == -0.5 and params["friction"] == 1.0
-    assert not (params["mass_scale"] != 1.0).any() and params["push_start_times"].size == 0
+    assert not (params["mass_scale"] != 1.0).any() and params["push_start_times"] == ()
 
 
 # ------------------------------------------------------------------------------ checkers

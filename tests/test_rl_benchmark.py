@@ -80,7 +80,8 @@ def test_training_env_is_the_protocol_env() -> None:
         assert inner.observation_history == 2 and inner.weights["com"] == 2.0
         _, info = env.reset(seed=7)
         params = info["episode_params"]
-        assert params["push_start_times"].shape == (1,) and params["push_forces"].shape == (1, 3)
+        assert np.shape(params["push_start_times"]) == (1,)
+        assert np.shape(params["push_forces"]) == (1, 3)
     finally:
         env.close()
     with pytest.raises(ValueError, match="set by the protocol"):

@@ -131,16 +131,22 @@ def test_vector_env_equals_sync_vector_env(mode: AutoresetMode, num_threads: int
 
 
 def test_differing_push_counts_are_batched() -> None:
-    """Episodes drawing different numbers of pushes give object arrays of each env's draws."""
+    """Episodes drawing different numbers of pushes batch (object arrays), as in SyncVectorEnv."""
     vec = gym.make_vec(ENV_ID, num_envs=4)
+    sync = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="sync")
     singles = [gym.make(ENV_ID) for _ in range(4)]
     _, infos = vec.reset(seed=0)
-    starts = infos["episode_params"]["push_start_times"]
-    for i, env in enumerate(singles):
-        _, info = env.reset(seed=i)
-        _same_value(starts[i], info["episode_params"]["push_start_times"])
-    assert len({len(s) for s in starts}) > 1  # they differ, as SyncVectorEnv cannot batch
+    _, sync_infos = sync.reset(seed=0)
+    for key in ("push_start_times", "push_forces"):
+        batch = infos["episode_params"][key]
+        assert batch.dtype == object
+        for i, env in enumerate(singles):
+            _, info = env.reset(seed=i)
+            _same_value(batch[i], info["episode_params"][key])
+            _same_value(sync_infos["episode_params"][key][i], batch[i])
+    assert len({len(s) for s in infos["episode_params"]["push_start_times"]}) > 1  # they differ
     vec.close()
+    sync.close()
 
 
 def test_reset_mask_seeds_and_time_limit() -> None:

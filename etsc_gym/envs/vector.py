@@ -240,51 +240,6 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             infos,
         )
 
-    def _add_info(
-        self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
-    ) -> dict[str, Any]:
-        """Gymnasium's `VectorEnv._add_info` (the same layout), also for ragged arrays.
-
-        Per key an array of shape (num_envs, ...) (its dtype the first env's value's, by
-        Gymnasium's rule) or a dict of them, and the `_key` mask. One departure: an array of
-        another shape than the first env's (the number of pushes an episode draws,
-        `episode_params["push_start_times"]`) turns the key's batch into an object array of
-        the per-env arrays, where Gymnasium's raises ValueError.
-        """
-        n = self.num_envs
-        for key, value in env_info.items():
-            array: Any = vector_infos.get(key)
-            if key == "final_obs":
-                if array is None:
-                    array = np.full(n, fill_value=None, dtype=object)
-                array[env_num] = value
-            elif isinstance(value, dict):
-                array = self._add_info({} if array is None else array, value, env_num)
-            else:
-                if array is None:
-                    if type(value) in (int, float, bool) or isinstance(value, np.number):
-                        array = np.zeros(n, dtype=type(value))
-                    elif isinstance(value, np.ndarray):
-                        array = np.zeros((n, *value.shape), dtype=value.dtype)
-                    else:
-                        array = np.full(n, fill_value=None, dtype=object)
-                elif (
-                    isinstance(value, np.ndarray)
-                    and array.dtype != object
-                    and array.shape[1:] != value.shape
-                ):
-                    ragged = np.full(n, fill_value=None, dtype=object)
-                    for i in np.flatnonzero(vector_infos[f"_{key}"]):
-                        ragged[i] = array[i]
-                    array = ragged
-                array[env_num] = value
-            mask = vector_infos.get(f"_{key}")
-            if mask is None:
-                mask = np.zeros(n, dtype=np.bool_)
-            mask[env_num] = True
-            vector_infos[key], vector_infos[f"_{key}"] = array, mask
-        return vector_infos
-
     def _gather_observations(self) -> np.ndarray:
         self._observations = concatenate(
             self.single_observation_space, self._env_obs, self._observations

@@ -343,8 +343,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     `info["episode_params"]` of `reset()` holds the draws: `touchdown_velocity` [m/s],
     `mass_scale` (per MuJoCo body, 1 for the world body), `total_mass` [kg], `friction`,
-    `push_start_times` [s] (k,) and `push_forces` [N] (k, 3) (the nominal values when not
-    drawn; `env.unwrapped.episode_params` is the same). Each step's info has `push_active` (a
+    `push_start_times` [s] (a tuple of the k start times) and `push_forces` [N] (a tuple of k
+    (x, y, z) tuples; tuples, as k differs between episodes, so that Gymnasium's vector envs
+    batch them as object arrays) (the nominal values when not drawn;
+    `env.unwrapped.episode_params` is the same). Each step's info has `push_active` (a
     push acted during one of the step's ticks) and `push_force_vector` [N] (the force of the
     last pushed tick of the step, zeros if none); `reset()` reports False and zeros.
 
@@ -678,8 +680,10 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "mass_scale": np.ones(n_bodies) if draw.mass_scale is None else draw.mass_scale.copy(),
             "total_mass": sim.total_mass,
             "friction": sim.nominal_friction if draw.friction is None else draw.friction,
-            "push_start_times": draw.pushes.start_times.copy(),
-            "push_forces": draw.pushes.forces.copy(),
+            # Tuples, not arrays: their length is the episode's number of pushes, and
+            # Gymnasium's vector envs batch an info array only when every env's has one shape.
+            "push_start_times": tuple(float(t) for t in draw.pushes.start_times),
+            "push_forces": tuple(tuple(float(x) for x in f) for f in draw.pushes.forces),
         }
 
     def _initial_state(self) -> tuple[np.ndarray | None, np.ndarray | None]:
