@@ -17,6 +17,7 @@ import pytest
 
 import etsc_gym  # noqa: F401  (registers the envs)
 import etsc_gym.envs.march.env as env_module
+import etsc_gym.envs.march.spaces as spaces_module
 from etsc_gym.control.config import CONTROLLERS
 from etsc_gym.control.native import NativeController, native_available, native_module
 from etsc_gym.dynamics import extended as ext
@@ -152,6 +153,69 @@ def test_run_step_rejects_misuse() -> None:
     assert call()[0] == 2  # the good call still runs
 
 
+def _reference_observation(self: env_module.ETSCMarchEnv) -> np.ndarray:
+    """The env's observation by the reference path (copies, the planner's reference)."""
+    return spaces_module.build_observation(
+        self._obs_out, self.sim.observe(), self._measured, self.observation_noise, self.np_random
+    )
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_plan_now_and_views_equal_observe(backend: str) -> None:
+    """plan_now() is the planner's gait phase and planned contact now, observe_views() observe's.
+
+    Checked after every env step of a pushed march (the native run's plan table answers then).
+    """
+    env = gym.make("ETSCMarchPush-v0", backend=backend, push_interval=(0.6, 0.9))
+    env.reset(seed=3)
+    sim = env.unwrapped.sim  # type: ignore[attr-defined]
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-0.2, 0.2, size=28))
+        ref = sim.reference_at(sim.time)
+        assert sim.plan_now() == (ref.gait_phase, ref.planned_contact)
+        now = sim.observe()
+        views = sim.observe_views()
+        fields = (
+            now.joint_positions,
+            now.joint_velocities,
+            now.base_rotation,
+            now.base_angular_velocity,
+            now.null_error_integral,
+        )
+        for view, copy in zip(views, fields, strict=True):
+            np.testing.assert_array_equal(view, copy)
+        if terminated or truncated:
+            break
+    env.close()
+
+
+def test_check_action_fast_path_equals_general_path() -> None:
+    """check_action's float-array path returns the general path's array, and keeps its errors.
+
+    Random float32 / float64 actions inside and outside [-1, 1]; NaN, inf and bad shapes give
+    the general path's ValueError; the caller's array is not changed.
+    """
+    rng = np.random.default_rng(4)
+    shape = (28,)
+    for dtype in (np.float32, np.float64):
+        for _ in range(50):
+            a = rng.uniform(-2.0, 2.0, size=shape).astype(dtype)
+            before = a.copy()
+            fast = spaces_module.check_action(a, shape, "residual")
+            general = spaces_module._checked_action(a, shape, "residual")
+            assert fast.dtype == general.dtype == np.float64
+            np.testing.assert_array_equal(fast, general)
+            np.testing.assert_array_equal(a, before)
+            assert fast is not a
+        bad = rng.uniform(-1.0, 1.0, size=shape).astype(dtype)
+        bad[3] = np.nan
+        with pytest.raises(ValueError, match=r"non-finite values .* indices \[3\]"):
+            spaces_module.check_action(bad, shape, "residual")
+        with pytest.raises(ValueError, match="shape"):
+            spaces_module.check_action(np.zeros(27, dtype=dtype), shape, "residual")
+
+
 def _cases() -> list[tuple[str, str]]:
     cases = []
     for mode in ACTION_MODES:
@@ -180,10 +244,13 @@ def _assert_info_close(a: dict[str, Any], b: dict[str, Any]) -> None:
 def test_env_compiled_glue_equals_python_glue(
     action_mode: str, controller: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """On the same native ticks the env on the compiled summary returns the Python glue's step.
+    """On the same native ticks the env on the compiled glue returns the Python glue's step.
 
-    Observations bitwise (the noise draws from np_random as before), the reward and its terms
-    and every info value to 1e-9 (sums in another order), the same keys and value types.
+    The Python glue: the step summary from the tick rows, the observation from
+    ``sim.observe()`` (the planner's reference) by ``build_observation``, the action checked
+    by the general path. Observations bitwise (the noise draws from np_random as before), the
+    reward and its terms and every info value to 1e-9 (sums in another order), the same keys
+    and value types.
     """
     envs = {
         glue: gym.make(
@@ -205,6 +272,8 @@ def test_env_compiled_glue_equals_python_glue(
         compiled = envs["compiled"].step(action)
         with monkeypatch.context() as m:
             m.setattr(env_module, "step_summary", summarize_ticks)
+            m.setattr(env_module, "check_action", spaces_module._checked_action)
+            m.setattr(env_module.ETSCMarchEnv, "_observation", _reference_observation)
             python = envs["python"].step(action)
         assert compiled[0].dtype == python[0].dtype
         np.testing.assert_array_equal(compiled[0], python[0], err_msg=f"step {step}")

@@ -303,17 +303,51 @@ class MarchSimulation:
 
     def observe(self) -> SimObservation:
         """The current joint and base state, the integrator and the plan now (copies)."""
-        d = self.data
-        t = float(d.time)
+        t = float(self.data.time)
+        q, v, R_B, omega_B, e_N_int = self.observe_views()
         return SimObservation(
             time=t,
-            joint_positions=_frozen_copy(d.qpos[7:]),
-            joint_velocities=_frozen_copy(d.qvel[6:]),
-            base_rotation=_frozen_copy(d.xmat[self._pelvis].reshape(3, 3)),
-            base_angular_velocity=_frozen_copy(d.qvel[3:6]),
-            null_error_integral=_frozen_copy(self._controllers.active.e_N_int),
+            joint_positions=_frozen_copy(q),
+            joint_velocities=_frozen_copy(v),
+            base_rotation=_frozen_copy(R_B),
+            base_angular_velocity=_frozen_copy(omega_B),
+            null_error_integral=_frozen_copy(e_N_int),
             reference=self.planner.reference(t) if math.isfinite(t) else None,
         )
+
+    def observe_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The arrays of :meth:`observe` without copies: views valid until the next tick.
+
+        Returns (q (n,) [rad], q̇ (n,) [rad/s], R_B (3, 3), ω_B (3,) [rad/s], ∫ė_N dt (r,));
+        do not write to them.
+        """
+        d = self.data
+        return (
+            d.qpos[7:],
+            d.qvel[6:],
+            d.xmat[self._pelvis].reshape(3, 3),
+            d.qvel[3:6],
+            self._controllers.active.e_N_int,
+        )
+
+    def plan_now(self) -> tuple[float, tuple[bool, bool]] | None:
+        """(gait phase in [0, 1), planned contact (left, right)) of the plan at the current time.
+
+        The same as ``reference_at(time)``'s ``gait_phase`` and ``planned_contact``, read from
+        the native run's table of the ticks ahead when it holds the current tick at this time
+        (bit for bit the same values), else from the planner. None if the time is not finite.
+        """
+        t = float(self.data.time)
+        if not math.isfinite(t):
+            return None
+        plan = self._plan
+        if plan is not None:
+            row = self._tick - plan.tick0
+            if 0 <= row < len(plan.times) and plan.times[row] == t:
+                left, right = plan.planned[row].tolist()
+                return float(plan.gait_phase[row]), (bool(left), bool(right))
+        ref = self.planner.reference(t)
+        return ref.gait_phase, ref.planned_contact
 
     # ------------------------------------------------------------------ controllers
     def set_controller(self, kind: str) -> None:

@@ -31,6 +31,7 @@ class TickPlan:
     times: np.ndarray
     flat: np.ndarray
     planned: np.ndarray  # (rows, 2) uint8
+    gait_phase: np.ndarray  # (rows,) in [0, 1)
     foot_positions: np.ndarray  # (rows, 2, 3)
     push: np.ndarray
     push_on: np.ndarray  # (rows,) uint8
@@ -74,6 +75,7 @@ def tick_plan(
         times=np.ascontiguousarray(times),
         flat=np.ascontiguousarray(table.flat),
         planned=table.planned_contact.astype(np.uint8),
+        gait_phase=table.gait_phase,
         foot_positions=table.foot_positions,
         push=np.ascontiguousarray(push),
         push_on=push_on.astype(np.uint8),

@@ -36,11 +36,11 @@ from etsc_gym.envs.march.spaces import (
     RESIDUAL_SCALES,
     SELECT_CONTROLLERS,
     action_dim,
-    build_observation,
     check_action,
     gains_from_action,
     history_bounds,
     history_structure,
+    observation_vector,
     select_action_value,
     select_controller,
     stack_history,
@@ -850,9 +850,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         }
 
     def _observation(self) -> np.ndarray:
-        return build_observation(
+        """:func:`build_observation` of the current state (from the simulation's views)."""
+        sim = self.sim
+        return observation_vector(
             self._obs_out,
-            self.sim.observe(),
+            sim.observe_views(),
+            sim.plan_now(),
             self._measured,
             self.observation_noise,
             self.np_random,

@@ -33,6 +33,7 @@ __all__ = [
     "gains_from_action",
     "history_bounds",
     "history_structure",
+    "observation_vector",
     "select_controller",
     "stack_history",
 ]
@@ -105,6 +106,15 @@ def check_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray
     Numbers only: a bool, object, string or other non-numeric array is a ValueError, as is a
     NaN or inf.
     """
+    if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == shape:
+        a = action.astype(np.float64)  # a copy: the caller's array is not clipped
+        if np.isfinite(a).all():
+            return np.clip(a, -1.0, 1.0, out=a)
+    return _checked_action(action, shape, action_mode)
+
+
+def _checked_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray:
+    """:func:`check_action` for any input: the errors."""
     expected = f"an array of {shape[0]} floats (shape {shape}) for action_mode={action_mode!r}"
     try:
         raw = np.asarray(action)
@@ -214,6 +224,30 @@ for _a in (OBS_LOW, OBS_HIGH, OBS_NOISE_MASK):
     _a.flags.writeable = False
 
 
+#: The divisors of the observation's first fields, task_error .. base_angular_velocity in order
+#: (dividing by a vector of equal scalars rounds as dividing by the scalar).
+_SCALED_STOP = OBSERVATION_STRUCTURE["base_angular_velocity"].stop
+_SCALE_DIVISORS = np.concatenate(
+    [
+        _E_SCALE,
+        _E_DOT_SCALE,
+        np.full(4, _NULL_RATE_SCALE),
+        np.full(4, _NULL_INTEGRAL_SCALE),
+        np.full(22, 1.0),
+        np.full(22, 2.0),
+        np.full(3, 1.0),
+        np.full(3, 0.5),
+    ]
+)
+assert _SCALE_DIVISORS.shape == (_SCALED_STOP,)
+_SCALE_DIVISORS.flags.writeable = False
+_GAIT = OBSERVATION_STRUCTURE["gait_phase"].start
+_PLANNED = OBSERVATION_STRUCTURE["planned_contact"].start
+_MEASURED = OBSERVATION_STRUCTURE["measured_contact"].start
+_NO_ERRORS = np.zeros(OBSERVATION_STRUCTURE["null_error_integral"].start)
+_NO_ERRORS.flags.writeable = False
+
+
 def build_observation(
     out: ControlOutput | None,
     now: SimObservation,
@@ -230,24 +264,59 @@ def build_observation(
         noise: std of the Gaussian noise on the scaled fields of :data:`OBS_NOISE_MASK`.
         rng: the generator of the noise (needed when ``noise > 0``).
     """
-    obs = np.zeros(OBS_DIM)
-    S = OBSERVATION_STRUCTURE
-    if out is not None:
-        obs[S["task_error"]] = out.e / _E_SCALE
-        obs[S["task_error_rate"]] = out.e_dot / _E_DOT_SCALE
-        obs[S["null_error_rate"]] = out.e_N_dot / _NULL_RATE_SCALE
-    obs[S["null_error_integral"]] = now.null_error_integral / _NULL_INTEGRAL_SCALE
-    obs[S["joint_positions"]] = now.joint_positions
-    obs[S["joint_velocities"]] = now.joint_velocities / 2.0
-    obs[S["gravity_in_base"]] = -now.base_rotation[2, :]
-    obs[S["base_angular_velocity"]] = now.base_angular_velocity / 0.5
     ref = now.reference
-    if ref is not None:
-        phi = 2.0 * math.pi * ref.gait_phase
-        obs[S["gait_phase"]] = (math.sin(phi), math.cos(phi))
-        obs[S["planned_contact"]] = ref.planned_contact
-    if measured is not None:
-        obs[S["measured_contact"]] = measured.in_contact
+    plan = None if ref is None else (ref.gait_phase, ref.planned_contact)
+    return observation_vector(
+        out,
+        (
+            now.joint_positions,
+            now.joint_velocities,
+            now.base_rotation,
+            now.base_angular_velocity,
+            now.null_error_integral,
+        ),
+        plan,
+        measured,
+        noise,
+        rng,
+    )
+
+
+def observation_vector(
+    out: ControlOutput | None,
+    state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    plan: tuple[float, tuple[bool, bool]] | None,
+    measured: Measured | None,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
+    """:func:`build_observation` from the pieces (what the env step passes, without copies).
+
+    Args:
+        out: the controller output the errors come from (None: zeros).
+        state: (q [rad], q̇ [rad/s], R_B, ω_B [rad/s], ∫ė_N dt), as
+            :meth:`MarchSimulation.observe_views`.
+        plan: (gait phase, planned contact) now (:meth:`MarchSimulation.plan_now`); None: zeros.
+        measured: the contacts measured last (None: zeros).
+        noise: std of the Gaussian noise on the scaled fields of :data:`OBS_NOISE_MASK`.
+        rng: the generator of the noise (needed when ``noise > 0``).
+    """
+    q, v, R_B, omega_B, e_N_int = state
+    errors = (_NO_ERRORS,) if out is None else (out.e, out.e_dot, out.e_N_dot)
+    obs = np.empty(OBS_DIM)
+    np.divide(
+        np.concatenate((*errors, e_N_int, q, v, -R_B[2, :], omega_B)),
+        _SCALE_DIVISORS,
+        out=obs[:_SCALED_STOP],
+    )
+    if plan is None:
+        obs[_GAIT : _PLANNED + 2] = 0.0
+    else:
+        phi = 2.0 * math.pi * plan[0]
+        obs[_GAIT] = math.sin(phi)
+        obs[_GAIT + 1] = math.cos(phi)
+        obs[_PLANNED : _PLANNED + 2] = plan[1]
+    obs[_MEASURED : _MEASURED + 2] = (0.0, 0.0) if measured is None else measured.in_contact
     if not np.isfinite(obs).all():
         np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
     if noise > 0.0:
