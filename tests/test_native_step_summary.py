@@ -9,6 +9,7 @@ returns what an env on the Python glue returns for the same native ticks.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -24,8 +25,8 @@ from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.rewards import StepSummary, step_summary, summarize_ticks
 from etsc_gym.envs.march.spaces import ACTION_MODES, SELECT_CONTROLLERS
 from etsc_gym.sim.randomization import Randomization
-from etsc_gym.sim.records import SUMMARY_COLUMNS, SUMMARY_WIDTH
-from etsc_gym.sim.simulation import MarchSimulation
+from etsc_gym.sim.records import SUMMARY_COLUMNS, SUMMARY_WIDTH, Measured
+from etsc_gym.sim.simulation import MarchSimulation, SimObservation
 
 _OK, _WHY = native_available()
 pytestmark = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")
@@ -187,6 +188,60 @@ def test_plan_now_and_views_equal_observe(backend: str) -> None:
             np.testing.assert_array_equal(view, copy)
         if terminated or truncated:
             break
+    env.close()
+
+
+def test_observation_vector_equals_build_observation() -> None:
+    """observation_vector is build_observation bit for bit at random states, NaN and inf too.
+
+    Random errors, joint states (some past the clip bounds), NaN / inf integrators, the plan
+    at random times or None, measured contacts or None, with and without noise (the same
+    draws from generators of one seed).
+    """
+    env = gym.make("ETSCMarch-v0", backend="python")
+    env.reset(seed=1)
+    sim = env.unwrapped.sim  # type: ignore[attr-defined]
+    rng = np.random.default_rng(8)
+    for trial in range(200):
+        ref = sim.reference_at(float(rng.uniform(0.0, 12.0))) if trial % 4 else None
+        now = SimObservation(
+            time=1.0,
+            joint_positions=rng.normal(0.0, 50.0, size=22),
+            joint_velocities=rng.normal(0.0, 300.0, size=22),
+            base_rotation=rng.normal(size=(3, 3)),
+            base_angular_velocity=rng.normal(size=3),
+            null_error_integral=rng.choice([np.nan, np.inf, -np.inf, 0.3, -2.0], size=4),
+            reference=ref,
+        )
+        out: Any = None
+        if trial % 3:
+            out = SimpleNamespace(
+                e=rng.normal(0.0, 0.5, size=24),
+                e_dot=rng.normal(0.0, 5.0, size=24),
+                e_N_dot=rng.choice([np.nan, 1.0, -40.0], size=4),
+            )
+        measured = None
+        if trial % 5:
+            measured = Measured(
+                in_contact=(bool(trial % 2), bool(trial % 7)), wrenches=np.zeros((2, 6))
+            )
+        noise = 0.0 if trial % 2 else 0.05
+        state = (
+            now.joint_positions,
+            now.joint_velocities,
+            now.base_rotation,
+            now.base_angular_velocity,
+            now.null_error_integral,
+        )
+        plan = None if ref is None else (ref.gait_phase, ref.planned_contact)
+        expected = spaces_module.build_observation(
+            out, now, measured, noise, np.random.default_rng(trial)
+        )
+        got = spaces_module.observation_vector(
+            out, state, plan, measured, noise, np.random.default_rng(trial)
+        )
+        assert got.dtype == expected.dtype == np.float32
+        assert got.tobytes() == expected.tobytes(), trial
     env.close()
 
 

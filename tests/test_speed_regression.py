@@ -368,3 +368,53 @@ def test_bench_floor_parts_add_up() -> None:
     assert res["floor_tick_us"] > 0 and res["floor_mujoco_us"] > 0
     assert res["floor_us"] == pytest.approx(res["floor_tick_us"] + res["floor_mujoco_us"])
     assert res["floor_ratio"] == pytest.approx(res["floor_env_step_us"] / res["floor_us"])
+
+
+def test_bench_ppo_keys_and_ratio() -> None:
+    """bench_ppo (tiny run) gives each env's wall and CPU steps/s and their wall ratio."""
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.bench.ppo import bench_ppo
+    from etsc_gym.bench.report import target_verdicts
+    from etsc_gym.control.native import native_available
+
+    with pytest.raises(ValueError, match="rollout must be an int >= 1"):
+        bench_ppo(64, rollout=0)
+    if not native_available()[0]:
+        pytest.skip("etsc_gym._native is not built")
+    res = bench_ppo(40, rollout=20, batch=10, epochs=1)
+    assert res["ppo_steps"] == 40
+    for tag in ("march_native", "humanoid_v5"):
+        for key in ("ppo_sps_wall", "ppo_sps_cpu"):
+            assert isinstance(res[f"{key}_{tag}"], float) and res[f"{key}_{tag}"] > 0.0
+    assert res["ppo_vs_humanoid"] == pytest.approx(
+        res["ppo_sps_wall_march_native"] / res["ppo_sps_wall_humanoid_v5"]
+    )
+    labels = {row[0]: row for row in target_verdicts(res)}
+    assert labels["SB3 PPO training steps/s, march / Humanoid (--ppo)"][3] in ("PASS", "MISS")
+
+
+def test_bench_ppo_without_sb3_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without stable-baselines3 every PPO figure says to install the rl extra."""
+    import sys
+
+    from etsc_gym.bench.ppo import bench_ppo
+
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    res = bench_ppo(64)
+    figures = {k: v for k, v in res.items() if k != "ppo_steps"}
+    assert len(figures) == 5
+    assert all("needs the rl extra" in v and "[rl]" in v for v in figures.values())
+
+
+def test_bench_ppo_options_parse(capsys: pytest.CaptureFixture[str]) -> None:
+    """`bench --ppo --ppo-steps N` takes N >= 1 and rejects 0 naming the valid range."""
+    from etsc_gym.bench import add_bench_parser
+
+    parser = argparse.ArgumentParser(prog="etsc-gym")
+    add_bench_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["bench", "--ppo", "--ppo-steps", "4096"])
+    assert args.ppo and args.ppo_steps == 4096
+    assert not parser.parse_args(["bench"]).ppo
+    with pytest.raises(SystemExit):
+        parser.parse_args(["bench", "--ppo", "--ppo-steps", "0"])
+    assert "expected an int >= 1" in capsys.readouterr().err

@@ -18,14 +18,17 @@ One run measures, on the study's nominal marching scenario (10 s, -0.5 m/s impac
 - references: raw ``mj_step`` of the same MJCF, and Gymnasium's ``Humanoid-v5`` (random
   actions);
 - ``import etsc_gym`` in a fresh interpreter (min and median of a few) and whether it pulled in
-  torch.
+  torch;
+- with ``--ppo``: stable-baselines3 PPO training throughput (env steps/s, wall and CPU) on
+  ``ETSCMarch-v0`` (native) and ``Humanoid-v5`` with the same settings, and their ratio.
 
 Timings use ``time.perf_counter_ns``; tick figures are medians and 90th percentiles over every
 tick of the march (5000 per controller; ``--quick``: a short version for tests). The machine is
 named in the output. Nothing here changes what the controllers compute.
 
 The package: :mod:`.timing` (helpers), :mod:`.control` (controller, native and QP sections),
-:mod:`.environment` (env, references, import), :mod:`.report` (the table and the targets),
+:mod:`.environment` (env, references, import), :mod:`.floor` (the env step's floor),
+:mod:`.ppo` (PPO training throughput), :mod:`.report` (the table and the targets),
 :mod:`.command` (:func:`run_bench` and the ``bench`` sub-command).
 """
 

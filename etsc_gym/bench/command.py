@@ -12,6 +12,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from etsc_gym.argtypes import positive_int
 from etsc_gym.bench.control import (
     MARCH_DURATION,
     bench_controller,
@@ -21,17 +22,24 @@ from etsc_gym.bench.control import (
 )
 from etsc_gym.bench.environment import bench_env, bench_humanoid_v5, bench_import, bench_mujoco_raw
 from etsc_gym.bench.floor import FLOOR_REPEATS, FLOOR_STEPS, bench_floor
+from etsc_gym.bench.ppo import PPO_STEPS, bench_ppo
 from etsc_gym.bench.report import format_report
 from etsc_gym.bench.timing import machine_info, number
 from etsc_gym.control.config import CONTROLLERS
 
 
-def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_bench(
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+    ppo_steps: int | None = None,
+) -> dict[str, Any]:
     """Measure everything listed in the module docstring in one run; one flat key per figure.
 
     Args:
         quick: a short version (a few hundred ticks, tens of env steps) for tests.
         progress: optional callable receiving the name of each stage as it starts.
+        ppo_steps: also time SB3 PPO training for this many env steps on ETSCMarch-v0 and
+            Humanoid-v5 (:func:`etsc_gym.bench.ppo.bench_ppo`, minutes); None: not.
     """
     say = progress if progress is not None else (lambda _msg: None)
     duration = 0.4 if quick else MARCH_DURATION
@@ -61,6 +69,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
     humanoid_sps = number(results.get("humanoid_v5_sps"))
     if native_sps is not None and humanoid_sps:
         results["env_vs_humanoid_native"] = native_sps / humanoid_sps
+    if ppo_steps is not None:
+        say(f"SB3 PPO training, {ppo_steps} env steps on each env")
+        results.update(bench_ppo(ppo_steps))
     say("import etsc_gym")
     results.update(bench_import(2 if quick else 5))
     return results
@@ -68,7 +79,8 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr))
-    results = run_bench(quick=args.quick, progress=progress)
+    ppo_steps = args.ppo_steps if args.ppo else None
+    results = run_bench(quick=args.quick, progress=progress, ppo_steps=ppo_steps)
     if args.json:
         print(json.dumps(results, indent=2))
     else:
@@ -77,7 +89,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``bench [--json] [--quick]`` on an ``argparse`` sub-parser collection."""
+    """Register ``bench [--json] [--quick] [--ppo [--ppo-steps N]]`` on a sub-parser collection."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         "bench",
         help="measure controller tick, simulation and env speed against the targets",
@@ -85,5 +97,18 @@ def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     parser.add_argument("--json", action="store_true", help="print one flat JSON object")
     parser.add_argument("--quick", action="store_true", help="short runs (for tests)")
+    parser.add_argument(
+        "--ppo",
+        action="store_true",
+        help="also time SB3 PPO training on ETSCMarch-v0 (native) and Humanoid-v5 "
+        "(the rl extra; a few minutes)",
+    )
+    parser.add_argument(
+        "--ppo-steps",
+        type=positive_int,
+        default=PPO_STEPS,
+        metavar="N",
+        help=f"env steps PPO trains on each env with --ppo (default {PPO_STEPS})",
+    )
     parser.set_defaults(func=_cmd_bench)
     return parser

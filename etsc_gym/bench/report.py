@@ -15,6 +15,7 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("env_vs_humanoid_native", ">=", 0.3, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
     ("floor_ratio", "<=", 1.3, "x", "native env step / floor (20 mj_step + 10 ticks)"),
     ("env_sps_ratio_native", ">=", 1.7, "x", "native: 2 envs in SubprocVecEnv / 1 env"),
+    ("ppo_vs_humanoid", ">=", 0.8, "x", "SB3 PPO training steps/s, march / Humanoid (--ppo)"),
     ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
     ("import_time_s", "<", 0.25, "s", "import etsc_gym (median, fresh process)"),
     ("import_pulls_torch", "==", 0.0, "", "import etsc_gym imports torch"),
@@ -115,6 +116,7 @@ def format_report(results: dict[str, Any]) -> str:
         f"20 mj_step {fig('floor_mujoco_us', '.0f', 'µs')})",
         f"  raw mj_step of the same model           {fig('mujoco_raw_sps', '.0f', 'steps/s')}",
         f"  Humanoid-v5 (random actions)            {fig('humanoid_v5_sps', '.0f', 'steps/s')}",
+        *_ppo_rows(results, fig),
         f"  import etsc_gym (min / median)          {results['import_time_min_s']:.3f} / "
         f"{results['import_time_s']:.3f} s",
         f"  one env process RSS (peak)              python {fig('env_rss_mb', '.0f', 'MB')} "
@@ -125,6 +127,19 @@ def format_report(results: dict[str, Any]) -> str:
     for label, value, goal, verdict in target_verdicts(results):
         lines.append(f"  {label:<48s} {value:>12s} {goal:>10s}   {verdict}")
     return "\n".join(lines)
+
+
+def _ppo_rows(results: dict[str, Any], fig: Any) -> list[str]:
+    """The report's rows of SB3 PPO training (``bench --ppo``; none without it)."""
+    if "ppo_steps" not in results:
+        return []
+    lines = [f"  SB3 PPO training, {results['ppo_steps']} env steps, 1 env (wall / CPU steps/s)"]
+    for tag, label in (("march_native", "ETSCMarch-v0 native"), ("humanoid_v5", "Humanoid-v5")):
+        lines.append(
+            f"    {label:<36s}  {fig(f'ppo_sps_wall_{tag}', '.0f', '')}/ "
+            f"{fig(f'ppo_sps_cpu_{tag}', '.0f', '')}"
+        )
+    return lines
 
 
 def _native_rows(results: dict[str, Any]) -> list[str]:

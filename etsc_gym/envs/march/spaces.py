@@ -246,6 +246,7 @@ _PLANNED = OBSERVATION_STRUCTURE["planned_contact"].start
 _MEASURED = OBSERVATION_STRUCTURE["measured_contact"].start
 _NO_ERRORS = np.zeros(OBSERVATION_STRUCTURE["null_error_integral"].start)
 _NO_ERRORS.flags.writeable = False
+_NOISELESS = np.flatnonzero(~OBS_NOISE_MASK)
 
 
 def build_observation(
@@ -264,22 +265,33 @@ def build_observation(
         noise: std of the Gaussian noise on the scaled fields of :data:`OBS_NOISE_MASK`.
         rng: the generator of the noise (needed when ``noise > 0``).
     """
+    obs = np.zeros(OBS_DIM)
+    S = OBSERVATION_STRUCTURE
+    if out is not None:
+        obs[S["task_error"]] = out.e / _E_SCALE
+        obs[S["task_error_rate"]] = out.e_dot / _E_DOT_SCALE
+        obs[S["null_error_rate"]] = out.e_N_dot / _NULL_RATE_SCALE
+    obs[S["null_error_integral"]] = now.null_error_integral / _NULL_INTEGRAL_SCALE
+    obs[S["joint_positions"]] = now.joint_positions
+    obs[S["joint_velocities"]] = now.joint_velocities / 2.0
+    obs[S["gravity_in_base"]] = -now.base_rotation[2, :]
+    obs[S["base_angular_velocity"]] = now.base_angular_velocity / 0.5
     ref = now.reference
-    plan = None if ref is None else (ref.gait_phase, ref.planned_contact)
-    return observation_vector(
-        out,
-        (
-            now.joint_positions,
-            now.joint_velocities,
-            now.base_rotation,
-            now.base_angular_velocity,
-            now.null_error_integral,
-        ),
-        plan,
-        measured,
-        noise,
-        rng,
-    )
+    if ref is not None:
+        phi = 2.0 * math.pi * ref.gait_phase
+        obs[S["gait_phase"]] = (math.sin(phi), math.cos(phi))
+        obs[S["planned_contact"]] = ref.planned_contact
+    if measured is not None:
+        obs[S["measured_contact"]] = measured.in_contact
+    if not np.isfinite(obs).all():
+        np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
+    if noise > 0.0:
+        if rng is None:
+            raise ValueError("build_observation: noise > 0 needs an rng")
+        draws = rng.normal(0.0, noise, size=OBS_DIM)
+        obs += np.where(OBS_NOISE_MASK, draws, 0.0)
+    np.clip(obs, OBS_LOW, OBS_HIGH, out=obs)
+    return obs.astype(np.float32)
 
 
 def observation_vector(
@@ -290,7 +302,11 @@ def observation_vector(
     noise: float = 0.0,
     rng: np.random.Generator | None = None,
 ) -> np.ndarray:
-    """:func:`build_observation` from the pieces (what the env step passes, without copies).
+    """:func:`build_observation` from the pieces (the env step's path), bit for bit the same.
+
+    Fewer numpy calls: the scaled fields in one division (by a vector of the scales, which
+    rounds as dividing by each scale), the clip as minimum and maximum. build_observation stays
+    the readable reference (tests/test_native_step_summary.py compares them at every step).
 
     Args:
         out: the controller output the errors come from (None: zeros).
@@ -323,8 +339,9 @@ def observation_vector(
         if rng is None:
             raise ValueError("build_observation: noise > 0 needs an rng")
         draws = rng.normal(0.0, noise, size=OBS_DIM)
-        obs += np.where(OBS_NOISE_MASK, draws, 0.0)
-    np.clip(obs, OBS_LOW, OBS_HIGH, out=obs)
+        draws[_NOISELESS] = 0.0
+        obs += draws
+    np.minimum(np.maximum(obs, OBS_LOW, out=obs), OBS_HIGH, out=obs)  # np.clip, fewer calls
     return obs.astype(np.float32)
 
 
