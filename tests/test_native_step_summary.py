@@ -85,6 +85,7 @@ def test_compiled_summary_equals_summarize_ticks(kind: str) -> None:
         run = sim.run_ticks(10, residual, tau_max)
         assert run.summary is not None
         native, python = step_summary(run, tau_max), summarize_ticks(run, tau_max)
+        assert native == StepSummary(**vars(native))  # every field set (made without __init__)
         _assert_summary_close(native, python)
         pushed += python.push_active
         out = run.last_output

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
+from etsc_gym.frozen import fast_frozen
 from etsc_gym.sim.records import RUN_SLICES, SUMMARY_COLUMNS, Measured, TicksRecord
 
 __all__ = [
@@ -100,6 +101,26 @@ for _i, (_name, _width) in enumerate(SUMMARY_COLUMNS):
     _SUMMARY_AT[_name] = sum(w for _, w in SUMMARY_COLUMNS[:_i])
 
 
+#: (field, index in the compiled summary) of the float sums of StepSummary.
+_SUM_AT: tuple[tuple[str, int], ...] = tuple(
+    (name, _SUMMARY_AT[name])
+    for name in (
+        "com",
+        "slip",
+        "null",
+        "torque",
+        "com_sq",
+        "null_sq",
+        "tau_sq",
+        "foot_slip",
+        "foot_slip_speed",
+    )
+)
+_TICKS, _PUSH_ACTIVE, _PUSH_FORCE = (_SUMMARY_AT[k] for k in ("ticks", "push_active", "push_force"))
+_HAS_OUTPUT, _SIGMA_MIN = _SUMMARY_AT["has_output"], _SUMMARY_AT["task_jacobian_sigma_min"]
+_NORMS = tuple(_SUMMARY_AT[k] for k in ("delta_G_norm", "delta_C_norm", "Lambda_N_norm"))
+
+
 def step_summary(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
     """The step's :class:`StepSummary`: the native run's if it made one, else summarize_ticks'.
 
@@ -111,31 +132,23 @@ def step_summary(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
     if values is None:
         return summarize_ticks(run, tau_max)
     x = values.tolist()
-    at = _SUMMARY_AT
-    p = at["push_force"]
-    pushed = x[at["push_active"]] > 0.5
+    pushed = x[_PUSH_ACTIVE] > 0.5
     norms = sigma = None
-    if x[at["has_output"]] > 0.5:
-        norms = (x[at["delta_G_norm"]], x[at["delta_C_norm"]], x[at["Lambda_N_norm"]])
-        sigma = x[at["task_jacobian_sigma_min"]]
-    return StepSummary(
-        ticks=int(x[at["ticks"]]),
-        com=x[at["com"]],
-        slip=x[at["slip"]],
-        null=x[at["null"]],
-        torque=x[at["torque"]],
-        com_sq=x[at["com_sq"]],
-        null_sq=x[at["null_sq"]],
-        tau_sq=x[at["tau_sq"]],
-        foot_slip=x[at["foot_slip"]],
-        foot_slip_speed=x[at["foot_slip_speed"]],
+    if x[_HAS_OUTPUT] > 0.5:
+        norms = (x[_NORMS[0]], x[_NORMS[1]], x[_NORMS[2]])
+        sigma = x[_SIGMA_MIN]
+    fields: dict[str, object] = {name: x[i] for name, i in _SUM_AT}
+    fields.update(
+        ticks=int(x[_TICKS]),
         push_active=pushed,
-        push_force=np.array(x[p : p + 3]) if pushed else np.zeros(3),
+        push_force=np.array(x[_PUSH_FORCE : _PUSH_FORCE + 3]) if pushed else np.zeros(3),
         last_output=run.last_output,
         last_measured=run.last_measured,
         norms=norms,
         sigma_min=sigma,
     )
+    # Every field, computed here: the record without its generated __init__ (frozen.py).
+    return fast_frozen(StepSummary, fields)
 
 
 def summarize_ticks(run: TicksRecord, tau_max: np.ndarray) -> StepSummary:
