@@ -14,6 +14,7 @@ import numpy as np
 
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.reference import Reference
+from etsc_gym.frozen import fast_frozen
 
 
 @dataclass(frozen=True)
@@ -310,6 +311,23 @@ def ticks_record(
         last_output: the native run's last controller output.
         summary: the native run's step summary (dropped when `records` follow its rows).
     """
+    if not records and rows is not None and planned is not None and feet is not None:
+        for a in (rows, planned, feet):  # the native run's arrays themselves, as below
+            a.flags.writeable = False
+        # Every field, computed here: the record without its generated __init__ (frozen.py).
+        return fast_frozen(
+            TicksRecord,
+            {
+                "rows": rows,
+                "planned_contact": planned,
+                "foot_references": feet,
+                "last_output": last_output,
+                "last_measured": last_measured,
+                "fell": fell,
+                "diverged": diverged,
+                "summary": summary,
+            },
+        )
     parts = [] if rows is None else [rows]
     plan_parts = [] if planned is None else [planned]
     feet_parts = [] if feet is None else [feet]

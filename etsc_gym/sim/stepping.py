@@ -20,6 +20,7 @@ import numpy as np
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.native import MODE_FEET, NativeController, native_module
 from etsc_gym.dynamics.coordinates import mj_to_pin
+from etsc_gym.frozen import fast_frozen
 from etsc_gym.sim.contacts import ContactSensor
 from etsc_gym.sim.records import (
     RUN_COLUMNS,
@@ -49,6 +50,9 @@ def run_module() -> Any:
             )
         _RUN_MODULE = mod
     return _RUN_MODULE
+
+
+_MEASURED = RUN_SLICES["measured"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -259,19 +263,25 @@ class NativeStepper:
         if has_output and ticks:
             last_output = controller.last_tick_output(MODE_FEET[mode])
         measured: Measured | None = None
-        if ticks and rows[:, RUN_SLICES["measured"]].any():
+        if ticks and rows[:, _MEASURED].any():
             w = np.array(wrenches).reshape(2, 6)
             w.flags.writeable = False
-            measured = Measured(in_contact=(bool(contact[0]), bool(contact[1])), wrenches=w)
-        return NativeRun(
-            ticks=int(ticks),
-            fell=bool(fell),
-            diverged=bool(diverged),
-            rows=rows,
-            planned=plan.planned[row0 : row0 + ticks].astype(bool),
-            feet=plan.foot_positions[row0 : row0 + ticks],
-            last_output=last_output,
-            measured=measured,
-            time_mismatch=stop == "time mismatch",
-            summary=summary,
+            measured = fast_frozen(
+                Measured, {"in_contact": (bool(contact[0]), bool(contact[1])), "wrenches": w}
+            )
+        # Every field, computed here: the records without their generated __init__ (frozen.py).
+        return fast_frozen(
+            NativeRun,
+            {
+                "ticks": int(ticks),
+                "fell": bool(fell),
+                "diverged": bool(diverged),
+                "rows": rows,
+                "planned": plan.planned[row0 : row0 + ticks].astype(bool),
+                "feet": plan.foot_positions[row0 : row0 + ticks],
+                "last_output": last_output,
+                "measured": measured,
+                "time_mismatch": stop == "time mismatch",
+                "summary": summary,
+            },
         )
