@@ -2,9 +2,14 @@
 
 Both envs train stable-baselines3's PPO with the same network and settings (``MlpPolicy``,
 its default [64, 64] networks, ``n_steps`` 2048, ``batch_size`` 64, ``n_epochs`` 10, one env
-in a ``DummyVecEnv``, CPU) for the same number of env steps in this process, one after the
-other; the figures are env steps per second of ``model.learn`` (the rollouts and the updates),
-wall and CPU time, and the ratio ETSCMarch-v0 / Humanoid-v5. Needs the ``rl`` extra.
+in a ``DummyVecEnv``, CPU, torch on one thread) for the same number of env steps in this
+process, one after the other; the figures are env steps per second of ``model.learn`` (the
+rollouts and the updates), wall and CPU time, and the ratio ETSCMarch-v0 / Humanoid-v5.
+Needs the ``rl`` extra.
+
+Torch runs on one thread (``torch.set_num_threads(1)``, restored after): with its default of
+one thread per core, the small networks' operations wait on each other's threads, and on a
+shared machine the figures then swing by several times with the other jobs' load.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ def _train(
 ) -> dict[str, float]:
     """Steps/s (wall, CPU) of PPO learning `n_steps` env steps on one env of `env_id`."""
     import gymnasium
+    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -42,6 +48,8 @@ def _train(
         return Monitor(gymnasium.make(env_id, **kwargs))
 
     vec = DummyVecEnv([make])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     try:
         model = PPO(
             "MlpPolicy",
@@ -58,6 +66,7 @@ def _train(
         wall, cpu = time.perf_counter_ns() - wall0, time.process_time_ns() - cpu0
         steps = int(model.num_timesteps)
     finally:
+        torch.set_num_threads(threads)
         vec.close()
     return {"ppo_sps_wall": steps / (wall * 1e-9), "ppo_sps_cpu": steps / (cpu * 1e-9)}
 
