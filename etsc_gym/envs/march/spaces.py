@@ -108,8 +108,8 @@ def check_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray
     """
     if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == shape:
         a = action.astype(np.float64)  # a copy: the caller's array is not clipped
-        if np.isfinite(a).all():
-            return np.clip(a, -1.0, 1.0, out=a)
+        if np.isfinite(a).all():  # np.clip to [-1, 1] in two ufunc calls
+            return np.minimum(np.maximum(a, -1.0, out=a), 1.0, out=a)
     return _checked_action(action, shape, action_mode)
 
 
