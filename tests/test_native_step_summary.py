@@ -9,6 +9,7 @@ returns what an env on the Python glue returns for the same native ticks.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -17,14 +18,15 @@ import pytest
 
 import etsc_gym  # noqa: F401  (registers the envs)
 import etsc_gym.envs.march.env as env_module
+import etsc_gym.envs.march.spaces as spaces_module
 from etsc_gym.control.config import CONTROLLERS
 from etsc_gym.control.native import NativeController, native_available, native_module
 from etsc_gym.dynamics import extended as ext
 from etsc_gym.envs.march.rewards import StepSummary, step_summary, summarize_ticks
 from etsc_gym.envs.march.spaces import ACTION_MODES, SELECT_CONTROLLERS
 from etsc_gym.sim.randomization import Randomization
-from etsc_gym.sim.records import SUMMARY_COLUMNS, SUMMARY_WIDTH
-from etsc_gym.sim.simulation import MarchSimulation
+from etsc_gym.sim.records import SUMMARY_COLUMNS, SUMMARY_WIDTH, Measured
+from etsc_gym.sim.simulation import MarchSimulation, SimObservation
 
 _OK, _WHY = native_available()
 pytestmark = pytest.mark.skipif(not _OK, reason=f"etsc_gym._native is not built: {_WHY}")
@@ -83,6 +85,7 @@ def test_compiled_summary_equals_summarize_ticks(kind: str) -> None:
         run = sim.run_ticks(10, residual, tau_max)
         assert run.summary is not None
         native, python = step_summary(run, tau_max), summarize_ticks(run, tau_max)
+        assert native == StepSummary(**vars(native))  # every field set (made without __init__)
         _assert_summary_close(native, python)
         pushed += python.push_active
         out = run.last_output
@@ -152,6 +155,123 @@ def test_run_step_rejects_misuse() -> None:
     assert call()[0] == 2  # the good call still runs
 
 
+def _reference_observation(self: env_module.ETSCMarchEnv) -> np.ndarray:
+    """The env's observation by the reference path (copies, the planner's reference)."""
+    return spaces_module.build_observation(
+        self._obs_out, self.sim.observe(), self._measured, self.observation_noise, self.np_random
+    )
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_plan_now_and_views_equal_observe(backend: str) -> None:
+    """plan_now() is the planner's gait phase and planned contact now, observe_views() observe's.
+
+    Checked after every env step of a pushed march (the native run's plan table answers then).
+    """
+    env = gym.make("ETSCMarchPush-v0", backend=backend, push_interval=(0.6, 0.9))
+    env.reset(seed=3)
+    sim = env.unwrapped.sim  # type: ignore[attr-defined]
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-0.2, 0.2, size=28))
+        ref = sim.reference_at(sim.time)
+        assert sim.plan_now() == (ref.gait_phase, ref.planned_contact)
+        now = sim.observe()
+        views = sim.observe_views()
+        fields = (
+            now.joint_positions,
+            now.joint_velocities,
+            now.base_rotation,
+            now.base_angular_velocity,
+            now.null_error_integral,
+        )
+        for view, copy in zip(views, fields, strict=True):
+            np.testing.assert_array_equal(view, copy)
+        if terminated or truncated:
+            break
+    env.close()
+
+
+def test_observation_vector_equals_build_observation() -> None:
+    """observation_vector is build_observation bit for bit at random states, NaN and inf too.
+
+    Random errors, joint states (some past the clip bounds), NaN / inf integrators, the plan
+    at random times or None, measured contacts or None, with and without noise (the same
+    draws from generators of one seed).
+    """
+    env = gym.make("ETSCMarch-v0", backend="python")
+    env.reset(seed=1)
+    sim = env.unwrapped.sim  # type: ignore[attr-defined]
+    rng = np.random.default_rng(8)
+    for trial in range(200):
+        ref = sim.reference_at(float(rng.uniform(0.0, 12.0))) if trial % 4 else None
+        now = SimObservation(
+            time=1.0,
+            joint_positions=rng.normal(0.0, 50.0, size=22),
+            joint_velocities=rng.normal(0.0, 300.0, size=22),
+            base_rotation=rng.normal(size=(3, 3)),
+            base_angular_velocity=rng.normal(size=3),
+            null_error_integral=rng.choice([np.nan, np.inf, -np.inf, 0.3, -2.0], size=4),
+            reference=ref,
+        )
+        out: Any = None
+        if trial % 3:
+            out = SimpleNamespace(
+                e=rng.normal(0.0, 0.5, size=24),
+                e_dot=rng.normal(0.0, 5.0, size=24),
+                e_N_dot=rng.choice([np.nan, 1.0, -40.0], size=4),
+            )
+        measured = None
+        if trial % 5:
+            measured = Measured(
+                in_contact=(bool(trial % 2), bool(trial % 7)), wrenches=np.zeros((2, 6))
+            )
+        noise = 0.0 if trial % 2 else 0.05
+        state = (
+            now.joint_positions,
+            now.joint_velocities,
+            now.base_rotation,
+            now.base_angular_velocity,
+            now.null_error_integral,
+        )
+        plan = None if ref is None else (ref.gait_phase, ref.planned_contact)
+        expected = spaces_module.build_observation(
+            out, now, measured, noise, np.random.default_rng(trial)
+        )
+        got = spaces_module.observation_vector(
+            out, state, plan, measured, noise, np.random.default_rng(trial)
+        )
+        assert got.dtype == expected.dtype == np.float32
+        assert got.tobytes() == expected.tobytes(), trial
+    env.close()
+
+
+def test_check_action_fast_path_equals_general_path() -> None:
+    """check_action's float-array path returns the general path's array, and keeps its errors.
+
+    Random float32 / float64 actions inside and outside [-1, 1]; NaN, inf and bad shapes give
+    the general path's ValueError; the caller's array is not changed.
+    """
+    rng = np.random.default_rng(4)
+    shape = (28,)
+    for dtype in (np.float32, np.float64):
+        for _ in range(50):
+            a = rng.uniform(-2.0, 2.0, size=shape).astype(dtype)
+            before = a.copy()
+            fast = spaces_module.check_action(a, shape, "residual")
+            general = spaces_module._checked_action(a, shape, "residual")
+            assert fast.dtype == general.dtype == np.float64
+            np.testing.assert_array_equal(fast, general)
+            np.testing.assert_array_equal(a, before)
+            assert fast is not a
+        bad = rng.uniform(-1.0, 1.0, size=shape).astype(dtype)
+        bad[3] = np.nan
+        with pytest.raises(ValueError, match=r"non-finite values .* indices \[3\]"):
+            spaces_module.check_action(bad, shape, "residual")
+        with pytest.raises(ValueError, match="shape"):
+            spaces_module.check_action(np.zeros(27, dtype=dtype), shape, "residual")
+
+
 def _cases() -> list[tuple[str, str]]:
     cases = []
     for mode in ACTION_MODES:
@@ -180,10 +300,13 @@ def _assert_info_close(a: dict[str, Any], b: dict[str, Any]) -> None:
 def test_env_compiled_glue_equals_python_glue(
     action_mode: str, controller: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """On the same native ticks the env on the compiled summary returns the Python glue's step.
+    """On the same native ticks the env on the compiled glue returns the Python glue's step.
 
-    Observations bitwise (the noise draws from np_random as before), the reward and its terms
-    and every info value to 1e-9 (sums in another order), the same keys and value types.
+    The Python glue: the step summary from the tick rows, the observation from
+    ``sim.observe()`` (the planner's reference) by ``build_observation``, the action checked
+    by the general path. Observations bitwise (the noise draws from np_random as before), the
+    reward and its terms and every info value to 1e-9 (sums in another order), the same keys
+    and value types.
     """
     envs = {
         glue: gym.make(
@@ -205,6 +328,8 @@ def test_env_compiled_glue_equals_python_glue(
         compiled = envs["compiled"].step(action)
         with monkeypatch.context() as m:
             m.setattr(env_module, "step_summary", summarize_ticks)
+            m.setattr(env_module, "check_action", spaces_module._checked_action)
+            m.setattr(env_module.ETSCMarchEnv, "_observation", _reference_observation)
             python = envs["python"].step(action)
         assert compiled[0].dtype == python[0].dtype
         np.testing.assert_array_equal(compiled[0], python[0], err_msg=f"step {step}")
