@@ -2,7 +2,7 @@
 
 On the native backend the env takes the step summary (the reward sums, foot slip, pushes) and
 the last tick's norms (‖δ_G‖, ‖δ_C‖, ‖Λ̃_N‖_F) from the compiled run; the Python
-:func:`summarize_ticks` and ``ETSCMarchEnv._diagnostics`` stay the reference. The compiled
+:func:`summarize_ticks` and ``etsc_gym.envs.march.diagnostics`` stay the reference. The compiled
 summary equals the Python one of the same rows at every step, and an env on the compiled glue
 returns what an env on the Python glue returns for the same native ticks.
 """

@@ -24,12 +24,11 @@ from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import Controller, resolve_backend
 from etsc_gym.control.qp.config import ContactQPConfig
-from etsc_gym.dynamics import extended as ext
+from etsc_gym.envs.march.diagnostics import diagnostics, reset_health, start_health, step_health
 from etsc_gym.envs.march.latency import DelayLine, StepSchedule, join_records
 from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, step_summary
 from etsc_gym.envs.march.spaces import (
     ACTION_MODES,
-    GAIN_NAMES,
     OBS_HIGH,
     OBS_LOW,
     OBSERVATION_STRUCTURE,
@@ -656,9 +655,9 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             hold_torque(sim.model, sim.data, self._obs_out.tau)
         self._pending.clear()
         self._residual = None
-        info = self._diagnostics(self._obs_out, self._measured)
+        info = diagnostics(self.sim, self._obs_out, self._measured)
         info.update(push_active=False, push_force_vector=np.zeros(3))
-        info.update(self._reset_health(self._obs_out))
+        info.update(reset_health(self._obs_out))
         info["episode_params"] = {
             k: (x.copy() if isinstance(x, np.ndarray) else x)
             for k, x in self.episode_params.items()
@@ -746,7 +745,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def _step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         sim = self.sim
         failures0 = sim.qp_failures
-        saturations0 = self._start_health()
+        saturations0 = start_health(self.controllers.values())
         run, observed = self._run_step(a)
         summary = step_summary(run, self._tau_max)
         self._steps += 1
@@ -765,9 +764,17 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
         info: dict[str, Any] = dict(terms)
         norms = summary.norms if summary.last_measured is not None else None
-        info.update(self._diagnostics(summary.last_output, self._measured, norms, failures))
+        info.update(diagnostics(sim, summary.last_output, self._measured, norms, failures))
         info.update(
-            self._step_health(saturations0, summary.ticks, qp_failed, failures, summary.sigma_min)
+            step_health(
+                self.controllers.values(),
+                self.active_controller,
+                saturations0,
+                summary.ticks,
+                qp_failed,
+                failures,
+                summary.sigma_min,
+            )
         )
         n = max(summary.ticks, 1)
         info.update(
@@ -807,57 +814,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             return self._obs_history[-1]
         return stack_history(self._obs_history, self._action_history)
 
-    def _start_health(self) -> int:
-        """Zero the controllers' torque-over-limit peaks; their saturated ticks so far."""
-        total = 0
-        for c in self.controllers.values():
-            c.torque_over_limit_peak = 0.0
-            total += c.torque_saturations
-        return total
-
-    def _step_health(
-        self,
-        saturations0: int,
-        ticks: int,
-        qp_failed: bool,
-        failures: int,
-        sigma_min: float | None = None,
-    ) -> dict[str, Any]:
-        """The controller-health diagnostics of a step (class docs, "Diagnostics").
-
-        `failures` is ``sim.qp_failures`` after the step; `sigma_min` σ_min(Ĵ_T) of the active
-        controller's last tick when the native run computed it (None: ask the controller).
-        """
-        held = self.controllers.values()
-        saturated = sum(c.torque_saturations for c in held) - saturations0
-        active = self.active_controller
-        return {
-            "qp_failed": bool(qp_failed),
-            "qp_fallbacks": failures,
-            "qp_iterations": int(active.qp_iterations),
-            "qp_kkt_residual": float(active.qp_kkt_residual()),
-            "task_jacobian_sigma_min": (
-                float(active.task_jacobian_sigma_min()) if sigma_min is None else sigma_min
-            ),
-            "torque_saturation_frac": saturated / ticks if ticks else 0.0,
-            "torque_over_limit_max": max(c.torque_over_limit_peak for c in held),
-        }
-
-    def _reset_health(self, out: ControlOutput | None) -> dict[str, Any]:
-        """The health diagnostics of `reset()`: the probe's σ_min, no tick yet."""
-        sigma = 0.0
-        if out is not None:
-            sigma = float(np.linalg.svd(out.state.J_hat_T, compute_uv=False)[-1])
-        return {
-            "qp_failed": False,
-            "qp_fallbacks": 0,
-            "qp_iterations": 0,
-            "qp_kkt_residual": 0.0,
-            "task_jacobian_sigma_min": sigma,
-            "torque_saturation_frac": 0.0,
-            "torque_over_limit_max": 0.0,
-        }
-
     def _observation(self) -> np.ndarray:
         """:func:`build_observation` of the current state (from the simulation's views)."""
         sim = self.sim
@@ -869,50 +825,6 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.observation_noise,
             self.np_random,
         )
-
-    def _diagnostics(
-        self,
-        out: ControlOutput | None,
-        measured: Measured | None,
-        norms: tuple[float, float, float] | None = None,
-        failures: int | None = None,
-    ) -> dict[str, Any]:
-        """The diagnostics of `out` against `measured` (class docs, "Diagnostics").
-
-        `norms` are (‖δ_G‖, ‖δ_C‖, ‖Λ̃_N‖_F) of `out` computed by the native run against the
-        same `measured` (then not computed again here); `failures` is ``sim.qp_failures``
-        (None: read it).
-        """
-        sim = self.sim
-        info: dict[str, Any] = {
-            "delta_G_norm": 0.0,
-            "delta_C_norm": 0.0,
-            "Lambda_N_norm": 0.0,
-            "qp_status": "none",
-        }
-        if out is not None and norms is not None:
-            info["delta_G_norm"], info["delta_C_norm"], info["Lambda_N_norm"] = norms
-            info["qp_status"] = out.qp_status
-        elif out is not None:
-            info["delta_G_norm"] = float(np.linalg.norm(out.delta_G))
-            if measured is not None:
-                planned = out.lambda_tilde[:12].reshape(2, 6)[:, :3]
-                info["delta_C_norm"] = float(np.linalg.norm(planned - measured.wrenches[:, :3]))
-            L_N = ext.null_task_inertia(out.space.T_E_inv, out.state.M_xi, out.space.r)
-            info["Lambda_N_norm"] = float(np.linalg.norm(L_N))
-            info["qp_status"] = out.qp_status
-        info.update(
-            qp_failures=sim.qp_failures if failures is None else failures,
-            controller=sim.controller_kind,
-            gains={name: getattr(sim.gains, name) for name in GAIN_NAMES},
-            fell=bool(sim.fell),
-            diverged=bool(sim.diverged),
-            time=sim.time,
-        )
-        for key in ("delta_G_norm", "delta_C_norm", "Lambda_N_norm"):
-            if not math.isfinite(info[key]):
-                info[key] = float("inf")
-        return info
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:
