@@ -5,7 +5,7 @@ per second of wall time) of one plain ``ETSCMarchEnv``, of ``ETSCMarchVectorEnv`
 and n threads for n = 1, 2 (and 4, 8 when the machine has more than 2 cores) and of SB3's
 ``SubprocVecEnv`` with 2 envs, as medians over repeats that interleave the configurations (so
 a change of the machine's load hits them all alike), and each one's ratio to one plain env.
-It also splits one env step into the compiled ``run_ticks`` call (which releases the GIL and
+It also splits one env step into the compiled call (``run_step``, which releases the GIL and
 so runs in parallel) and the rest, the Python glue that the threads run one at a time: the
 serial fraction s bounds the speedup of any number of threads by 1 / s.
 """
@@ -44,7 +44,7 @@ def _timed_steps(step: Callable[[], None], n_steps: int) -> tuple[float, float]:
 
 
 class _TimedRunModule:
-    """``etsc_gym._native`` whose ``run_ticks`` adds its CPU time to ``ns`` (the rest as is)."""
+    """``etsc_gym._native`` whose compiled calls add their CPU time to ``ns`` (the rest as is)."""
 
     def __init__(self, module: Any) -> None:
         self._module = module
@@ -57,6 +57,13 @@ class _TimedRunModule:
         t0 = time.thread_time_ns()
         try:
             return self._module.run_ticks(*args)
+        finally:
+            self.ns += time.thread_time_ns() - t0
+
+    def run_step(self, *args: Any) -> Any:
+        t0 = time.thread_time_ns()
+        try:
+            return self._module.run_step(*args)
         finally:
             self.ns += time.thread_time_ns() - t0
 
@@ -86,7 +93,7 @@ def free_thread_cores(n_threads: int = 2, megabytes: int = 16, rounds: int = 6) 
 
 
 def serial_fraction(n_steps: int) -> dict[str, float]:
-    """One native env's step split into the compiled run_ticks call and the glue [µs/step].
+    """One native env's step split into the compiled call (run_step) and the glue [µs/step].
 
     CPU time of the stepping thread (``time.thread_time``), so a loaded machine's waits do not
     count. ``vector_serial_fraction`` = glue / step: the share of a step that holds the GIL.
@@ -117,7 +124,7 @@ def serial_fraction(n_steps: int) -> dict[str, float]:
     tick_us = timed.ns * 1e-3 / steps
     return {
         "vector_step_us": step_us,
-        "vector_run_ticks_us": tick_us,
+        "vector_compiled_us": tick_us,
         "vector_glue_us": step_us - tick_us,
         "vector_serial_fraction": (step_us - tick_us) / step_us,
     }
@@ -260,8 +267,8 @@ def format_vector(results: dict[str, Any]) -> list[str]:
         f"{results['vector_free_thread_cores']:.2f} cores"
     )
     lines.append(
-        f"  one step (CPU): {results['vector_step_us']:.0f} µs, compiled run_ticks "
-        f"{results['vector_run_ticks_us']:.0f} µs, Python glue {results['vector_glue_us']:.0f}"
+        f"  one step (CPU): {results['vector_step_us']:.0f} µs, compiled call "
+        f"{results['vector_compiled_us']:.0f} µs, Python glue {results['vector_glue_us']:.0f}"
         f" µs: serial fraction {results['vector_serial_fraction']:.2f} (speedup <= "
         f"{1.0 / results['vector_serial_fraction']:.1f}x)"
     )
