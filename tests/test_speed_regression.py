@@ -357,6 +357,8 @@ def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> N
     assert keys <= set(results), sorted(keys - set(results))
     assert results["quick"] is True
     assert format_vector(results)[1].startswith("threaded vector env")
+    if results["backend_native"]:  # the compiled call and the glue are both part of a step
+        assert 0.0 < results["vector_serial_fraction"] < 1.0
 
 
 def test_bench_floor_parts_add_up() -> None:
