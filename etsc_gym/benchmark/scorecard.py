@@ -24,8 +24,6 @@ a stratified bootstrap interval (seeds resampled within each cell).
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +33,7 @@ from scipy.optimize import isotonic_regression
 
 from etsc_gym.benchmark.agents import seed_groups
 from etsc_gym.benchmark.protocol import Protocol
+from etsc_gym.reports import write_report_files
 from etsc_gym.sim.health import HEALTH_COLUMNS, aggregate_health
 
 __all__ = [
@@ -582,12 +581,6 @@ def plot_scorecard(card: dict[str, Any], out: Path) -> list[Path]:
 
 def write_scorecard(card: dict[str, Any], out: Path) -> list[Path]:
     """scorecard.json, scorecard.md and the figures (without matplotlib: no figures)."""
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "scorecard.json", out / "scorecard.md"]
-    paths[0].write_text(json.dumps(card, indent=2) + "\n")
-    paths[1].write_text(markdown(card))
-    try:
-        paths += plot_scorecard(card, out)
-    except ImportError as exc:  # matplotlib is the "plots" extra
-        print(f"figures skipped: {exc}", file=sys.stderr)
-    return paths
+    return write_report_files(
+        out, "scorecard", card, markdown(card), lambda: plot_scorecard(card, out)
+    )

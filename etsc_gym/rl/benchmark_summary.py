@@ -10,10 +10,10 @@ line) and ``test_falls.png`` (test falls of every selected policy and of that ag
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Any
+
+from etsc_gym.reports import write_report_files
 
 __all__ = ["benchmark_markdown", "plot_benchmark", "write_benchmark_summary"]
 
@@ -158,12 +158,6 @@ def plot_benchmark(summary: dict[str, Any], out: Path) -> list[Path]:
 
 def write_benchmark_summary(summary: dict[str, Any], out: Path) -> list[Path]:
     """summary.json, summary.md and the figures (without matplotlib: no figures)."""
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "summary.json", out / "summary.md"]
-    paths[0].write_text(json.dumps(summary, indent=2) + "\n")
-    paths[1].write_text(benchmark_markdown(summary))
-    try:
-        paths += plot_benchmark(summary, out)
-    except ImportError as exc:  # matplotlib is the "plots" extra
-        print(f"figures skipped: {exc}", file=sys.stderr)
-    return paths
+    return write_report_files(
+        out, "summary", summary, benchmark_markdown(summary), lambda: plot_benchmark(summary, out)
+    )

@@ -11,9 +11,7 @@ a plot.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +22,7 @@ import numpy as np
 from etsc_gym.control.config import PAPER_CONTROLLERS
 from etsc_gym.envs.evaluate import evaluate_baseline
 from etsc_gym.envs.march.spaces import constant_action
+from etsc_gym.reports import write_report_files
 
 #: (metric key, title, multiplier for display, unit).
 METRICS: tuple[tuple[str, str, float, str], ...] = (
@@ -361,15 +360,13 @@ def plot(report: dict[str, Any], path: Path) -> Path:
 
 def write_report(report: dict[str, Any], out_dir: Path) -> list[Path]:
     """evaluation.json, evaluation.md and evaluation.png in out_dir."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [out_dir / "evaluation.json", out_dir / "evaluation.md"]
-    paths[0].write_text(json.dumps(report, indent=2) + "\n")
-    paths[1].write_text(markdown_table(report))
-    try:
-        paths.append(plot(report, out_dir / "evaluation.png"))
-    except ImportError as exc:  # matplotlib is the "plots" extra
-        print(f"plot skipped: {exc}", file=sys.stderr)
-    return paths
+    return write_report_files(
+        out_dir,
+        "evaluation",
+        report,
+        markdown_table(report),
+        lambda: [plot(report, out_dir / "evaluation.png")],
+    )
 
 
 def cmd_evaluate_policy(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> int:

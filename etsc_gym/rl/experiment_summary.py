@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from etsc_gym.reports import write_report_files
 from etsc_gym.rl.evaluate import METRICS
 
 SUMMARY_FILE = "summary.json"
@@ -217,12 +216,10 @@ def plot_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
 
 def write_summary(summary: dict[str, Any], summary_dir: Path) -> list[Path]:
     """summary.json, summary.md and (with matplotlib) the plots in summary_dir."""
-    summary_dir.mkdir(parents=True, exist_ok=True)
-    paths = [summary_dir / SUMMARY_FILE, summary_dir / "summary.md"]
-    paths[0].write_text(json.dumps(summary, indent=2) + "\n")
-    paths[1].write_text(markdown_summary(summary))
-    try:
-        paths += plot_summary(summary, summary_dir)
-    except ImportError as exc:  # matplotlib is the "plots" extra
-        print(f"plots skipped: {exc}", file=sys.stderr)
-    return paths
+    return write_report_files(
+        summary_dir,
+        Path(SUMMARY_FILE).stem,
+        summary,
+        markdown_summary(summary),
+        lambda: plot_summary(summary, summary_dir),
+    )
