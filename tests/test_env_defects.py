@@ -1,4 +1,4 @@
-"""Defects a new user hit (issue 10): reset noise, pickling, time limits, tick consistency."""
+"""Defects a new user hit: reset noise, pickling, time limits, tick consistency."""
 
 from __future__ import annotations
 

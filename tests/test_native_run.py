@@ -1,4 +1,4 @@
-"""The env step's ticks in one native call (issue 9 stage 3) against its references.
+"""The env step's ticks in one native call (`run_ticks`, `run_step`) against their references.
 
 ``MarchSimulation.run_ticks`` with the native backend runs its ticks in one call of
 ``etsc_gym._native.run_ticks``, reading the references and pushes from tables
