@@ -14,7 +14,7 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("env_sps_1_native", ">=", 1000.0, "steps/s", "ETSCMarch-v0 native, 1 env"),
     ("env_vs_humanoid_native", ">=", 0.3, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
     ("floor_ratio", "<=", 1.3, "x", "native env step / floor (20 mj_step + 10 ticks)"),
-    ("env_sps_ratio_native", ">=", 1.7, "x", "native: 2 envs in SubprocVecEnv / 1 env"),
+    ("vector_ratio_2", ">=", 1.8, "x", "native: 2 envs on 2 threads (vector env) / 1 env"),
     ("ppo_vs_humanoid", ">=", 0.8, "x", "SB3 PPO training steps/s, march / Humanoid (--ppo)"),
     ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
     ("import_time_s", "<", 0.25, "s", "import etsc_gym (median, fresh process)"),
