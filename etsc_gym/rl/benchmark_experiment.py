@@ -30,7 +30,6 @@ resumes):
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -129,21 +128,14 @@ def run_benchmark_experiment(
         train_only: stop after training.
         progress: the runner's progress bars.
     """
-    from etsc_gym.control.native import BACKEND_ENV
-    from etsc_gym.control.native import resolve_backend as resolve_compute_backend
     from etsc_gym.rl.benchmark_summary import write_benchmark_summary
-    from etsc_gym.rl.train import config_from_dict, train_seeds
+    from etsc_gym.rl.experiment import train_stage
 
     if config.protocol is None:
         raise ValueError("run_benchmark_experiment needs a config with a protocol")
     protocol: Protocol = get_protocol(config.protocol)
-    if config.compute_backend is not None:
-        os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
-    compute_backend = resolve_compute_backend()
     summary_dir = summary_dir or out
     out.mkdir(parents=True, exist_ok=True)
-    (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
-    train_config = config_from_dict(config.train)
     serial = backend == "serial"
     timings_file = out / TIMINGS_FILE
     earlier: dict[str, float] = (
@@ -157,15 +149,7 @@ def run_benchmark_experiment(
         timings_file.write_text(json.dumps({**earlier, **timings}, indent=2) + "\n")
 
     t0 = time.perf_counter()
-    runs = train_seeds(
-        train_config,
-        list(config.seeds),
-        out,
-        backend=backend,
-        address=address,
-        skip_done=True,
-        cpus_per_seed=config.cpus_per_seed,
-    )
+    train_config, compute_backend, runs = train_stage(config, out, backend, address)
     stage_done("train_s", t0)
     if train_only:
         return {"runs": [str(r) for r in runs], "timings_s": timings}

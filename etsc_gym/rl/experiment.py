@@ -36,7 +36,7 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from etsc_gym.rl.comparison import agent_summary, best_baseline, compare_to_baselines, verdict
 from etsc_gym.rl.evaluate import Agent, evaluate_agents
@@ -44,7 +44,41 @@ from etsc_gym.rl.experiment_config import ExperimentConfig, reference_agent
 from etsc_gym.rl.experiment_summary import write_summary
 from etsc_gym.rl.selection import com_held, select_policy, validate_baselines, validate_runs
 
+if TYPE_CHECKING:
+    from etsc_gym.rl.train import TrainConfig
+
 TEST_FILE = "test_episodes.json"
+
+
+def train_stage(
+    config: ExperimentConfig, out: Path, backend: str, address: str | None
+) -> tuple[TrainConfig, str, list[Path]]:
+    """The first stage of both experiments: set up `out` and train every seed.
+
+    Sets the config's compute backend for this process and the Ray workers it starts, writes
+    ``out/experiment_config.json`` and trains the seeds into ``out/seed<k>/`` (a seed already
+    trained is kept). Returns the training config, the compute backend in use and the runs.
+    """
+    from etsc_gym.control.native import BACKEND_ENV
+    from etsc_gym.control.native import resolve_backend as resolve_compute_backend
+    from etsc_gym.rl.train import config_from_dict, train_seeds
+
+    if config.compute_backend is not None:
+        os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
+    compute_backend = resolve_compute_backend()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
+    train_config = config_from_dict(config.train)
+    runs = train_seeds(
+        train_config,
+        list(config.seeds),
+        out,
+        backend=backend,
+        address=address,
+        skip_done=True,
+        cpus_per_seed=config.cpus_per_seed,
+    )
+    return train_config, compute_backend, runs
 
 
 def run_experiment(
@@ -66,9 +100,7 @@ def run_experiment(
         train_only: stop after training (e.g. to evaluate later on another machine).
     """
     from etsc_gym.control.native import BACKEND_ENV
-    from etsc_gym.control.native import resolve_backend as resolve_compute_backend
     from etsc_gym.rl.parallel import resolve_backend
-    from etsc_gym.rl.train import config_from_dict, train_seeds
 
     backend = resolve_backend(backend, address)
     if config.protocol is not None:
@@ -77,25 +109,11 @@ def run_experiment(
         return run_benchmark_experiment(
             config, out, summary_dir, backend=backend, address=address, train_only=train_only
         )
-    if config.compute_backend is not None:
-        os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
-    compute_backend = resolve_compute_backend()
     summary_dir = summary_dir or out
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
-    train_config = config_from_dict(config.train)
     timings: dict[str, float] = {}
 
     t0 = time.perf_counter()
-    runs = train_seeds(
-        train_config,
-        list(config.seeds),
-        out,
-        backend=backend,
-        address=address,
-        skip_done=True,
-        cpus_per_seed=config.cpus_per_seed,
-    )
+    train_config, compute_backend, runs = train_stage(config, out, backend, address)
     timings["train_s"] = time.perf_counter() - t0
     if train_only:
         return {"runs": [str(r) for r in runs], "timings_s": timings}
