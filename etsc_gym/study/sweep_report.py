@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -342,9 +342,9 @@ def markdown(data: dict[str, Any]) -> str:
     lines.append("")
     lines.append("All columns: medians over the runs (a few violent falls dominate the means).")
 
-    lines += ["", "## Means over the runs that survived", ""]
-    for key, title, scale, fmt in TRACKING:
-        lines += [
+    def cell_table(title: str, cell: Callable[[str, float, float], str]) -> list[str]:
+        """`cell(controller, touchdown, push)` per cell (rows) and controller (columns)."""
+        table = [
             f"### {title}",
             "",
             "| touchdown [m/s] | push [N] | " + " | ".join(c.upper() for c in controllers) + " |",
@@ -352,9 +352,19 @@ def markdown(data: dict[str, Any]) -> str:
         ]
         for v in speeds:
             for f in pushes:
-                row = [_fmt(summaries[(c, v, f)][key], fmt, scale) for c in controllers]
-                lines.append(f"| {v:g} | {f:g} | " + " | ".join(row) + " |")
-        lines.append("")
+                row = [cell(c, v, f) for c in controllers]
+                table.append(f"| {v:g} | {f:g} | " + " | ".join(row) + " |")
+        return [*table, ""]
+
+    lines += ["", "## Means over the runs that survived", ""]
+    for key, title, scale, fmt in TRACKING:
+
+        def mean(
+            c: str, v: float, f: float, key: str = key, fmt: str = fmt, scale: float = scale
+        ) -> str:
+            return _fmt(summaries[(c, v, f)][key], fmt, scale)
+
+        lines += cell_table(title, mean)
 
     lines += [
         "## Controller health",
@@ -366,18 +376,12 @@ def markdown(data: dict[str, Any]) -> str:
         "",
     ]
     for key, _, _, title, fmt in HEALTH_COLUMNS:
-        lines += [
-            f"### {title}",
-            "",
-            "| touchdown [m/s] | push [N] | " + " | ".join(c.upper() for c in controllers) + " |",
-            "|---|---|" + "---|" * len(controllers),
-        ]
-        for v in speeds:
-            for f in pushes:
-                values = [summaries[(c, v, f)]["health"][key] for c in controllers]
-                row = ["-" if x is None else fmt.format(x) for x in values]
-                lines.append(f"| {v:g} | {f:g} | " + " | ".join(row) + " |")
-        lines.append("")
+
+        def health(c: str, v: float, f: float, key: str = key, fmt: str = fmt) -> str:
+            x = summaries[(c, v, f)]["health"][key]
+            return "-" if x is None else fmt.format(x)
+
+        lines += cell_table(title, health)
 
     lines += [
         "## Paired survival",
