@@ -24,6 +24,7 @@ a stratified bootstrap interval (seeds resampled within each cell).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -433,44 +434,35 @@ def markdown(card: dict[str, Any]) -> str:
             f"{a['errors']} |"
         )
     lines += _health_lines(card)
-    impulses = proto["impulses_Ns"]
-    lines += [
-        "",
+    agents = card["agents"]
+
+    def agent_table(
+        caption: str, columns: list[str], cells: Callable[[dict[str, Any]], list[str]]
+    ) -> list[str]:
+        """A row per agent: `cells(agent)`, under the column headers `columns`."""
+        table = ["", caption, "", "| agent | " + " | ".join(columns) + " |"]
+        table.append("|---|" + "---|" * len(columns))
+        table += [f"| {name} | " + " | ".join(cells(a)) + " |" for name, a in agents.items()]
+        return table
+
+    lines += agent_table(
         "Fall rate [%] per push impulse (the survival curve):",
-        "",
-        "| agent | " + " | ".join(f"{j:g} N s" for j in impulses) + " |",
-        "|---|" + "---|" * len(impulses),
-    ]
-    for name, a in card["agents"].items():
-        lines.append(
-            f"| {name} | " + " | ".join(_pct(r["fall_rate"]) for r in a["by_impulse"]) + " |"
-        )
-    phases = list(proto["phases"])
-    lines += [
-        "",
+        [f"{j:g} N s" for j in proto["impulses_Ns"]],
+        lambda a: [_pct(r["fall_rate"]) for r in a["by_impulse"]],
+    )
+    lines += agent_table(
         "Fall rate [%] per gait phase at the push onset:",
-        "",
-        "| agent | " + " | ".join(p.replace("_", " ") for p in phases) + " |",
-        "|---|" + "---|" * len(phases),
-    ]
-    for name, a in card["agents"].items():
-        lines.append(
-            f"| {name} | " + " | ".join(_pct(r["fall_rate"]) for r in a["by_phase"]) + " |"
-        )
-    dirs = proto["directions_deg"]
-    lines += [
-        "",
+        [p.replace("_", " ") for p in proto["phases"]],
+        lambda a: [_pct(r["fall_rate"]) for r in a["by_phase"]],
+    )
+    lines += agent_table(
         "J50 [N s] per push direction (0 deg: forward, 90 deg: to the robot's left):",
-        "",
-        "| agent | " + " | ".join(f"{d:g}°" for d in dirs) + " |",
-        "|---|" + "---|" * len(dirs),
-    ]
-    for name, a in card["agents"].items():
-        cells = [
+        [f"{d:g}°" for d in proto["directions_deg"]],
+        lambda a: [
             _j50(v["value"], v["censored"], proto)
             for v in a["critical_impulse_by_direction_Ns"].values()
-        ]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        ],
+    )
     if card["paired"]:
         lines += [
             "",
