@@ -253,3 +253,20 @@ def test_evaluate_shows_progress(capsys: pytest.CaptureFixture[str]) -> None:
     assert "2/2" in captured.err and "mean" in captured.out
     assert main([*argv, "--quiet"]) == 0
     assert "2/2" not in capsys.readouterr().err
+
+
+def test_train_choices_are_the_codes_lists() -> None:
+    """`etsc-gym train`'s choices are the lists TrainConfig and the env validate against."""
+    from etsc_gym.control.config import CONTROLLERS
+    from etsc_gym.envs.march.spaces import ACTION_MODES
+    from etsc_gym.rl.choices import ALGORITHMS, LR_SCHEDULES, VEC_ENVS
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    options = {
+        o: a.choices for a in sub.choices["train"]._actions for o in a.option_strings if a.choices
+    }
+    assert tuple(options["--algo"]) == ALGORITHMS
+    assert tuple(options["--vec-env"]) == VEC_ENVS
+    assert tuple(options["--lr-schedule"]) == LR_SCHEDULES
+    assert tuple(options["--action-mode"]) == ACTION_MODES
+    assert tuple(options["--controller"]) == tuple(CONTROLLERS)

@@ -168,6 +168,7 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     """Add ``train`` and ``rl-experiment`` to the sub-command parsers `sub`."""
     from etsc_gym.control.config import CONTROLLERS
+    from etsc_gym.rl.choices import ALGORITHMS, LR_SCHEDULES, VEC_ENVS
 
     tr = sub.add_parser(
         "train",
@@ -177,16 +178,14 @@ def register(sub: Any) -> None:
         "an evaluation callback keeping the best model. Needs the rl extra.",
     )
     tr.add_argument("--env", default="ETSCMarchPush-v0", help="registered environment id")
-    tr.add_argument(
-        "--algo", choices=["ppo", "sac"], default="ppo", help="stable-baselines3 algorithm"
-    )
+    tr.add_argument("--algo", choices=ALGORITHMS, default="ppo", help="stable-baselines3 algorithm")
     tr.add_argument(
         "--timesteps", type=positive_int, default=200_000, help="environment steps in all"
     )
     tr.add_argument("--n-envs", type=positive_int, default=2, help="parallel envs (see --vec-env)")
     tr.add_argument(
         "--vec-env",
-        choices=["subproc", "dummy", "threaded"],
+        choices=VEC_ENVS,
         default="subproc",
         help="how the --n-envs > 1 envs run: SubprocVecEnv (a process each), DummyVecEnv (one "
         "after the other) or ThreadedVecEnv (threads in this process)",
@@ -224,7 +223,7 @@ def register(sub: Any) -> None:
     )
     tr.add_argument(
         "--action-mode",
-        choices=["residual", "gains", "select"],
+        choices=["residual", "gains", "select"],  # spaces.ACTION_MODES (slow to import here)
         default="residual",
         help="what the policy acts on: a residual on the reference acceleration, the "
         "controller's gains, or the controller choice and gains",
@@ -251,7 +250,7 @@ def register(sub: Any) -> None:
     )
     tr.add_argument(
         "--lr-schedule",
-        choices=["constant", "linear"],
+        choices=LR_SCHEDULES,
         default="constant",
         help="linear: from --learning-rate down to 0 at the end of --timesteps",
     )

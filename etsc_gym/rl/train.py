@@ -45,17 +45,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 
 from etsc_gym.envs.march.spaces import constant_action
 from etsc_gym.envs.registration import register_envs
+from etsc_gym.rl.choices import ALGORITHMS, LR_SCHEDULES, VEC_ENVS
 from etsc_gym.rl.vec_env import ThreadedVecEnv
 
-ALGORITHMS: tuple[str, ...] = ("ppo", "sac")
 MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
 BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
 RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library versions
-LR_SCHEDULES: tuple[str, ...] = ("constant", "linear")
-#: The SB3 VecEnv classes of `TrainConfig.vec_env` (with n_envs > 1; one env is a DummyVecEnv).
-VEC_ENVS: tuple[str, ...] = ("subproc", "dummy", "threaded")
 #: The hidden layers' activation functions (`TrainConfig.activation`).
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 #: The env of a run on a benchmark protocol (`TrainConfig.protocol`).
