@@ -1,6 +1,6 @@
 r"""Does a gains policy use the state? It against its own average gains held constant.
 
-    python experiments/policy_gains.py experiments/policies/hard_ppo_gains_osc_seed0 \
+    python experiments/policy_gains.py examples/policies/hard_ppo_gains_osc_seed0 \
         --episodes 100 --seed 20000 --out runs/policy_gains.json
 
 For each policy trained in the env's "gains" mode: run it on the episodes (seeds --seed ..)

@@ -190,7 +190,7 @@ def test_bad_agent_specs_are_clear_errors(spec: str, message: str) -> None:
 def test_policy_agent_takes_its_training_settings() -> None:
     """A shipped policy's agent acts in its training run's controller and action mode."""
     pytest.importorskip("stable_baselines3")
-    path = REPO / "experiments" / "policies" / "hard_ppo_gains_osc_seed0"
+    path = REPO / "examples" / "policies" / "hard_ppo_gains_osc_seed0"
     name, agent = parse_agent(str(path))
     assert name == "hard_ppo_gains_osc_seed0" and isinstance(agent, PolicyAgent)
     assert (agent.controller, agent.action_mode) == ("osc", "gains")

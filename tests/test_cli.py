@@ -12,7 +12,7 @@ import pytest
 from etsc_gym import cli
 from etsc_gym.cli import build_parser, main
 
-SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "experiments" / "policies" / "push_ppo_idc"
+SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "examples" / "policies" / "push_ppo_idc"
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:

@@ -255,7 +255,7 @@ def test_paired_differences_are_per_episode() -> None:
         assert paired["idc"][key]["ci95"] == pytest.approx(0.0, abs=1e-12)
 
 
-SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "experiments" / "policies" / "push_ppo_idc"
+SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "examples" / "policies" / "push_ppo_idc"
 
 
 def test_shipped_policy_reproduces_its_documented_episode() -> None:
@@ -280,7 +280,7 @@ def test_shipped_policy_reproduces_its_documented_episode() -> None:
     assert policy["return"] == pytest.approx(441.04, rel=0.01)  # docs/rl.md, episode 1002
 
 
-POLICIES = Path(__file__).resolve().parents[1] / "experiments" / "policies"
+POLICIES = Path(__file__).resolve().parents[1] / "examples" / "policies"
 #: One documented test episode per shipped policy of the ETSCMarchPushHard-v0 experiment
 #: (docs/rl.md; each directory's policy.json): episode seed, and the policy's return, length
 #: and fall on it as the experiment measured them (native backend).
@@ -608,7 +608,9 @@ def test_bad_experiment_config() -> None:
 
 
 @pytest.mark.parametrize(
-    "path", sorted(POLICIES.parent.glob("rl_experiment*.json")), ids=lambda p: p.name
+    "path",
+    sorted((POLICIES.parents[1] / "experiments").glob("rl_experiment*.json")),
+    ids=lambda p: p.name,
 )
 def test_shipped_experiment_config_is_valid(path: Path) -> None:
     """Each shipped experiment config constructs, its references' actions fit their modes."""

@@ -225,6 +225,67 @@ def test_smoke_best_agent_and_aggregate(smoke: dict[str, Any]) -> None:
         assert row["paired_vs_best"]["episodes"] == smoke["test_episodes"]
 
 
+def test_smoke_policy_ships_and_replays_its_episode(smoke: dict[str, Any], tmp_path: Path) -> None:
+    """A policy shipped from the smoke run replays its documented test episode bit for bit."""
+    from etsc_gym.rl.export import export_policy
+    from etsc_gym.rl.shipped import benchmark_note, replay_documented_episode
+
+    out = Path(smoke["_out"])
+    row = smoke["seeds"][0]
+    note = benchmark_note(out, smoke, row["seed"])
+    episode = note["documented_episode"]
+    assert note["protocol"] == "push-v1" and episode["split"] == "test"
+    assert episode["baseline"]["agent"] == smoke["best_analytic_agent"]["name"]
+    assert 0 <= episode["index"] < smoke["test_episodes"]
+    dest = export_policy(Path(row["run"]) / row["selected"]["path"], tmp_path / "p", note=note)
+    documented, record = replay_documented_episode(dest)
+    assert documented == episode
+    for key in ("return", "length", "fell"):
+        assert record[key] == episode["policy"][key], key
+    with pytest.raises(ValueError, match="not one of the experiment's seeds"):
+        benchmark_note(out, smoke, 99)
+
+
+#: The policies a benchmark experiment selected and shipped (their policy.json has a protocol).
+SHIPPED_BENCHMARK = sorted(
+    p.parent.name
+    for p in (EXPERIMENTS.parent / "examples" / "policies").glob("*/policy.json")
+    if "protocol" in json.loads(p.read_text())
+)
+
+
+@pytest.mark.parametrize("name", SHIPPED_BENCHMARK)
+def test_shipped_benchmark_policy_replays_its_episode(name: str) -> None:
+    """A shipped benchmark policy replays its documented push-v1 test episode as measured.
+
+    Length and fall exactly, the return to 1 % relative: the episode is a deterministic
+    function of the seed, the policy and the compute backend, and 1 % leaves room for another
+    compiler or torch build while any change of behaviour (a fall ends the episode early and
+    costs its remaining steps' reward) fails.
+    """
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("etsc_gym._native")
+    from etsc_gym.rl.shipped import replay_documented_episode
+
+    documented, record = replay_documented_episode(
+        EXPERIMENTS.parent / "examples" / "policies" / name
+    )
+    assert record["length"] == documented["policy"]["length"]
+    assert record["fell"] == documented["policy"]["fell"]
+    assert record["return"] == pytest.approx(documented["policy"]["return"], rel=1e-2)
+
+
+def test_replay_needs_a_benchmark_note(tmp_path: Path) -> None:
+    """Replaying a directory without a note, or with a protocol-less note, is a clear error."""
+    from etsc_gym.rl.shipped import replay_documented_episode
+
+    with pytest.raises(FileNotFoundError, match="not a shipped policy directory"):
+        replay_documented_episode(tmp_path)
+    (tmp_path / "policy.json").write_text(json.dumps({"env_id": "ETSCMarchPushHard-v0"}))
+    with pytest.raises(ValueError, match="documents no benchmark episode"):
+        replay_documented_episode(tmp_path)
+
+
 def test_bad_benchmark_configs_are_clear_errors() -> None:
     """Protocol-only keys without a protocol, unknown presets and protocols raise by name."""
     pytest.importorskip("stable_baselines3")

@@ -53,8 +53,12 @@ def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name)
 
 
-def make_env(agent: Agent, protocol: Protocol) -> Any:
-    """The agent's env for the protocol's episodes (protocol kwargs + the agent's own)."""
+def make_env(agent: Agent, protocol: Protocol, backend: str | None = None) -> Any:
+    """The agent's env for the protocol's episodes (protocol kwargs + the agent's own).
+
+    ``backend`` is the env's compute backend ("native" or "python"; None: the env's default,
+    ``ETSC_GYM_BACKEND`` else native).
+    """
     import gymnasium as gym
 
     from etsc_gym.envs.registration import register_envs
@@ -64,6 +68,7 @@ def make_env(agent: Agent, protocol: Protocol) -> Any:
         ENV_ID,
         controller=agent.controller,
         action_mode=agent.action_mode,
+        backend=backend,
         **protocol.env_kwargs(),
         **agent.env_kwargs(),
     )
