@@ -191,6 +191,7 @@ def test_smoke_summary_keys(smoke: dict[str, Any]) -> None:
 
 def test_smoke_curve_and_selection(smoke: dict[str, Any]) -> None:
     """One curve point per checkpoint; the selected one is the validation-best under the rule."""
+    from etsc_gym.rl.benchmark_experiment import curve_trend
     from etsc_gym.rl.selection import select_policy
 
     limit = smoke["selection"]["com_limit_m"]
@@ -200,6 +201,7 @@ def test_smoke_curve_and_selection(smoke: dict[str, Any]) -> None:
         assert [r["steps"] for r in row["learning_curve"]] == [256, 512]
         assert all(r["episodes"] == smoke["validation_episodes"] for r in row["learning_curve"])
         assert row["selected"] == select_policy(row["validation"], limit)
+        assert row["curve_trend"] == curve_trend(row["learning_curve"])
         held = [r for r in row["validation"] if limit is None or r["com_error_rms_m"] <= limit]
         assert row["selected"]["falls"] == min(r["falls"] for r in held or row["validation"])
 
@@ -284,6 +286,28 @@ def test_replay_needs_a_benchmark_note(tmp_path: Path) -> None:
     (tmp_path / "policy.json").write_text(json.dumps({"env_id": "ETSCMarchPushHard-v0"}))
     with pytest.raises(ValueError, match="documents no benchmark episode"):
         replay_documented_episode(tmp_path)
+
+
+def test_curve_trend_recovers_a_known_slope() -> None:
+    """On a noiseless linear curve the Theil-Sen slope is exact; flat halves give 0; tau is -1."""
+    from etsc_gym.rl.benchmark_experiment import curve_trend
+
+    steps = range(100_000, 1_100_000, 100_000)
+    falls = [60 - 4 * k for k in range(5)] + [44] * 5  # -2.5 pp per 1e5 steps, then flat
+    curve = [{"steps": n, "falls": f, "episodes": 160} for n, f in zip(steps, falls, strict=True)]
+    first = curve_trend(curve[:5])["whole"]
+    assert first is not None
+    assert first["pp_per_1e5_steps"] == pytest.approx(-2.5)
+    assert first["ci95"][0] <= -2.5 <= first["ci95"][1]
+    trend = curve_trend(curve)
+    assert trend["second_half"] == {"pp_per_1e5_steps": 0.0, "ci95": [0.0, 0.0], "points": 6}
+    assert trend["kendall_falls_vs_steps"]["tau"] < -0.8
+    assert curve_trend(curve[:5])["kendall_falls_vs_steps"]["tau"] == pytest.approx(-1.0)
+    assert curve_trend(curve[:2]) == {
+        "whole": None,
+        "second_half": None,
+        "kendall_falls_vs_steps": None,
+    }
 
 
 def test_bad_benchmark_configs_are_clear_errors() -> None:

@@ -46,6 +46,7 @@ __all__ = [
     "analytic_candidates",
     "best_analytic",
     "curve_rows",
+    "curve_trend",
     "run_benchmark_experiment",
 ]
 
@@ -102,6 +103,43 @@ def curve_rows(run: Path) -> list[tuple[int, Path]]:
     if not rows:
         raise FileNotFoundError(f"no checkpoints model_<N>_steps.zip in {run / 'checkpoints'}")
     return rows
+
+
+def curve_trend(curve: list[dict[str, Any]]) -> dict[str, Any]:
+    """Do more steps still help? Theil-Sen slopes of a learning curve, with 95 % intervals.
+
+    The slope of the validation fall rate [percentage points per 10^5 env steps] over the
+    whole curve and over its second half (the checkpoints from the middle one on), each with
+    scipy's 95 % interval (:func:`scipy.stats.theilslopes`), and Kendall's tau of falls
+    against steps over the whole curve with its two-sided p. A second-half interval that
+    holds 0 says the curve has flattened at this budget; one below 0 says it still falls.
+    Fewer than 3 points give None for that part.
+    """
+    from scipy import stats
+
+    def slope(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+        if len(rows) < 3:
+            return None
+        x = [r["steps"] / 1e5 for r in rows]
+        y = [100.0 * r["falls"] / max(r["episodes"], 1) for r in rows]
+        if len(set(y)) == 1:
+            return {"pp_per_1e5_steps": 0.0, "ci95": [0.0, 0.0], "points": len(rows)}
+        res = stats.theilslopes(y, x, alpha=0.95)
+        return {
+            "pp_per_1e5_steps": float(res.slope),
+            "ci95": [float(res.low_slope), float(res.high_slope)],
+            "points": len(rows),
+        }
+
+    tau: dict[str, Any] | None = None
+    if len(curve) >= 3 and len({r["falls"] for r in curve}) > 1:
+        res = stats.kendalltau([r["steps"] for r in curve], [r["falls"] for r in curve])
+        tau = {"tau": float(res.statistic), "p": float(res.pvalue)}
+    return {
+        "whole": slope(curve),
+        "second_half": slope(curve[(len(curve) - 1) // 2 :]),
+        "kendall_falls_vs_steps": tau,
+    }
 
 
 def _curve_name(seed: int, steps: int) -> str:
@@ -247,6 +285,7 @@ def run_benchmark_experiment(
                     {k: r[k] for k in ("steps", "falls", "episodes", "com_error_rms_m")}
                     for r in curves[seed]
                 ],
+                "curve_trend": curve_trend(curves[seed]),
                 "policy": card["agents"][name],
                 "best_baseline": best,
                 "paired_falls_vs_best": {

@@ -3,9 +3,9 @@
 :func:`write_benchmark_summary` writes what
 :func:`etsc_gym.rl.benchmark_experiment.run_benchmark_experiment` returns: ``summary.json``,
 ``summary.md`` (:func:`benchmark_markdown`) and, with matplotlib, ``learning_curves.png``
-(validation falls against environment steps per seed, the best analytic agent's level as a
-line) and ``test_falls.png`` (test falls of every selected policy and of that agent, Wilson
-95 % intervals).
+(validation falls and mean CoM error against environment steps per seed, the best analytic
+agent's levels as lines) and ``test_falls.png`` (test falls of every selected policy and of
+that agent, Wilson 95 % intervals).
 """
 
 from __future__ import annotations
@@ -82,7 +82,9 @@ def benchmark_markdown(summary: dict[str, Any]) -> str:
         f"Target met (every seed, and the probability of improvement above 1/2): "
         f"**{'yes' if summary['target_met'] else 'no'}**.",
         "",
-        "Learning curves (validation falls per checkpoint):",
+        f"Learning curves (validation falls of {val_eps}, and mean CoM RMS [mm], per checkpoint; "
+        f"{best['name']}: {best['validation']['falls']}, "
+        f"{1e3 * best['validation']['com_error_rms_m']:.2f} mm):",
         "",
         "| seed | "
         + " | ".join(f"{r['steps']:,}" for r in summary["seeds"][0]["learning_curve"])
@@ -90,9 +92,29 @@ def benchmark_markdown(summary: dict[str, Any]) -> str:
         "|---|" + "---|" * len(summary["seeds"][0]["learning_curve"]),
     ]
     for s in summary["seeds"]:
-        lines.append(
-            f"| {s['seed']} | " + " | ".join(str(r["falls"]) for r in s["learning_curve"]) + " |"
-        )
+        cells = [f"{r['falls']} ({1e3 * r['com_error_rms_m']:.2f})" for r in s["learning_curve"]]
+        lines.append(f"| {s['seed']} | " + " | ".join(cells) + " |")
+    trends = [(s["seed"], s.get("curve_trend")) for s in summary["seeds"]]
+    if any(t is not None and t["second_half"] is not None for _, t in trends):
+        lines += [
+            "",
+            "Do more steps still help? Theil-Sen slope of the validation fall rate [pp per "
+            "10^5 steps] with its 95 % interval, over the whole curve and over its second half; "
+            "Kendall's tau of falls against steps:",
+            "",
+            "| seed | whole curve | second half | Kendall tau (p) |",
+            "|---|---|---|---|",
+        ]
+        for seed, t in trends:
+            if t is None or t["second_half"] is None:
+                continue
+            cols = []
+            for part in ("whole", "second_half"):
+                sl = t[part]
+                cols.append(f"{sl['pp_per_1e5_steps']:+.2f} {_ci(sl['ci95'], 1, 2)}")
+            k = t["kendall_falls_vs_steps"]
+            cols.append("-" if k is None else f"{k['tau']:+.2f} ({k['p']:.2g})")
+            lines.append(f"| {seed} | " + " | ".join(cols) + " |")
     t = summary["timings_s"]
     lines += [
         "",
@@ -114,14 +136,25 @@ def plot_benchmark(summary: dict[str, Any], out: Path) -> list[Path]:
 
     best = summary["best_analytic_agent"]
     paths = []
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, (ax, ax_com) = plt.subplots(1, 2, figsize=(11, 4.2))
     for s in summary["seeds"]:
         x = [r["steps"] for r in s["learning_curve"]]
-        y = [r["falls"] for r in s["learning_curve"]]
-        ax.plot(x, y, marker="o", label=f"seed {s['seed']}")
+        (line,) = ax.plot(
+            x, [r["falls"] for r in s["learning_curve"]], marker="o", label=f"seed {s['seed']}"
+        )
+        ax_com.plot(
+            x,
+            [1e3 * r["com_error_rms_m"] for r in s["learning_curve"]],
+            marker="o",
+            color=line.get_color(),
+        )
         sel = s["selected"]
         ax.plot([sel["steps"]], [sel["falls"]], marker="*", markersize=14, color="k")
+        ax_com.plot(
+            [sel["steps"]], [1e3 * sel["com_error_rms_m"]], marker="*", markersize=14, color="k"
+        )
     ax.axhline(best["validation"]["falls"], color="k", ls="--", label=f"{best['name']}")
+    ax_com.axhline(1e3 * best["validation"]["com_error_rms_m"], color="k", ls="--")
     top = max(
         [best["validation"]["falls"]]
         + [r["falls"] for s in summary["seeds"] for r in s["learning_curve"]]
@@ -129,9 +162,13 @@ def plot_benchmark(summary: dict[str, Any], out: Path) -> list[Path]:
     ax.set_ylim(0, 1.1 * max(top, 1))
     ax.set_xlabel("environment steps")
     ax.set_ylabel(f"validation falls (of {summary['validation_episodes']})")
-    ax.set_title(f"{summary['protocol']} validation: learning curves (star: selected)")
+    ax.set_title(f"{summary['protocol']} validation falls (star: selected)", fontsize=10)
     ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    ax_com.set_xlabel("environment steps")
+    ax_com.set_ylabel("mean CoM RMS error [mm]")
+    ax_com.set_title("validation CoM tracking (dashed: best analytic agent)", fontsize=10)
+    for a in (ax, ax_com):
+        a.grid(alpha=0.3)
     fig.tight_layout()
     paths.append(out / "learning_curves.png")
     fig.savefig(paths[-1], dpi=110)
