@@ -82,7 +82,7 @@ def main() -> None:
             raise SystemExit("--episode is for experiments without a protocol")
         for row in summary["seeds"]:
             note = benchmark_note(args.out, summary, int(row["seed"]))
-            source = Path(row["run"]) / row["selected"]["path"]
+            source = args.out / f"seed{row['seed']}" / row["selected"]["path"]
             dest = export_policy(source, args.dest / f"{args.prefix}_seed{row['seed']}", note=note)
             size = sum(p.stat().st_size for p in dest.iterdir()) / 1024
             print(f"{dest} ({size:.0f} kB): {json.dumps(note['documented_episode'])}")
