@@ -119,7 +119,7 @@ def test_probability_of_improvement_extremes() -> None:
         probability_of_improvement(np.ones((2, 3)), np.ones((2, 4)))
 
 
-@pytest.mark.parametrize("name", ["rl_benchmark.json", "rl_benchmark_smoke.json"])
+@pytest.mark.parametrize("name", sorted(p.name for p in EXPERIMENTS.glob("rl_benchmark*.json")))
 def test_shipped_benchmark_configs_are_valid(name: str) -> None:
     """The benchmark experiment configs construct and round-trip; the real one is the issue's."""
     pytest.importorskip("stable_baselines3")
