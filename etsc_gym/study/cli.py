@@ -114,21 +114,26 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: Any) -> None:
-    """Add ``compare`` and ``sweep`` to the sub-command parsers `sub`."""
+def _add_controllers(parser: Any) -> None:
+    """The ``--controllers`` flag of compare and sweep: any of the controllers, all by default."""
     from etsc_gym.control.config import CONTROLLERS
 
-    cmp_ = sub.add_parser(
-        "compare",
-        help="run the paper's comparison study (KDC, IDC, OSC)",
-    )
-    cmp_.add_argument(
+    parser.add_argument(
         "--controllers",
         nargs="+",
         default=list(CONTROLLERS),
         choices=CONTROLLERS,
         help="controllers to simulate",
     )
+
+
+def register(sub: Any) -> None:
+    """Add ``compare`` and ``sweep`` to the sub-command parsers `sub`."""
+    cmp_ = sub.add_parser(
+        "compare",
+        help="run the paper's comparison study (KDC, IDC, OSC)",
+    )
+    _add_controllers(cmp_)
     cmp_.add_argument(
         "--duration", type=positive_float, default=10.0, help="simulated seconds [s], >= 2"
     )
@@ -151,13 +156,7 @@ def register(sub: Any) -> None:
         "sweep",
         help="robustness map: controllers x touchdown speed x push x seeds (Ray)",
     )
-    sw.add_argument(
-        "--controllers",
-        nargs="+",
-        default=list(CONTROLLERS),
-        choices=CONTROLLERS,
-        help="controllers to simulate",
-    )
+    _add_controllers(sw)
     sw.add_argument(
         "--touchdown-velocity",
         type=float,
