@@ -99,8 +99,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         module = missing_extra("rl")
         if module is not None:
             return extra_error("evaluate --policy", "rl", module)
-    elif args.out is not None:
-        print(f"{prefix} --out is for --policy reports; for a baseline use --json", file=sys.stderr)
+    elif args.out is not None and args.agent is None:
+        print(
+            f"{prefix} --out is for the reports of --policy and --agent; for a baseline use --json",
+            file=sys.stderr,
+        )
         return 2
     if args.video is not None:
         module = missing_extra("video")
@@ -117,6 +120,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
         if value is not None
     }
+    if args.agent is not None and args.out is not None:  # the agent beside the baselines
+        from etsc_gym.rl.evaluate import cmd_evaluate_agent_report
+
+        return cmd_evaluate_agent_report(args, env_kwargs)
     if args.agent is not None:  # any agent spec of etsc-gym benchmark
         from etsc_gym.benchmark.cli import cmd_evaluate_agent
 

@@ -18,8 +18,8 @@ import json
 import re
 from pathlib import Path
 
+from etsc_gym.policy.files import run_config
 from etsc_gym.rl.evaluate import Agent, evaluate_agents, mean_ci
-from etsc_gym.rl.train import run_config
 
 
 def _steps(checkpoint: Path) -> int:

@@ -23,9 +23,10 @@ import numpy as np
 
 from etsc_gym.envs.evaluate import evaluate_baseline
 from etsc_gym.envs.march.spaces import GAIN_NAMES
+from etsc_gym.policy.files import run_config
+from etsc_gym.policy.sb3 import load_policy
 from etsc_gym.rl.comparison import agent_summary, verdict
 from etsc_gym.rl.evaluate import Agent, evaluate_agents
-from etsc_gym.rl.train import load_policy, policy_action, run_config
 
 
 def policy_episodes(path: Path, episodes: int, seed: int) -> tuple[list[Any], np.ndarray]:
@@ -33,11 +34,11 @@ def policy_episodes(path: Path, episodes: int, seed: int) -> tuple[list[Any], np
     config = run_config(path)
     if config.get("action_mode") != "gains":
         raise SystemExit(f"{path}: trained in action mode {config.get('action_mode')!r}, not gains")
-    model, norm = load_policy(path)
+    trained = load_policy(path)
     actions: list[np.ndarray] = []
 
     def policy(obs: np.ndarray) -> np.ndarray:
-        action = policy_action(model, norm, obs)
+        action = trained(obs)
         actions.append(np.clip(action, -1.0, 1.0))  # what the env applies
         return action
 

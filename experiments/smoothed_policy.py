@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 
 from etsc_gym.envs.evaluate import evaluate_baseline
+from etsc_gym.policy.files import run_config
+from etsc_gym.policy.sb3 import load_policy
 from etsc_gym.rl.comparison import agent_summary, verdict
-from etsc_gym.rl.train import load_policy, policy_action, run_config
 
 
 class SmoothedPolicy:
@@ -30,13 +31,13 @@ class SmoothedPolicy:
     def __init__(self, path: Path, alpha: float) -> None:
         if not 0.0 <= alpha < 1.0:
             raise SystemExit(f"--alpha must be in [0, 1), got {alpha}")
-        self.model, self.norm = load_policy(path)
+        self.policy = load_policy(path)
         self.alpha = alpha
         self.last: np.ndarray | None = None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The filtered action for this observation (the unfiltered one at an episode's start)."""
-        action = np.clip(policy_action(self.model, self.norm, obs), -1.0, 1.0)
+        action = np.clip(self.policy(obs), -1.0, 1.0)
         if self.last is not None:
             action = self.alpha * self.last + (1.0 - self.alpha) * action
         self.last = action

@@ -270,3 +270,17 @@ def test_train_choices_are_the_codes_lists() -> None:
     assert tuple(options["--lr-schedule"]) == LR_SCHEDULES
     assert tuple(options["--action-mode"]) == ACTION_MODES
     assert tuple(options["--controller"]) == tuple(CONTROLLERS)
+
+
+def test_evaluate_agent_writes_what_it_is_asked(tmp_path: Path) -> None:
+    """evaluate --agent honours --json (its episodes) and --out (the report beside the baselines)."""
+    base = ["evaluate", "--agent", "osc", "--episodes", "1", "--episode-duration", "1.5"]
+    assert main([*base, "--json", str(tmp_path / "osc.json")]) == 0
+    data = json.loads((tmp_path / "osc.json").read_text())
+    assert data["agent"] == "osc" and len(data["episodes"]) == 1
+    assert main([*base, "--out", str(tmp_path / "report")]) == 0
+    report = json.loads((tmp_path / "report" / "evaluation.json").read_text())
+    assert report["policy"] == "osc" and set(report["summary"]) == {"policy", "kdc", "idc", "osc"}
+    # The agent is OSC itself: every paired difference with the osc column is exactly zero.
+    assert data["episodes"][0]["return"] == report["episodes_detail"]["osc"][0]["return"]
+    assert report["episodes_detail"]["policy"] == report["episodes_detail"]["osc"]

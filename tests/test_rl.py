@@ -19,15 +19,9 @@ from etsc_gym.cli import main
 from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.native import resolve_backend as resolve_compute_backend
 from etsc_gym.envs.march.spaces import GAIN_NAMES, OBS_DIM, action_dim
-from etsc_gym.rl.train import (
-    TrainConfig,
-    build_model,
-    load_policy,
-    policy_action,
-    policy_files,
-    run_config,
-    train,
-)
+from etsc_gym.policy.files import policy_files, run_config
+from etsc_gym.policy.sb3 import load_policy, policy_from_sb3
+from etsc_gym.rl.train import TrainConfig, build_model, train
 
 SHORT: dict[str, Any] = {"episode_duration": 1.5}
 
@@ -45,7 +39,7 @@ def test_initial_policy_is_the_baseline(algo: str) -> None:
     rng = np.random.default_rng(0)
     for _ in range(20):
         noisy = obs + rng.normal(size=obs.shape).astype(np.float32)  # any input: still zero
-        action = policy_action(model, vec, noisy)
+        action = policy_from_sb3(model, vec)(noisy)
         assert np.array_equal(action, np.zeros_like(action))
         action, _ = model.predict(vec.normalize_obs(obs), deterministic=True)
         obs, r, *_ = policy_env.step(action)
@@ -74,7 +68,7 @@ def test_initial_action_is_the_constant(algo: str) -> None:
     tol = 0.0 if algo == "ppo" else 1e-6  # SAC's tanh(atanh(a)) in float32
     for _ in range(10):
         obs = rng.normal(size=vec.observation_space.shape).astype(np.float32) * 10
-        action = policy_action(model, vec, obs)
+        action = policy_from_sb3(model, vec)(obs)
         np.testing.assert_allclose(action, tuned, rtol=0, atol=tol)
     for bad, match in (((0.0,) * 3, "3 components"), ((2.0,) * 10, "in \\[-1, 1\\]")):
         with pytest.raises(ValueError, match=match):
@@ -124,26 +118,29 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     out = train(config, tmp_path / "run", progress_bar=False)
     assert (out / "model.zip").is_file() and (out / "vecnormalize.pkl").is_file()
     assert sorted(p.name for p in (out / "checkpoints").glob("*.pkl"))  # statistics saved too
-    model, norm = load_policy(out)
-    again, norm2 = load_policy(out)
+    policy, again = load_policy(out), load_policy(out)
     env = gym.make("ETSCMarch-v0", **SHORT)
     obs, _ = env.reset(seed=0)
     for _ in range(10):
-        a1, a2 = policy_action(model, norm, obs), policy_action(again, norm2, obs)
+        a1, a2 = policy(obs), again(obs)
         np.testing.assert_array_equal(a1, a2)
         obs, *_ = env.step(a1)
-    # The trained model (in memory before saving) acts like the reloaded one.
+    # The saved model's torch forward pass gives the same action to float32 round-off.
     from stable_baselines3 import PPO
 
     trained = PPO.load(str(out / "model.zip"))
-    np.testing.assert_array_equal(
+    from etsc_gym.policy.sb3 import load_sb3
+
+    _, norm = load_sb3(out)
+    np.testing.assert_allclose(
         trained.predict(norm.normalize_obs(obs), deterministic=True)[0],
-        policy_action(model, norm, obs),
+        policy(obs),
+        rtol=0,
+        atol=1e-5,
     )
     # The evaluation's best model is saved with its normalization statistics and loads.
     assert (out / "best" / "vecnormalize.pkl").is_file()
-    best, best_norm = load_policy(out / "best" / "best_model.zip")
-    assert policy_action(best, best_norm, obs).shape == (28,)
+    assert load_policy(out / "best" / "best_model.zip")(obs).shape == (28,)
     # Resume continues from the checkpoint with its normalization statistics.
     ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
     resumed = train(config, tmp_path / "resumed", resume=ckpt, progress_bar=False)
@@ -152,11 +149,7 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     from etsc_gym.rl.export import export_policy
 
     shipped = export_policy(ckpt, tmp_path / "shipped", note={"from": str(ckpt)})
-    model_s, norm_s = load_policy(shipped)
-    model_c, norm_c = load_policy(ckpt)
-    np.testing.assert_array_equal(
-        policy_action(model_s, norm_s, obs), policy_action(model_c, norm_c, obs)
-    )
+    np.testing.assert_array_equal(load_policy(shipped)(obs), load_policy(ckpt)(obs))
     assert (shipped / "model.zip").stat().st_size < 0.5 * ckpt.stat().st_size
     assert json.loads((shipped / "run_info.json").read_text())["compute_backend"] in {
         "python",
@@ -167,8 +160,7 @@ def test_train_save_reload_evaluate(tmp_path: Path) -> None:
     assert out / "model.zip" in files and out / "best" / "best_model.zip" in files
     assert len(files) == 4  # 2 checkpoints, best, final
     for path in [out, *files]:
-        model_i, norm_i = load_policy(path)
-        assert policy_action(model_i, norm_i, obs).shape == (28,)
+        assert load_policy(path)(obs).shape == (28,)
     # The final model.zip (the defect: its statistics are vecnormalize.pkl beside it).
     argv = ["evaluate", "--policy", str(out / "model.zip"), "--episodes", "2"]
     assert main([*argv, "--out", str(tmp_path / "eval")]) == 0
@@ -263,13 +255,13 @@ def test_shipped_policy_reproduces_its_documented_episode() -> None:
     from etsc_gym.envs.evaluate import evaluate_baseline
     from etsc_gym.envs.march.rewards import LEGACY_REWARD_KWARGS
 
-    model, norm = load_policy(SHIPPED_POLICY)
+    shipped = load_policy(SHIPPED_POLICY)
     legacy = dict(LEGACY_REWARD_KWARGS)  # the reward it was trained and documented with
     assert run_config(SHIPPED_POLICY)["env_kwargs"] == legacy
     [policy] = evaluate_baseline(
         controller="idc",
         seed=1002,
-        policy=lambda obs: policy_action(model, norm, obs),
+        policy=shipped,
         env_id="ETSCMarchPush-v0",
         env_kwargs=legacy,
     )
@@ -281,19 +273,12 @@ def test_shipped_policy_reproduces_its_documented_episode() -> None:
 
 
 POLICIES = Path(__file__).resolve().parents[1] / "examples" / "policies"
-#: One documented test episode per shipped policy of the ETSCMarchPushHard-v0 experiment
-#: (docs/rl.md; each directory's policy.json): episode seed, and the policy's return, length
-#: and fall on it as the experiment measured them (native backend).
-HARD_EPISODES: dict[str, tuple[int, float, int, bool]] = {
-    "hard_ppo_osc_seed0": (20005, 1547.0330542789804, 300, False),
-    "hard_ppo_osc_seed1": (20005, 1549.1567520425167, 300, False),
-    "hard_ppo_osc_seed2": (20005, 1597.9670994595465, 300, False),
-    # The gains policies started from the hand-tuned gains (docs/rl/tuned/summary.json); OSC falls
-    # after 276 steps on 20005 and after 200 on 20003.
-    "hard_ppo_gains_osc_seed0": (20005, 1850.4450100127976, 300, False),
-    "hard_ppo_gains_osc_seed1": (20003, 1626.2725438796995, 300, False),
-    "hard_ppo_gains_osc_seed2": (20003, 1675.497772895424, 300, False),
-}
+#: The shipped policies of the ETSCMarchPushHard-v0 experiments (docs/rl.md); each
+#: directory's policy.json documents one test episode where OSC (20) falls and the policy stays
+#: up: its seed, and the policy's return, length and fall on it (native backend).
+HARD_EPISODES: tuple[str, ...] = tuple(
+    f"hard_ppo_{kind}osc_seed{k}" for kind in ("", "gains_") for k in range(3)
+)
 
 
 @pytest.mark.parametrize("name", sorted(HARD_EPISODES))
@@ -310,8 +295,10 @@ def test_hard_policy_reproduces_its_documented_episode(
     float-level perturbation of the closed loop (the same episode on the python backend, whose
     tick agrees with the native one to about 1e-12) moved the residual policies' returns by
     1.9e-6, 2.2e-3 and 1.1e-10 and the gains policies' by 2.6e-10 at most, without changing length
-    or fall, so 1 % leaves a margin for another compiler or torch build while any change of
-    behaviour (a fall costs at least 2 per lost step, e.g. 48 steps = 6 %) fails. The episodes
+    or fall, so 1 % leaves a margin for another compiler's build of the native module while any
+    change of behaviour (a fall costs at least 2 per lost step, e.g. 48 steps = 6 %) fails. The
+    policy's actions themselves are the same bits on every CPU (etsc_gym.policy.MlpPolicy;
+    the documented values were measured with it). The episodes
     were checked for that robustness: on episode 20001 the residual seed 2's policy stays up with
     the native tick and falls with the python one (this push level is at the edge of what the
     controllers recover from).
@@ -320,22 +307,23 @@ def test_hard_policy_reproduces_its_documented_episode(
     from etsc_gym.envs.evaluate import evaluate_baseline
 
     monkeypatch.setenv("ETSC_GYM_BACKEND", "native")
-    seed, ret, length, fell = HARD_EPISODES[name]
     path = POLICIES / name
     note = json.loads((path / "policy.json").read_text())
-    assert note["documented_episode"]["seed"] == seed
+    documented = note["documented_episode"]
+    seed, expected = int(documented["seed"]), documented["policy"]
     assert note["compute_backend"] == "native"
-    model, norm = load_policy(path)
+    assert documented["baseline"]["fell"] and not expected["fell"]
+    policy = load_policy(path)
     config = run_config(path)
     [episode] = evaluate_baseline(
         controller=config["controller"],
         seed=seed,
-        policy=lambda obs: policy_action(model, norm, obs),
+        policy=policy,
         env_id=config["env_id"],
         env_kwargs={**config["env_kwargs"], "action_mode": config["action_mode"]},
     )
-    assert episode["length"] == length and episode["fell"] == fell
-    assert episode["return"] == pytest.approx(ret, rel=1e-2)
+    assert episode["length"] == expected["length"] and episode["fell"] == expected["fell"]
+    assert episode["return"] == pytest.approx(expected["return"], rel=1e-2)
 
 
 TINY_TRAIN: dict[str, Any] = {
@@ -602,7 +590,7 @@ def test_bad_experiment_config() -> None:
     with pytest.raises(ValueError, match="compute_backend"):
         ExperimentConfig(train=TINY_TRAIN, compute_backend="cuda")
     with pytest.raises(ValueError, match="backend"):
-        from etsc_gym.rl.parallel import resolve_backend
+        from etsc_gym.jobs import resolve_backend
 
         resolve_backend("dask")
 

@@ -261,9 +261,10 @@ def test_shipped_benchmark_policy_replays_its_episode(name: str) -> None:
     """A shipped benchmark policy replays its documented push-v1 test episode as measured.
 
     Length and fall exactly, the return to 1 % relative: the episode is a deterministic
-    function of the seed, the policy and the compute backend, and 1 % leaves room for another
-    compiler or torch build while any change of behaviour (a fall ends the episode early and
-    costs its remaining steps' reward) fails.
+    function of the seed, the policy and the compute backend, the policy's actions are the same
+    bits on every x86-64 CPU (etsc_gym.policy.MlpPolicy, with which the note was measured), and
+    1 % leaves room for another compiler's build of the native module while any change of
+    behaviour (a fall ends the episode early and costs its remaining steps' reward) fails.
     """
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("etsc_gym._native")

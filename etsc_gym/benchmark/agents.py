@@ -165,7 +165,7 @@ class PolicyAgent:
     _config: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        from etsc_gym.rl.train import checkpoint_files, run_config
+        from etsc_gym.policy.files import checkpoint_files, run_config
 
         path = Path(self.path)
         checkpoint_files(path)  # FileNotFoundError naming what is missing
@@ -187,18 +187,13 @@ class PolicyAgent:
         return {k: v for k, v in kwargs.items() if k in AGENT_ENV_KWARGS}
 
     def make_policy(self) -> Policy | None:
-        """The deterministic policy with its frozen observation normalization."""
-        import torch
+        """The deterministic policy with its frozen observation normalization.
 
-        from etsc_gym.rl.train import load_policy, policy_action
+        Its forward pass is :class:`etsc_gym.policy.MlpPolicy`'s, the same on every CPU.
+        """
+        from etsc_gym.policy.sb3 import load_policy
 
-        torch.set_num_threads(1)
-        model, norm = load_policy(Path(self.path))
-
-        def policy(obs: np.ndarray) -> np.ndarray:
-            return policy_action(model, norm, obs)
-
-        return policy
+        return load_policy(Path(self.path))
 
     def describe(self) -> dict[str, Any]:
         """The path and the training run's settings."""

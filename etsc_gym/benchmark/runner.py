@@ -1,7 +1,7 @@
 """Run a protocol's episodes for agents: Ray tasks or serially, resumable, one record each.
 
 :func:`run_agents` splits each agent's episodes of a split into chunks, runs each chunk as a
-job (:func:`etsc_gym.rl.parallel.run_jobs`: a Ray task, local by default or on a cluster, or
+job (:func:`etsc_gym.jobs.run_jobs`: a Ray task, local by default or on a cluster, or
 in this process) and writes each finished chunk into ``OUT/episodes/<agent>.json`` at once
 (atomically). A new run with the same ``OUT`` skips the episodes already there (an episode
 that raised is tried again). Every episode is the env reset with its own seed and
@@ -153,7 +153,7 @@ def run_agents(
     Returns agent name -> records in episode order (an episode that raised has an ``error``
     field instead of metrics). With ``out`` the records are saved and a re-run resumes.
     """
-    from etsc_gym.rl.parallel import run_jobs
+    from etsc_gym.jobs import run_jobs
 
     total = protocol.n_episodes(split)
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):

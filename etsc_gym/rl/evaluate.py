@@ -11,7 +11,9 @@ a plot.
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,23 +118,18 @@ def _episodes_job(
     agent: Agent, env_id: str, env_kwargs: dict[str, Any], seed: int, episodes: int
 ) -> list[dict[str, Any]]:
     """Episodes seed .. seed + episodes - 1 of one agent (one Ray task or serial job)."""
-    policy = None
+    policy: Callable[[np.ndarray], np.ndarray] | None = None
     if agent.policy is not None:
-        import torch
+        from etsc_gym.policy.sb3 import load_policy
 
-        from etsc_gym.rl.train import load_policy, policy_action
-
-        torch.set_num_threads(1)
-        model, norm = load_policy(Path(agent.policy))
-
-        def policy(obs: np.ndarray) -> np.ndarray:
-            return policy_action(model, norm, obs)
-
+        policy = load_policy(Path(agent.policy))
     elif agent.action is not None:
         constant = np.asarray(agent.action, dtype=np.float32)
 
-        def policy(obs: np.ndarray) -> np.ndarray:
+        def constant_policy(obs: np.ndarray) -> np.ndarray:
             return constant
+
+        policy = constant_policy
 
     from etsc_gym.control.native import resolve_backend
 
@@ -163,12 +160,12 @@ def evaluate_agents(
     """Every agent on the episodes with seeds seed .. seed + episodes - 1, in chunks.
 
     The (agent, chunk of at most `chunk` episodes) pairs run as parallel jobs (Ray tasks with
-    `backend` "ray" / "auto", see `etsc_gym.rl.parallel`). Each episode is reset with its own
+    `backend` "ray" / "auto", see `etsc_gym.jobs`). Each episode is reset with its own
     seed, so the per-episode results are the same for any chunking and backend (tested).
     `progress(done, total)` is called after each job (default: with `label`, a "label: k/n"
     line on stderr). Returns agent name -> per-episode metrics in seed order.
     """
-    from etsc_gym.rl.parallel import print_progress, run_jobs
+    from etsc_gym.jobs import print_progress, run_jobs
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
@@ -213,7 +210,7 @@ def compare_policy(
     `chunk`, `backend` and `address` run the episodes in parallel (see `evaluate_agents`);
     `progress` shows a tqdm bar over the (agent, chunk) jobs on stderr.
     """
-    from etsc_gym.rl.train import checkpoint_files, run_config
+    from etsc_gym.policy.files import checkpoint_files, run_config
 
     checkpoint_files(policy_path)  # a missing file is a FileNotFoundError naming it, here
     train_cfg = run_config(policy_path)
@@ -257,6 +254,74 @@ def compare_policy(
         "paired_vs_policy": paired_differences(results),
         "episodes_detail": results,
     }
+
+
+def compare_agent(
+    spec: str,
+    episodes: int = 10,
+    seed: int = 0,
+    env_id: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    baselines: tuple[str, ...] = PAPER_CONTROLLERS,
+) -> dict[str, Any]:
+    """Any benchmark agent spec and the baselines on seeds seed, ..., seed + episodes - 1.
+
+    The report has the shape of :func:`compare_policy`'s (the agent in the "policy" column),
+    so ``evaluate --agent SPEC --out D`` writes what ``evaluate --policy`` writes. The
+    episodes run in this process, one agent after the other.
+    """
+    from etsc_gym.benchmark.agents import parse_agent
+
+    name, agent = parse_agent(spec)
+    env_id = env_id or "ETSCMarch-v0"
+    kwargs = dict(env_kwargs or {})
+    results = {
+        "policy": evaluate_baseline(
+            controller=agent.controller,
+            episodes=episodes,
+            seed=seed,
+            policy=agent.make_policy(),
+            env_id=env_id,
+            env_kwargs={**kwargs, "action_mode": agent.action_mode, **agent.env_kwargs()},
+        )
+    }
+    for kind in baselines:
+        results[kind] = evaluate_baseline(
+            controller=kind, episodes=episodes, seed=seed, env_id=env_id, env_kwargs=kwargs
+        )
+    return {
+        "env_id": env_id,
+        "env_kwargs": kwargs,
+        "policy": name,
+        "agent_spec": spec,
+        "policy_base_controller": agent.controller,
+        "action_mode": agent.action_mode,
+        "episodes": episodes,
+        "seeds": [seed + i for i in range(episodes)],
+        "summary": summarize_agents(results),
+        "paired_vs_policy": paired_differences(results),
+        "episodes_detail": results,
+    }
+
+
+def cmd_evaluate_agent_report(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> int:
+    """``etsc-gym evaluate --agent SPEC --out D``: the agent and the baselines, table and files."""
+    try:
+        report = compare_agent(
+            args.agent, args.episodes, args.seed, env_id=args.env, env_kwargs=env_kwargs
+        )
+    except (ValueError, ImportError, FileNotFoundError) as exc:
+        print(f"etsc-gym evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    print(markdown_table(report))
+    for path in write_report(report, Path(args.out)):
+        print(f"wrote {path}")
+    if args.json is not None:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(report, indent=2))
+        print(f"wrote {path}")
+    return 0
 
 
 def policy_label(report: dict[str, Any]) -> str:

@@ -17,14 +17,14 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from etsc_gym.rl.train import (
+from etsc_gym.policy.files import (
     CONFIG_FILE,
     MODEL_FILE,
     NORMALIZE_FILE,
     checkpoint_files,
-    load_policy,
     run_config,
 )
+from etsc_gym.policy.sb3 import load_sb3
 
 RUN_INFO = "run_info.json"
 
@@ -50,7 +50,7 @@ def export_policy(source: Path, dest: Path, note: dict[str, Any] | None = None) 
     """
     model_path, norm_path = checkpoint_files(Path(source))
     config = run_config(Path(source))
-    model, _ = load_policy(Path(source))
+    model, _ = load_sb3(Path(source))
     policy = model.policy
     optimizer_class: Any = policy.optimizer_class  # SB3's default: Adam; lr is the start's
     policy.optimizer = optimizer_class(

@@ -81,7 +81,7 @@ def validate_runs(
     each run's rows are cached in run/validation.json (reused while the validation settings
     and the file's modification time are the same).
     """
-    from etsc_gym.rl.train import checkpoint_steps, policy_files, run_config
+    from etsc_gym.policy.files import checkpoint_steps, policy_files, run_config
 
     settings = {"seed": config.validation_seed, "episodes": config.validation_episodes}
     caches = [_load_cache(run, settings) for run in runs]

@@ -20,12 +20,14 @@ from etsc_gym.benchmark.agents import PolicyAgent
 from etsc_gym.benchmark.protocol import get_protocol
 from etsc_gym.benchmark.runner import make_env, run_bench_episode, safe_name
 
-__all__ = ["NOTE_FILE", "benchmark_note", "replay_documented_episode"]
+__all__ = ["INFERENCE", "NOTE_FILE", "benchmark_note", "replay_documented_episode", "scored_fields"]
 
 #: The note in a shipped policy directory.
 NOTE_FILE = "policy.json"
 #: The record fields a documented episode keeps.
 EPISODE_KEYS = ("return", "length", "fell")
+#: How the notes' figures were measured: the CPU-independent forward pass.
+INFERENCE = "etsc_gym.policy.MlpPolicy (float64, fixed-order IEEE arithmetic)"
 
 
 def _test_records(out: Path, agent: str) -> list[dict[str, Any]]:
@@ -42,8 +44,7 @@ def benchmark_note(out: Path, summary: dict[str, Any], seed: int) -> dict[str, A
         summary: its ``summary.json`` (with a ``protocol``).
         seed: one of its training seeds.
 
-    The documented episode is the first test episode in which the best analytic agent fell
-    and the policy did not, else the first test episode.
+    The test falls and the documented episode come from the records (:func:`scored_fields`).
     """
     from etsc_gym.rl.benchmark_experiment import POLICY_PREFIX
 
@@ -56,10 +57,6 @@ def benchmark_note(out: Path, summary: dict[str, Any], seed: int) -> dict[str, A
     best = summary["best_analytic_agent"]["name"]
     policy = _test_records(out, f"{POLICY_PREFIX}{seed}")
     agent = _test_records(out, best)
-    index = next(
-        (i for i, (p, b) in enumerate(zip(policy, agent, strict=True)) if b["fell"] > p["fell"]),
-        0,
-    )
     return {
         "protocol": summary["protocol"],
         "protocol_version": summary["protocol_version"],
@@ -68,11 +65,31 @@ def benchmark_note(out: Path, summary: dict[str, Any], seed: int) -> dict[str, A
         "timesteps_per_seed": summary["timesteps_per_seed"],
         "selected": dict(row["selected"]),
         "test_episodes": summary["test_episodes"],
-        "test_falls": {
-            "policy": row["policy"]["falls"],
-            best: summary["best_analytic_agent"]["test"]["falls"],
-        },
         "compute_backend": summary.get("compute_backend"),
+        "inference": INFERENCE,
+        **scored_fields(policy, agent, best),
+    }
+
+
+def scored_fields(
+    policy: list[dict[str, Any]], agent: list[dict[str, Any]], best: str
+) -> dict[str, Any]:
+    """A note's ``test_falls`` and ``documented_episode`` from the runner's test records.
+
+    The documented episode is the first test episode in which the agent ``best`` fell and the
+    policy did not, else the first test episode.
+    """
+    policy = sorted(policy, key=lambda r: int(r["index"]))
+    agent = sorted(agent, key=lambda r: int(r["index"]))
+    index = next(
+        (i for i, (p, b) in enumerate(zip(policy, agent, strict=True)) if b["fell"] > p["fell"]),
+        0,
+    )
+    return {
+        "test_falls": {
+            "policy": sum(bool(r["fell"]) for r in policy),
+            best: sum(bool(r["fell"]) for r in agent),
+        },
         "documented_episode": {
             "split": "test",
             "index": int(policy[index]["index"]),
