@@ -12,6 +12,7 @@ import sys
 from typing import Any
 
 from etsc_gym.argtypes import (
+    nonnegative_float,
     nonnegative_int,
     positive_float,
     positive_int,
@@ -35,10 +36,30 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     try:
-        from etsc_gym.rl.train import MODEL_FILE, NORMALIZE_FILE, TrainConfig, train, train_seeds
+        from etsc_gym.policy.files import MODEL_FILE, NORMALIZE_FILE
+        from etsc_gym.rl.train import TrainConfig, train, train_seeds
     except ImportError as exc:  # the rl extra is missing
         return missing_rl_extra("train", exc)
     try:
+        budget_flags = [
+            flag
+            for flag, value in (
+                ("--budget-lr", args.budget_lr),
+                ("--budget-method", args.budget_method),
+                ("--budget-gains", args.budget_gains),
+            )
+            if value is not None
+        ]
+        if budget_flags and args.com_budget is None:
+            raise ValueError(
+                f"{', '.join(budget_flags)} need{'s' * (len(budget_flags) == 1)} --com-budget"
+            )
+        if args.budget_lr is not None and args.budget_method == "pid":
+            raise ValueError(
+                "--budget-lr is RCPO's ascent rate: with --budget-method pid set --budget-gains"
+            )
+        if args.budget_gains is not None and args.budget_method != "pid":
+            raise ValueError("--budget-gains are the PID's gains: they need --budget-method pid")
         config = TrainConfig(
             env_id=args.env,
             algo=args.algo,
@@ -56,6 +77,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
             lr_schedule=args.lr_schedule,
             target_kl=args.target_kl,
             initial_action=None if args.initial_action is None else tuple(args.initial_action),
+            com_budget=args.com_budget,
+            budget_lr=args.budget_lr,
+            budget_method=args.budget_method,
+            budget_gains=None if args.budget_gains is None else tuple(args.budget_gains),
         )
         if args.seeds is None and (
             args.address is not None or args.serial or args.cpus_per_seed is not None
@@ -119,7 +144,7 @@ def _add_removed_backend_flag(parser: argparse.ArgumentParser) -> None:
 
 def _job_backend(serial: bool, address: str | None) -> str:
     """The job runner of --serial / --address: "serial", or "ray" (ValueError without Ray)."""
-    from etsc_gym.rl.parallel import resolve_backend
+    from etsc_gym.jobs import resolve_backend
 
     if serial and address is not None:
         raise ValueError("--serial runs without Ray; drop --address")
@@ -142,8 +167,31 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
         from etsc_gym.rl.experiment_summary import markdown_summary
     except ImportError as exc:  # the rl extra is missing
         return missing_rl_extra("rl-experiment", exc)
+    store = Path(args.store) if args.store else None
     try:
         config = ExperimentConfig.from_json(Path(args.config))
+        if (args.seeds is not None or store is not None) and config.protocol is None:
+            raise ValueError(
+                f"--seeds and --store split a benchmark experiment across sessions: "
+                f"{args.config} has no 'protocol' (e.g. experiments/rl_benchmark.json has)"
+            )
+        if args.seeds is not None:
+            from etsc_gym.rl.experiment_store import check_seeds
+
+            check_seeds(config, args.seeds)
+        if store is not None:
+            if args.train_only:
+                raise ValueError("--train-only stops before the learning curves --store keeps")
+            from etsc_gym.rl.experiment_store import check_store, ignored_by_git
+
+            check_store(config, store)
+            if ignored_by_git(store):
+                print(
+                    f"etsc-gym rl-experiment: warning: git ignores {store}, so the seeds stored "
+                    "there will not be committed (a new machine will not see them); choose a "
+                    "directory git keeps, e.g. experiments/runs/<name>/",
+                    file=sys.stderr,
+                )
         jobs = _job_backend(args.serial, args.address)
     except (ValueError, TypeError) as exc:
         print(f"etsc-gym rl-experiment: error: {exc}", file=sys.stderr)
@@ -156,9 +204,24 @@ def _cmd_rl_experiment(args: argparse.Namespace) -> int:
         backend=jobs,
         address=args.address,
         train_only=args.train_only,
+        session_seeds=args.seeds,
+        store=store,
     )
     if args.train_only:
         print(f"trained {', '.join(summary['runs'])}")
+        return 0
+    if "pending_seeds" in summary:  # a session's share: these seeds done, others to come
+        for seed, run in summary["runs"].items():
+            curve = ", ".join(
+                f"{r['steps']}: {r['falls']}" for r in summary["learning_curve"][seed]
+            )
+            print(f"seed {seed}: {run} (validation falls by steps: {curve})")
+        pending = " ".join(str(s) for s in summary["pending_seeds"])
+        print(
+            f"pending seeds {pending}: run again with --seeds {pending}"
+            + (f" --store {store}" if store is not None else f" --out {out}")
+            + "; the selection, the test and the summary follow once every seed is done"
+        )
         return 0
     print(markdown_summary(summary))
     print(f"wrote {Path(args.summary_dir or out) / 'summary.json'}")
@@ -268,6 +331,34 @@ def register(sub: Any) -> None:
         metavar="A",
         help="start the policy at this constant action (e.g. gain exponents) instead of zero",
     )
+    tr.add_argument(
+        "--com-budget",
+        type=positive_float,
+        default=None,
+        metavar="D",
+        help="train under a budget D [m] on the mean per-step CoM error: reward r - λ c, λ "
+        "moved after each rollout (docs/rl.md, 'Training under a CoM budget')",
+    )
+    tr.add_argument(
+        "--budget-lr",
+        type=positive_float,
+        default=None,
+        help="with --com-budget (rcpo): λ's ascent rate [reward/m^2] (default 1000)",
+    )
+    tr.add_argument(
+        "--budget-method",
+        choices=["rcpo", "pid"],  # budget.BUDGET_METHODS (it imports stable-baselines3)
+        default=None,
+        help="with --com-budget: rcpo (dual ascent, default) or pid (PID Lagrangian)",
+    )
+    tr.add_argument(
+        "--budget-gains",
+        type=nonnegative_float,
+        nargs=3,
+        default=None,
+        metavar=("KP", "KI", "KD"),
+        help="with --budget-method pid: the PID's gains [reward/m^2] (default 5000 1000 0)",
+    )
     tr.add_argument("--out", default="runs/residual", help="output directory")
     tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")
     tr.add_argument(
@@ -311,4 +402,23 @@ def register(sub: Any) -> None:
     )
     _add_removed_backend_flag(ex)
     ex.add_argument("--train-only", action="store_true", help="stop after training")
+    ex.add_argument(
+        "--seeds",
+        type=nonnegative_int,
+        nargs="+",
+        default=None,
+        metavar="K",
+        help="train and score only these of the config's seeds (one session's share; the "
+        "others are left alone); selection, test and summary run once every seed is trained "
+        "in OUT or stored in --store (default: all seeds)",
+    )
+    ex.add_argument(
+        "--store",
+        default=None,
+        metavar="DIR",
+        help="a committed directory of finished seeds (e.g. experiments/runs/rl_benchmark/): "
+        "each seed finished here is stored in DIR/seed<k>/ (its learning curve and exported "
+        "policy files), a stored seed is never trained again, and the final stages run from "
+        "it on a fresh clone (docs/rl.md, 'Running an experiment across sessions')",
+    )
     ex.set_defaults(func=_cmd_rl_experiment)

@@ -23,14 +23,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import pickle
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -45,13 +42,25 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 
 from etsc_gym.envs.march.spaces import constant_action
 from etsc_gym.envs.registration import register_envs
+from etsc_gym.policy.files import (
+    CONFIG_FILE,
+    MODEL_FILE,
+    NORMALIZE_FILE,
+    checkpoint_files,
+)
+from etsc_gym.rl.budget import (
+    BUDGET_FILE,
+    BUDGET_METHODS,
+    CostBudget,
+    CostBudgetCallback,
+    CostShapingVecEnv,
+    LagrangeMultiplier,
+    check_number,
+    resumed_history,
+)
 from etsc_gym.rl.choices import ALGORITHMS, LR_SCHEDULES, VEC_ENVS
 from etsc_gym.rl.vec_env import ThreadedVecEnv
 
-MODEL_FILE = "model.zip"
-NORMALIZE_FILE = "vecnormalize.pkl"
-BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
-CONFIG_FILE = "train_config.json"
 RUN_INFO_FILE = "run_info.json"  # what ran it: the compute backend, the library versions
 #: The hidden layers' activation functions (`TrainConfig.activation`).
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
@@ -66,7 +75,6 @@ PUSH_KWARGS: tuple[str, ...] = (
 )
 #: The evaluation env of a run is seeded seed + this.
 EVAL_SEED_OFFSET = 10_000
-_CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
 
 @dataclass(frozen=True)
@@ -114,6 +122,16 @@ class TrainConfig:
             chest push per episode drawn from the grid's ranges, see
             `etsc_gym.benchmark.protocol.Protocol.training_randomization`); every env seed
             (seed + i, and seed + 10000 + i of the evaluation env) stays below the splits'.
+        com_budget: train under a budget D [m] on the mean per-step CoM error (the step's
+            ``info["com_error_rms"]``), finite and > 0; None: no budget (the env's reward
+            alone). The run trains on r - λ c with λ moved at each rollout's end
+            (`etsc_gym.rl.budget`; SAC: every `n_steps` env steps) and writes budget.csv.
+        budget_lr: with "rcpo", the multiplier's ascent rate [reward / m²] (> 0; None:
+            `CostBudget`'s 1000).
+        budget_method: "rcpo" (dual ascent, Tessler et al. 2019) or "pid" (PID Lagrangian,
+            Stooke et al. 2020); None: "rcpo".
+        budget_gains: with "pid", (K_P, K_I, K_D) [reward / m²] (>= 0, not all 0; None:
+            `CostBudget`'s). The budget_* settings need `com_budget`.
     """
 
     env_id: str = "ETSCMarchPush-v0"
@@ -150,6 +168,10 @@ class TrainConfig:
     activation: str = "tanh"
     ortho_init: bool = True
     protocol: str | None = None
+    com_budget: float | None = None
+    budget_lr: float | None = None
+    budget_method: str | None = None
+    budget_gains: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.initial_action is not None:
@@ -217,6 +239,69 @@ class TrainConfig:
             raise ValueError(f"unknown env_id {self.env_id!r}; registered: {known}")
         if self.protocol is not None:
             self._check_protocol()
+        self._check_budget()
+
+    def _check_budget(self) -> None:
+        if self.budget_gains is not None:
+            gains = self.budget_gains
+            if isinstance(gains, (str, bytes)) or not hasattr(gains, "__len__") or len(gains) != 3:
+                raise ValueError(
+                    f"TrainConfig.budget_gains must be None or (K_P, K_I, K_D), got {gains!r}"
+                )
+            values = tuple(
+                check_number(f"TrainConfig.budget_gains[{i}]", g, 0.0, False)
+                for i, g in enumerate(gains)
+            )
+            object.__setattr__(self, "budget_gains", values)
+        if self.com_budget is None:
+            unused = [
+                name
+                for name in ("budget_lr", "budget_method", "budget_gains")
+                if getattr(self, name) is not None
+            ]
+            if unused:
+                raise ValueError(
+                    f"TrainConfig.{', '.join(unused)} need{'s' * (len(unused) == 1)} com_budget"
+                )
+            return
+        object.__setattr__(
+            self, "com_budget", check_number("TrainConfig.com_budget", self.com_budget, 0.0, True)
+        )
+        if self.budget_lr is not None:
+            lr = check_number("TrainConfig.budget_lr", self.budget_lr, 0.0, True)
+            object.__setattr__(self, "budget_lr", lr)
+        method = self._budget_method()
+        if method not in BUDGET_METHODS:
+            raise ValueError(
+                f"TrainConfig.budget_method must be None or one of {BUDGET_METHODS}, got "
+                f"{self.budget_method!r}"
+            )
+        if method == "rcpo" and self.budget_gains is not None:
+            raise ValueError("TrainConfig.budget_gains are the PID's: they need budget_method pid")
+        if method == "pid" and self.budget_lr is not None:
+            raise ValueError(
+                "TrainConfig.budget_lr is RCPO's ascent rate: with budget_method pid set "
+                "budget_gains (K_I plays its part)"
+            )
+        if self.budget_gains is not None and not any(self.budget_gains):
+            raise ValueError(
+                f"TrainConfig.budget_gains must have a gain > 0, got {self.budget_gains!r}"
+            )
+
+    def _budget_method(self) -> str:
+        return "rcpo" if self.budget_method is None else self.budget_method
+
+    def cost_budget(self) -> CostBudget | None:
+        """The run's `CostBudget` (None without `com_budget`)."""
+        if self.com_budget is None:
+            return None
+        budget = CostBudget(budget=self.com_budget, method=self._budget_method())
+        if self.budget_lr is not None:
+            budget = dataclasses.replace(budget, lr=self.budget_lr)
+        if self.budget_gains is not None:
+            kp, ki, kd = self.budget_gains
+            budget = dataclasses.replace(budget, kp=kp, ki=ki, kd=kd)
+        return budget
 
     def _check_protocol(self) -> None:
         from etsc_gym.benchmark.protocol import get_protocol
@@ -454,9 +539,11 @@ def train(
 
     Args:
         config: the run.
-        out: output directory (checkpoints/, eval/, tb/, model.zip, vecnormalize.pkl).
+        out: output directory (checkpoints/, eval/, tb/, model.zip, vecnormalize.pkl; with
+            `config.com_budget` budget.csv, the multiplier's trajectory).
         resume: a directory or a checkpoint .zip to continue from (its vecnormalize statistics
-            are loaded from beside it).
+            are loaded from beside it; with a budget, λ and the budget rows up to its steps
+            from its run's budget.csv, if any).
         progress_bar: show SB3's progress bar (needs tqdm and rich).
     """
     torch.set_num_threads(config.torch_threads)
@@ -465,6 +552,13 @@ def train(
     (out / RUN_INFO_FILE).write_text(json.dumps(run_info(), indent=2) + "\n")
     env = make_vec_env(config, config.n_envs, config.seed)
     eval_env = make_vec_env(config, 1, config.seed + EVAL_SEED_OFFSET)
+    budget = config.cost_budget()
+    shaping: CostShapingVecEnv | None = None
+    if budget is not None:
+        # Above each env's Monitor (its episode returns stay the env's reward) and below
+        # VecNormalize (which normalizes the shaped reward the algorithm optimizes).
+        shaping = CostShapingVecEnv(env, LagrangeMultiplier(budget))
+        env = shaping
     algo = PPO if config.algo == "ppo" else SAC
     model: BaseAlgorithm
     if resume is not None:
@@ -479,8 +573,22 @@ def train(
         reset_num_timesteps = True
     eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
     per_env = max(1, config.n_envs)
+    budget_callbacks: list[BaseCallback] = []
+    if shaping is not None:
+        history = [] if resume is None else resumed_history(resume, model.num_timesteps)
+        if history:
+            shaping.multiplier.restore(history[-1])
+        budget_callbacks.append(
+            CostBudgetCallback(
+                shaping,
+                out / BUDGET_FILE,
+                update_every=config.n_steps if config.algo == "sac" else None,
+                history=history,
+            )
+        )
     callbacks = CallbackList(
         [
+            *budget_callbacks,
             CheckpointCallback(
                 save_freq=max(1, config.checkpoint_every // per_env),
                 save_path=str(out / "checkpoints"),
@@ -574,7 +682,7 @@ def train_seeds(
     on 2 cores instead of 2 and then 1). With `skip_done` a seed whose directory already holds
     model.zip and vecnormalize.pkl is not trained again (resume a long experiment).
     """
-    from etsc_gym.rl.parallel import print_progress, run_jobs
+    from etsc_gym.jobs import print_progress, run_jobs
 
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be a non-empty list of distinct ints, got {seeds!r}")
@@ -597,82 +705,3 @@ def train_seeds(
 
 def _is_trained(path: Path) -> bool:
     return (path / MODEL_FILE).is_file() and (path / NORMALIZE_FILE).is_file()
-
-
-def checkpoint_files(path: Path) -> tuple[Path, Path]:
-    """(model .zip, vecnormalize .pkl) of a run directory or of any policy file a run writes.
-
-    Every policy file ``train`` writes is accepted:
-
-    - a run directory: its model.zip and vecnormalize.pkl;
-    - ``model_<N>_steps.zip`` (SB3's CheckpointCallback) beside
-      ``model_vecnormalize_<N>_steps.pkl``;
-    - any other ``.zip`` (the final ``model.zip``, the evaluation's best
-      ``best/best_model.zip``) beside ``vecnormalize.pkl``.
-    """
-    if not path.exists():
-        raise FileNotFoundError(
-            f"no such run directory or checkpoint: {path} (expected a run directory with "
-            f"{MODEL_FILE} and {NORMALIZE_FILE}, a model_<N>_steps.zip checkpoint, "
-            f"{MODEL_FILE} or best/{BEST_MODEL_FILE})"
-        )
-    if path.is_dir():
-        model, norm = path / MODEL_FILE, path / NORMALIZE_FILE
-    else:
-        model = path
-        match = _CHECKPOINT_RE.fullmatch(path.name)
-        if match is not None:
-            norm = path.with_name(f"model_vecnormalize_{match.group(1)}_steps.pkl")
-        else:
-            norm = path.with_name(NORMALIZE_FILE)
-    missing = [str(p) for p in (model, norm) if not p.is_file()]
-    if missing:
-        raise FileNotFoundError(f"checkpoint files not found: {missing}")
-    return model, norm
-
-
-def checkpoint_steps(path: Path) -> int | None:
-    """N of a model_<N>_steps.zip checkpoint, None for any other file."""
-    match = _CHECKPOINT_RE.fullmatch(path.name)
-    return None if match is None else int(match.group(1))
-
-
-def policy_files(run: Path) -> list[Path]:
-    """Every policy file of a run directory: checkpoints by step, best, then model.zip."""
-    found = (run / "checkpoints").glob("model_*_steps.zip")
-    checkpoints = sorted(
-        (p for p in found if checkpoint_steps(p) is not None),
-        key=lambda p: checkpoint_steps(p) or 0,
-    )
-    others = [run / "best" / BEST_MODEL_FILE, run / MODEL_FILE]
-    return [*checkpoints, *(p for p in others if p.is_file())]
-
-
-def run_config(path: Path) -> dict[str, Any]:
-    """The train_config.json of a run directory, or of the run a checkpoint file belongs to."""
-    for folder in (path, path.parent, path.parent.parent):
-        candidate = folder / CONFIG_FILE
-        if folder.is_dir() and candidate.is_file():
-            data: dict[str, Any] = json.loads(candidate.read_text())
-            return data
-    raise FileNotFoundError(f"no {CONFIG_FILE} in {path} or the run directory above it")
-
-
-def load_policy(path: Path, device: str = "cpu") -> tuple[BaseAlgorithm, VecNormalize]:
-    """A trained model and its frozen observation normalization, from a run or checkpoint."""
-    model_path, norm_path = checkpoint_files(path)
-    algo = SAC if run_config(path).get("algo") == "sac" else PPO
-    model = algo.load(str(model_path), device=device)
-    # VecNormalize.load needs an env only to wrap it; the statistics alone normalize observations.
-    with open(norm_path, "rb") as fh:
-        norm: VecNormalize = pickle.load(fh)
-    norm.training = False
-    norm.norm_reward = False
-    return model, norm
-
-
-def policy_action(model: BaseAlgorithm, norm: VecNormalize, obs: np.ndarray) -> np.ndarray:
-    """The deterministic action of a trained policy for one raw observation."""
-    x = norm.normalize_obs(obs)
-    action, _ = model.predict(x, deterministic=True)
-    return np.asarray(action, dtype=np.float32)
