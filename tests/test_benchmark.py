@@ -388,7 +388,7 @@ def test_ray_and_serial_scorecards_are_bitwise_equal(tmp_path: Path) -> None:
     assert card["protocol"] == "push-v1" and card["protocol_version"] == 1
     for key in ("falls", "fall_rate", "fall_rate_ci", "critical_impulse_Ns", "com_error_rms_m"):
         assert key in card["agents"]["kdc"]
-    for key in ("reference", "falls_diff", "falls_diff_ci", "mcnemar_p"):
+    for key in ("reference", "falls_diff", "falls_diff_ci", "mcnemar_p", "com_error_rms_common_m"):
         assert key in card["paired"]["kdc"]
 
 

@@ -15,7 +15,14 @@ tick-weighted mean saturation, max torque over the limit, min σ_min(Ĵ_T), mean
 per step, max KKT residual, total QP fallbacks; a key is None when the records predate it).
 Against a reference agent, on the same episodes: the difference in fall rate with
 a paired bootstrap interval, the exact McNemar test on the discordant episodes
-(``binomtest(b, b + c, 1/2)``) and paired bootstrap intervals of the metric differences. For
+(``binomtest(b, b + c, 1/2)``) and paired bootstrap intervals of the metric differences; and
+``com_error_rms_common_m``, the CoM error compared like for like: an episode's CoM error is
+its RMS up to its end, so an agent that survives a push the reference falls on adds the
+high-error steps the reference never has. This dict holds, over the episodes neither agent
+fell on, ``episodes`` (their count), ``agent`` and ``reference`` (the mean per-episode
+``com_error_rms_m`` [m] of each), ``diff`` (the mean paired difference, agent minus reference
+[m]) and ``diff_ci`` (its paired bootstrap 95 % interval); None values (``episodes`` 0) when
+there is no such episode. For
 agents trained with several seeds (names ``<stem>_seed<N>``): the interquartile mean over
 (seed, cell) of the per-cell survival rate and the probability of improvement over the
 reference (Agarwal et al. 2021: the mean over cells of the Mann-Whitney U / (m n)), each with
@@ -191,7 +198,25 @@ def paired_scores(
         d = np.array([float(x[key]) - float(y[key]) for x, y in pairs])
         out[f"{key}_diff"] = float(d.mean()) if pairs else None
         out[f"{key}_diff_ci"] = _bootstrap_mean(d) if pairs else None
+    out["com_error_rms_common_m"] = _common_com_error(pairs)
     return out
+
+
+def _common_com_error(pairs: list[tuple[dict[str, Any], dict[str, Any]]]) -> dict[str, Any]:
+    """``com_error_rms_common_m`` (module docs): the CoM error on the episodes both survived."""
+    both_up = [(x, y) for x, y in pairs if not x["fell"] and not y["fell"]]
+    if not both_up:
+        return {"episodes": 0, "agent": None, "reference": None, "diff": None, "diff_ci": None}
+    mine = np.array([float(x["com_error_rms_m"]) for x, _ in both_up])
+    ref = np.array([float(y["com_error_rms_m"]) for _, y in both_up])
+    d = mine - ref
+    return {
+        "episodes": len(both_up),
+        "agent": float(mine.mean()),
+        "reference": float(ref.mean()),
+        "diff": float(d.mean()),
+        "diff_ci": _bootstrap_mean(d),
+    }
 
 
 def _cell_survival(records: list[dict[str, Any]], n_cells: int) -> np.ndarray:
@@ -407,6 +432,16 @@ def _health_lines(card: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _common_cell(paired: dict[str, Any]) -> str:
+    """The paired table's like-for-like CoM cell (- for a card that predates it or has none)."""
+    common = paired.get("com_error_rms_common_m")
+    if common is None:
+        return "-"
+    if common["diff"] is None:
+        return f"- ({common['episodes']})"
+    return f"{1e3 * common['diff']:+.2f} {_ci(common['diff_ci'], 1e3, 2)} ({common['episodes']})"
+
+
 def markdown(card: dict[str, Any]) -> str:
     """The scorecard as Markdown tables."""
     proto = card["protocol_definition"]
@@ -470,19 +505,26 @@ def markdown(card: dict[str, Any]) -> str:
             "reference; paired bootstrap 95 % intervals; McNemar exact p on the falls):",
             "",
             "| agent | fall rate diff [pp] | only agent / only ref. fell | McNemar p | "
-            "CoM RMS diff [mm] | slip diff [mm] | torque diff [N m] |",
-            "|---|---|---|---|---|---|---|",
+            "CoM RMS diff [mm] | CoM RMS diff, both up [mm] (episodes) | slip diff [mm] | "
+            "torque diff [N m] |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for name, p in card["paired"].items():
             lines.append(
                 f"| {name} | {100 * p['falls_diff']:+.1f} {_ci(p['falls_diff_ci'], 100)} | "
                 f"{p['only_agent_fell']} / {p['only_reference_fell']} | {p['mcnemar_p']:.3g} | "
                 f"{1e3 * p['com_error_rms_m_diff']:+.2f} "
-                f"{_ci(p['com_error_rms_m_diff_ci'], 1e3, 2)} | "
+                f"{_ci(p['com_error_rms_m_diff_ci'], 1e3, 2)} | {_common_cell(p)} | "
                 f"{1e3 * p['foot_slip_max_m_diff']:+.2f} "
                 f"{_ci(p['foot_slip_max_m_diff_ci'], 1e3, 2)} | "
                 f"{p['torque_rms_Nm_diff']:+.2f} {_ci(p['torque_rms_Nm_diff_ci'], 1.0, 2)} |"
             )
+        lines += [
+            "",
+            "CoM RMS diff, both up: on the episodes neither the agent nor the reference fell on "
+            "(an episode's CoM error is its RMS up to its end, so surviving a push the reference "
+            "falls on adds error the reference never has).",
+        ]
     if card["groups"]:
         lines += [
             "",

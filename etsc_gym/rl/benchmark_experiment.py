@@ -20,17 +20,28 @@ resumes):
    test episodes (None: the whole split);
 4. **report**: the test scorecard against the best analytic agent
    (:func:`etsc_gym.benchmark.scorecard.build_scorecard`: per seed the paired bootstrap
-   interval of the fall difference, of the CoM error difference, McNemar's exact test; over
-   the seeds the probability of improvement over the grid cells with its stratified bootstrap
-   interval), the verdict per seed and over the seeds, the time of every stage (summed over
-   the sittings of a resumed run, ``OUT/timings.json``), written by
+   interval of the fall difference, of the CoM error difference on all episodes
+   (``paired_com_error_vs_best_m``) and on the episodes neither fell on
+   (``paired_com_error_common_vs_best_m``, the one the verdict uses:
+   ``com_not_resolvably_worse`` when its interval does not lie above 0), McNemar's exact test;
+   over the seeds the probability of improvement over the grid cells with its stratified
+   bootstrap interval), the verdict per seed and over the seeds, the time of every stage
+   (summed over the sittings of a resumed run, ``OUT/timings.json``), written by
    :func:`etsc_gym.rl.benchmark_summary.write_benchmark_summary`.
+
+Across sessions (``--seeds K ... --store DIR``): a call trains and scores only the seeds given
+(stages 1 and 2 without the analytic agents), stores each finished seed in ``DIR/seed<k>/``
+(:mod:`etsc_gym.rl.experiment_store`: its curve and its exported policy files, committed to
+git) and stops; the call that finds every seed trained or stored selects from the stored
+curves, tests the stored policy files and reports, so a fresh clone with an empty ``--out``
+finishes the experiment.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +50,16 @@ from etsc_gym.benchmark.protocol import Protocol, get_protocol
 from etsc_gym.benchmark.runner import run_agents
 from etsc_gym.benchmark.scorecard import build_scorecard
 from etsc_gym.rl.experiment_config import ExperimentConfig, preset_reference
+from etsc_gym.rl.experiment_store import (
+    StoredSeed,
+    check_seeds,
+    check_store,
+    curve_settings,
+    is_trained,
+    load_stored,
+    rewrite_curve,
+    store_seed,
+)
 from etsc_gym.rl.selection import com_held, select_policy
 
 __all__ = [
@@ -96,7 +117,7 @@ def best_analytic(rows: dict[str, dict[str, Any]]) -> str:
 
 def curve_rows(run: Path) -> list[tuple[int, Path]]:
     """(steps, checkpoint file) of every checkpoint of a run, by steps (the learning curve)."""
-    from etsc_gym.rl.train import checkpoint_steps
+    from etsc_gym.policy.files import checkpoint_steps
 
     found = [(checkpoint_steps(p), p) for p in (run / "checkpoints").glob("model_*_steps.zip")]
     rows = sorted((s, p) for s, p in found if s is not None)
@@ -154,8 +175,14 @@ def run_benchmark_experiment(
     address: str | None = None,
     train_only: bool = False,
     progress: bool = True,
+    session_seeds: Sequence[int] | None = None,
+    store: Path | None = None,
 ) -> dict[str, Any]:
     """Train, score the curves, select, test and report (module docs); returns the summary.
+
+    With `session_seeds` only those are trained and scored; the selection, test and report follow
+    only once every seed of the config is trained in `out` or stored in `store`, else the
+    return is a progress report with ``pending_seeds`` (nothing written to `summary_dir`).
 
     Args:
         config: the experiment (its ``protocol`` set).
@@ -165,9 +192,14 @@ def run_benchmark_experiment(
         address: join this Ray cluster instead of starting a local one.
         train_only: stop after training.
         progress: the runner's progress bars.
+        session_seeds: the seeds of this call, among the config's (default: all of them).
+        store: a committed directory of finished seeds (:mod:`etsc_gym.rl.experiment_store`):
+            a seed stored there is never trained again, and every seed finished here is
+            stored there.
     """
     from etsc_gym.rl.benchmark_summary import write_benchmark_summary
-    from etsc_gym.rl.experiment import train_stage
+    from etsc_gym.rl.experiment_train import train_stage
+    from etsc_gym.rl.train import seed_dir
 
     if config.protocol is None:
         raise ValueError("run_benchmark_experiment needs a config with a protocol")
@@ -186,17 +218,40 @@ def run_benchmark_experiment(
         timings[name] = float(earlier.get(name, 0.0)) + time.perf_counter() - t0
         timings_file.write_text(json.dumps({**earlier, **timings}, indent=2) + "\n")
 
+    wanted = check_seeds(config, session_seeds)
+    if store is not None and train_only:
+        raise ValueError("--train-only stops before the learning curves that --store keeps")
+    stored = check_store(config, store) if store is not None else []
+
     t0 = time.perf_counter()
-    train_config, compute_backend, runs = train_stage(config, out, backend, address)
+    train_config, compute_backend, trained = train_stage(
+        config, out, backend, address, seeds=[s for s in wanted if s not in stored]
+    )
     stage_done("train_s", t0)
+    sitting = {"train_s": time.perf_counter() - t0}
     if train_only:
-        return {"runs": [str(r) for r in runs], "timings_s": timings}
+        return {"runs": [str(r) for r in trained], "timings_s": timings}
+    # Every seed trained here or stored: the whole experiment; else only this call's seeds.
+    finished = all(s in stored or is_trained(seed_dir(out, s)) for s in config.seeds)
+    handled = list(config.seeds) if finished else wanted
 
     # ---------------------------------------------------------------- curves on validation
     t0 = time.perf_counter()
+    settings = curve_settings(config, compute_backend)
+    run_of: dict[int, Path] = {}
+    curves: dict[int, list[dict[str, Any]]] = {}
+    kept: dict[int, StoredSeed] = {}
+    for seed in handled:
+        run_of[seed] = seed_dir(out, seed)
+        if store is not None and seed in stored:
+            kept[seed] = load_stored(config, store, seed, settings)
+            run_of[seed] = kept[seed].run
+            stored_curve = kept[seed].curve
+            if stored_curve is not None:
+                curves[seed] = stored_curve
     candidates = analytic_candidates(config)
-    checkpoints = {seed: curve_rows(run) for seed, run in zip(config.seeds, runs, strict=True)}
-    agents: dict[str, Agent] = dict(candidates)
+    checkpoints = {seed: curve_rows(run_of[seed]) for seed in handled if seed not in curves}
+    agents: dict[str, Agent] = dict(candidates) if finished else {}
     for seed, rows in checkpoints.items():
         for steps, path in rows:
             agents[_curve_name(seed, steps)] = PolicyAgent(str(path))
@@ -212,7 +267,45 @@ def run_benchmark_experiment(
         chunk=config.chunk,
         progress=progress,
     )
+    for seed, rows in checkpoints.items():
+        curves[seed] = [
+            {
+                "steps": steps,
+                "path": str(path.relative_to(run_of[seed])),
+                "order": order,
+                **validation_row(validation[_curve_name(seed, steps)]),
+            }
+            for order, (steps, path) in enumerate(rows)
+        ]
     stage_done("curve_s", t0)
+    sitting["curve_s"] = time.perf_counter() - t0
+    sittings = {seed: k.timings_s for seed, k in kept.items()}
+    if store is not None:  # keep every seed finished here; tests replay the stored files
+        for seed in handled:
+            if seed in kept and seed in checkpoints:  # scored again under new settings
+                rewrite_curve(store, seed, curves[seed], settings)
+            elif seed not in kept:
+                run_of[seed] = store_seed(
+                    run_of[seed], store, seed, curves[seed], settings, sitting
+                )
+                sittings[seed] = sitting
+    if not finished:
+        pending = [s for s in config.seeds if s not in stored and not is_trained(seed_dir(out, s))]
+        return {
+            "seeds": wanted,
+            "pending_seeds": pending,
+            "runs": {seed: str(run_of[seed]) for seed in wanted},
+            "learning_curve": {
+                seed: [
+                    {k: r[k] for k in ("steps", "falls", "episodes", "com_error_rms_m")}
+                    for r in curves[seed]
+                ]
+                for seed in wanted
+            },
+            "store": None if store is None else str(store),
+            "timings_s": timings,
+        }
+    runs = [run_of[seed] for seed in config.seeds]
 
     val_candidates = {name: validation_row(validation[name]) for name in candidates}
     best = best_analytic(val_candidates)
@@ -221,18 +314,7 @@ def run_benchmark_experiment(
         if config.selection == "falls_com_held"
         else None
     )
-    curves: dict[int, list[dict[str, Any]]] = {}
-    selected: dict[int, dict[str, Any]] = {}
-    for seed, rows in checkpoints.items():
-        run = runs[config.seeds.index(seed)]
-        curve = []
-        for order, (steps, path) in enumerate(rows):
-            row = validation_row(validation[_curve_name(seed, steps)])
-            curve.append(
-                {"steps": steps, "path": str(path.relative_to(run)), "order": order, **row}
-            )
-        curves[seed] = curve
-        selected[seed] = select_policy(curve, com_limit)
+    selected = {seed: select_policy(curves[seed], com_limit) for seed in config.seeds}
 
     # ---------------------------------------------------------------- test
     t0 = time.perf_counter()
@@ -270,10 +352,11 @@ def run_benchmark_experiment(
         name = f"{POLICY_PREFIX}{seed}"
         paired = card["paired"][name]
         fewer = paired["falls_diff_ci"] is not None and paired["falls_diff_ci"][1] < 0
-        com_ok = (
-            paired["com_error_rms_m_diff_ci"] is not None
-            and paired["com_error_rms_m_diff_ci"][0] <= 0
-        )
+        # The CoM like for like: on the test episodes neither the policy nor the best agent
+        # fell on (an episode's CoM RMS runs to its end, so a push survived only by the policy
+        # adds error the agent never has); no such episode: not shown, so not met.
+        common = paired["com_error_rms_common_m"]
+        com_ok = common["diff_ci"] is not None and common["diff_ci"][0] <= 0
         seeds.append(
             {
                 "seed": seed,
@@ -295,6 +378,13 @@ def run_benchmark_experiment(
                 "paired_com_error_vs_best_m": {
                     "diff": paired["com_error_rms_m_diff"],
                     "ci": paired["com_error_rms_m_diff_ci"],
+                },
+                "paired_com_error_common_vs_best_m": {
+                    "episodes": common["episodes"],
+                    "policy": common["agent"],
+                    "best": common["reference"],
+                    "diff": common["diff"],
+                    "ci": common["diff_ci"],
                 },
                 "mcnemar_vs_best": {
                     "only_policy_fell": paired["only_agent_fell"],
@@ -368,5 +458,10 @@ def run_benchmark_experiment(
         "timings_s": timings,
     }
     stage_done("report_s", t0)
+    if store is not None:
+        summary["store"] = {
+            "dir": str(store),
+            "sittings_s": {str(s): sittings[s] for s in config.seeds},
+        }
     write_benchmark_summary(summary, summary_dir)
     return summary

@@ -24,6 +24,16 @@ def _ci(ci: list[float] | None, mult: float, digits: int) -> str:
     return f"[{mult * ci[0]:+.{digits}f}, {mult * ci[1]:+.{digits}f}]"
 
 
+def _common(seed_row: dict[str, Any]) -> str:
+    """The CoM diff on the episodes both survived (- for a summary that predates it)."""
+    c = seed_row.get("paired_com_error_common_vs_best_m")
+    if c is None:
+        return "-"
+    if c["diff"] is None:
+        return f"- ({c['episodes']})"
+    return f"{1e3 * c['diff']:+.2f} {_ci(c['ci'], 1e3, 2)} ({c['episodes']})"
+
+
 def benchmark_markdown(summary: dict[str, Any]) -> str:
     """The summary as Markdown: the protocol, the best analytic agent, the verdict per seed."""
     best = summary["best_analytic_agent"]
@@ -52,11 +62,12 @@ def benchmark_markdown(summary: dict[str, Any]) -> str:
         "",
         f"Test split, against {best['name']} ({bt['falls']}/{bt['episodes']} falls, CoM RMS "
         f"{1e3 * bt['com_error_rms_m']:.2f} mm); paired bootstrap 95 % intervals, policy minus "
-        "agent:",
+        "agent; CoM diff on all episodes, and on the episodes neither fell on (both up: the "
+        "one the target uses, as an episode's CoM RMS runs to its end):",
         "",
         "| seed | selected (steps) | test falls | fall rate diff [pp] | CoM diff [mm] | "
-        "McNemar p | target met |",
-        "|---|---|---|---|---|---|---|",
+        "CoM diff, both up [mm] (episodes) | McNemar p | target met |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for s in summary["seeds"]:
         p = s["policy"]
@@ -65,7 +76,7 @@ def benchmark_markdown(summary: dict[str, Any]) -> str:
         lines.append(
             f"| {s['seed']} | {s['selected']['steps']:,} | {p['falls']}/{p['episodes']} | "
             f"{100 * f['diff']:+.1f} {_ci(f['ci'], 100, 1)} | {1e3 * c['diff']:+.2f} "
-            f"{_ci(c['ci'], 1e3, 2)} | {s['mcnemar_vs_best']['p']:.3g} | "
+            f"{_ci(c['ci'], 1e3, 2)} | {_common(s)} | {s['mcnemar_vs_best']['p']:.3g} | "
             f"{'yes' if s['target_met'] else 'no'} |"
         )
     agg = summary["aggregate"]

@@ -33,8 +33,8 @@ The config is JSON (see ``experiments/rl_experiment.json``): ``{"train": {TrainC
 from __future__ import annotations
 
 import json
-import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -42,43 +42,13 @@ from etsc_gym.rl.comparison import agent_summary, best_baseline, compare_to_base
 from etsc_gym.rl.evaluate import Agent, evaluate_agents
 from etsc_gym.rl.experiment_config import ExperimentConfig, reference_agent
 from etsc_gym.rl.experiment_summary import write_summary
+from etsc_gym.rl.experiment_train import train_stage
 from etsc_gym.rl.selection import com_held, select_policy, validate_baselines, validate_runs
 
 if TYPE_CHECKING:
-    from etsc_gym.rl.train import TrainConfig
+    pass
 
 TEST_FILE = "test_episodes.json"
-
-
-def train_stage(
-    config: ExperimentConfig, out: Path, backend: str, address: str | None
-) -> tuple[TrainConfig, str, list[Path]]:
-    """The first stage of both experiments: set up `out` and train every seed.
-
-    Sets the config's compute backend for this process and the Ray workers it starts, writes
-    ``out/experiment_config.json`` and trains the seeds into ``out/seed<k>/`` (a seed already
-    trained is kept). Returns the training config, the compute backend in use and the runs.
-    """
-    from etsc_gym.control.native import BACKEND_ENV
-    from etsc_gym.control.native import resolve_backend as resolve_compute_backend
-    from etsc_gym.rl.train import config_from_dict, train_seeds
-
-    if config.compute_backend is not None:
-        os.environ[BACKEND_ENV] = config.compute_backend  # before Ray starts its workers
-    compute_backend = resolve_compute_backend()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "experiment_config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
-    train_config = config_from_dict(config.train)
-    runs = train_seeds(
-        train_config,
-        list(config.seeds),
-        out,
-        backend=backend,
-        address=address,
-        skip_done=True,
-        cpus_per_seed=config.cpus_per_seed,
-    )
-    return train_config, compute_backend, runs
 
 
 def run_experiment(
@@ -88,6 +58,8 @@ def run_experiment(
     backend: str = "auto",
     address: str | None = None,
     train_only: bool = False,
+    session_seeds: Sequence[int] | None = None,
+    store: Path | None = None,
 ) -> dict[str, Any]:
     """Train, select, test and report (module docs); returns the summary.
 
@@ -95,19 +67,34 @@ def run_experiment(
         config: the experiment.
         out: the runs (out/seed<k>/) and the per-episode details.
         summary_dir: where summary.json, summary.md and the plots go (default out).
-        backend: "auto", "ray" or "serial" (see `etsc_gym.rl.parallel.run_jobs`).
+        backend: "auto", "ray" or "serial" (see `etsc_gym.jobs.run_jobs`).
         address: join this Ray cluster instead of starting a local one.
         train_only: stop after training (e.g. to evaluate later on another machine).
+        session_seeds: only these of the config's seeds (a protocol's experiment across
+            sessions: see `etsc_gym.rl.benchmark_experiment.run_benchmark_experiment`).
+        store: the committed directory of finished seeds (a protocol's experiment only).
     """
     from etsc_gym.control.native import BACKEND_ENV
-    from etsc_gym.rl.parallel import resolve_backend
+    from etsc_gym.jobs import resolve_backend
 
     backend = resolve_backend(backend, address)
     if config.protocol is not None:
         from etsc_gym.rl.benchmark_experiment import run_benchmark_experiment
 
         return run_benchmark_experiment(
-            config, out, summary_dir, backend=backend, address=address, train_only=train_only
+            config,
+            out,
+            summary_dir,
+            backend=backend,
+            address=address,
+            train_only=train_only,
+            session_seeds=session_seeds,
+            store=store,
+        )
+    if session_seeds is not None or store is not None:
+        raise ValueError(
+            "seeds and store (--seeds, --store) split the benchmark experiment across "
+            "sessions: they need a config with a 'protocol' (e.g. experiments/rl_benchmark.json)"
         )
     summary_dir = summary_dir or out
     timings: dict[str, float] = {}
