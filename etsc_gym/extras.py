@@ -10,6 +10,7 @@ EXTRA_INSTALL: dict[str, str] = {
     "sweep": "pip install -e '.[sweep]'",
     "video": "pip install -e '.[video]'",
     "plots": "pip install -e '.[plots]'",
+    "robots": "pip install -e '.[robots]'",
 }
 
 #: The modules each extra brings, checked before a command that needs them starts working.
@@ -18,16 +19,29 @@ EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "sweep": ("ray",),
     "video": ("imageio",),
     "plots": ("matplotlib",),
+    "robots": (),
+}
+
+#: The distributions without a Python module that each extra brings (data only, checked by
+#: importlib.metadata): example-robot-data installs URDFs under its cmeel prefix.
+EXTRA_DISTRIBUTIONS: dict[str, tuple[str, ...]] = {
+    "robots": ("example-robot-data",),
 }
 
 
 def missing_extra(extra: str) -> str | None:
-    """The first module of `extra` that cannot be imported, or None when all of them can."""
+    """The first module (or data distribution) of `extra` that is missing, or None."""
+    import importlib.metadata
     import importlib.util
 
     for module in EXTRA_MODULES[extra]:
         if importlib.util.find_spec(module) is None:
             return module
+    for dist in EXTRA_DISTRIBUTIONS.get(extra, ()):
+        try:
+            importlib.metadata.distribution(dist)
+        except importlib.metadata.PackageNotFoundError:
+            return dist
     return None
 
 
