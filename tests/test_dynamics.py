@@ -150,10 +150,11 @@ def test_null_basis(robot: Robot) -> None:
     posture = robot.posture_joint_indices()
     for s in _states(robot):
         V_hat = ext.null_basis(s.J_hat_T, posture)
-        assert V_hat.shape == (robot.n, 4)
+        r = robot.nv - 24  # 4 for the paper robot
+        assert V_hat.shape == (robot.n, r)
         np.testing.assert_allclose(s.J_hat_T @ V_hat, 0.0, atol=1e-10)
-        np.testing.assert_allclose(V_hat.T @ V_hat, np.eye(4), atol=1e-12)
-        assert np.linalg.matrix_rank(V_hat) == 4
+        np.testing.assert_allclose(V_hat.T @ V_hat, np.eye(r), atol=1e-12)
+        assert np.linalg.matrix_rank(V_hat) == r
         assert ext.null_basis_conditioning(s.J_hat_T, posture) > 0.05
 
 
@@ -270,7 +271,7 @@ def test_idc_null_jacobian_identity(robot: Robot) -> None:
     for s in _states(robot):
         space = ext.extended_space(robot, s, "idc", data)
         Lambda_NN = space.V_hat.T @ s.M22 @ space.V_hat
-        V = np.vstack([np.zeros((6, 4)), space.V_hat])
+        V = np.vstack([np.zeros((6, space.r)), space.V_hat])
         lhs = space.J_N @ np.linalg.inv(s.M_xi)
         np.testing.assert_allclose(lhs, np.linalg.solve(Lambda_NN, V.T), atol=1e-9)
 

@@ -91,9 +91,13 @@ def test_shipped_specs_consistent() -> None:
     specs = env_specs()
     assert [s["id"] for s in specs] == [
         "ETSCMarch-v0",
+        "ETSCMarchG1-v0",
+        "ETSCMarchG1Push-v0",
         "ETSCMarchPush-v0",
         "ETSCMarchPushHard-v0",
         "ETSCMarchPushLatency-v0",
+        "ETSCMarchTalos-v0",
+        "ETSCMarchTalosPush-v0",
     ]
     for spec in specs:
         assert spec["max_episode_steps"] is None

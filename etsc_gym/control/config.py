@@ -13,7 +13,7 @@ import numpy as np
 
 from etsc_gym.control.qp import ContactQPConfig
 from etsc_gym.dynamics.layout import TASK_ROWS
-from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER
+from etsc_gym.model.robot import N_JOINTS, POSTURE_JOINTS_PAPER, Robot
 
 #: The controllers' default contact-QP backend: daqp, the dense dual active-set solver (a core
 #: dependency), exact to round-off. ``ContactQPConfig(backend="osqp")`` selects OSQP, a
@@ -103,9 +103,12 @@ class ControllerConfig:
             "osc" ((20)-(22) as written: the coupling Γ_TN ẋ_N is left in the loop, (24)) or
             "osc_full" (the same with the task forces on the full ξ, Γ_TN ẋ_N compensated).
         gains: task and null-space gains.
-        eta: η_i of the potential U of (26) per joint, paper order [N m / rad]. Sec. 4.1: 1 on
-            joints 13, 14, 16, 20, else 0.
-        q_d: desired joint angles of U [rad]; Sec. 4.1: 0.
+        eta: η_i of the potential U of (26) per joint, pinocchio joint order [N m / rad]. Sec.
+            4.1 (the paper robot, the default): 1 on joints 13, 14, 16, 20, else 0. Another
+            robot's: :func:`robot_controller_config` (1 on its posture joints).
+        q_d: desired joint angles of U [rad]; Sec. 4.1: 0 (another robot's: its standing pose).
+            ``eta`` and ``q_d`` have one entry per joint of the robot (22 for the paper's; the
+            controller checks the size against its robot).
         kappa: the OSC scalar gain κ of Sec. 3.2 (K_N = κ diag(η), D_N = κ M_22) [1/s]; None
             means kd_null, which makes (27) the same null damping as KDC/IDC.
         control_dt: controller period [s] (500 Hz), used by the integrator and ẍ_N,d.
@@ -131,10 +134,16 @@ class ControllerConfig:
             )
         for name in ("eta", "q_d"):
             value = getattr(self, name)
-            if len(value) != N_JOINTS or not all(math.isfinite(x) for x in value):
+            if len(value) < 19 or not all(math.isfinite(x) for x in value):
                 raise ValueError(
-                    f"ControllerConfig.{name} must be {N_JOINTS} finite numbers (paper joint order)"
+                    f"ControllerConfig.{name} must be one finite number per joint (n >= 19; "
+                    f"{N_JOINTS} for the paper robot, pinocchio joint order)"
                 )
+        if len(self.eta) != len(self.q_d):
+            raise ValueError(
+                f"ControllerConfig.eta ({len(self.eta)}) and q_d ({len(self.q_d)}) must have the "
+                f"same size (one entry per joint)"
+            )
         if any(x < 0 for x in self.eta):
             raise ValueError("ControllerConfig.eta must be >= 0")
         for name in ("control_dt", "null_integral_limit"):
@@ -153,3 +162,60 @@ class ControllerConfig:
     def weighting(self) -> str:
         """The W_T, W_N weighting: KDC's identities, or IDC's inertia (also used by OSC)."""
         return "kdc" if self.kind == "kdc" else "idc"
+
+
+#: The paper robot's lightest posture joint inertia, M_ii of its shoulder roll joints at the
+#: standing pose [kg m²]: η_i = 1 N m/rad there makes the null-space motion (26) decay at
+#: η_i / M_ii = 6.3 1/s, the paper's fastest.
+ETA_REFERENCE_INERTIA = 0.1593
+
+
+def posture_eta(robot: Robot) -> tuple[float, ...]:
+    """η_i of (26) per joint: min(1, M_ii / 0.1593 kg m²) on the posture joints, else 0.
+
+    (26) makes the null motion a first-order decay ẋ_N,d ~ -Λ_NN^-1 η (q - q_d): its rate
+    η / M_ii is 1.6-6.3 1/s on the paper robot (η = 1, M_ii >= 0.159 kg m²), so the rule
+    gives it η = 1 on its four posture joints (the paper's values). A light distal joint
+    with η = 1 decays faster than the 2 ms tick can follow: G1's wrist roll (M_ii = 0.0004
+    kg m²) has dt η / M_ii = 5 > 2, and the discrete loop diverges within 10 ticks (each
+    tick multiplying ė_N by about -3). Capping η / M_ii at the paper's 6.3 1/s keeps every
+    robot's null motion as slow as the paper robot's fastest joint.
+    """
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    M = pin.crba(robot.model, data, robot.q_stand)
+    eta = [0.0] * robot.n
+    for k in robot.posture_joint_indices():
+        eta[k] = min(1.0, float(M[6 + k, 6 + k]) / ETA_REFERENCE_INERTIA)
+    return tuple(eta)
+
+
+def robot_gains(robot: Robot) -> Gains:
+    """The default gains of a robot: :class:`Gains` with its description's ``[gains]`` set.
+
+    The paper robot's (no description) are ``Gains()``.
+    """
+    if robot.description is None or not robot.description.gains:
+        return Gains()
+    return Gains(**dict(robot.description.gains))
+
+
+def robot_controller_config(robot: Robot, **kwargs: object) -> ControllerConfig:
+    """A :class:`ControllerConfig` sized for `robot` (keyword arguments as the class's).
+
+    For the paper robot ``ControllerConfig(**kwargs)`` itself. For another robot the posture
+    potential U of (26) has η of :func:`posture_eta` on its posture joints (those spanning V̂,
+    as the paper's 13, 14, 16, 20) and q_d its standing angles (the paper's posture joints
+    stand at q_d = 0), and the gains default to :func:`robot_gains`.
+    """
+    if robot.is_paper:
+        return ControllerConfig(**kwargs)  # type: ignore[arg-type]
+    eta = list(posture_eta(robot))
+    values: dict[str, object] = {
+        "eta": tuple(eta),
+        "q_d": tuple(float(x) for x in robot.q_stand[7:]),
+        "gains": robot_gains(robot),
+    }
+    values.update(kwargs)
+    return ControllerConfig(**values)  # type: ignore[arg-type]

@@ -134,6 +134,12 @@ class WholeBodyController:
         self.gains: Gains = self.config.gains
         self._data = robot.model.createData()
         self._fd_data = robot.model.createData()
+        if len(self.config.eta) != robot.n:
+            raise ValueError(
+                f"ControllerConfig.eta and q_d have {len(self.config.eta)} entries, but the robot "
+                f"{robot.name!r} has n = {robot.n} joints; make the configuration with "
+                f"etsc_gym.control.config.robot_controller_config(robot, ...)"
+            )
         self._eta = np.asarray(self.config.eta, dtype=float)
         self._q_d = np.asarray(self.config.q_d, dtype=float)
         self._gain_diagonals: tuple[Gains, np.ndarray, np.ndarray] | None = None

@@ -145,11 +145,41 @@ def _default_backend() -> str:
     return _default_resolved
 
 
+#: Why a robot other than the paper's runs on the Python backend (the warning says it).
+NATIVE_PAPER_ONLY = (
+    "the compiled tick etsc_gym._native is built for the paper robot's MJCF "
+    "(assets/humanoid.xml: its sizes, task frames and joint order); robot {name!r} "
+    "(nv = {nv}, r = {r}) runs the Python controllers"
+)
+_warned_robots: set[str] = set()
+
+
+def resolve_robot_backend(robot: Robot, backend: str | None = None) -> str:
+    """:func:`resolve_backend` for `robot`: "python" for any robot but the paper's.
+
+    The compiled tick takes the paper robot only, so for another robot the default (and
+    ``$ETSC_GYM_BACKEND``) select "python", with one :class:`RuntimeWarning` per robot name
+    and process saying why.
+
+    Raises:
+        ValueError: ``backend="native"`` asked for by name for a robot other than the paper's.
+    """
+    if robot.is_paper:
+        return resolve_backend(backend)
+    why = NATIVE_PAPER_ONLY.format(name=robot.name, nv=robot.nv, r=robot.r)
+    if backend == "native":
+        raise ValueError(f"backend='native' is not available: {why}; use backend='python'")
+    if resolve_backend(backend) == "native" and robot.name not in _warned_robots:
+        _warned_robots.add(robot.name)
+        warnings.warn(f"etsc-gym uses backend='python': {why}", RuntimeWarning, stacklevel=2)
+    return "python"
+
+
 def make_controller(
     robot: Robot, config: ControllerConfig | None = None, backend: str | None = None
 ) -> Controller:
-    """A controller of `config` on the chosen backend (see :func:`resolve_backend`)."""
-    if resolve_backend(backend) == "native":
+    """A controller of `config` on the chosen backend (see :func:`resolve_robot_backend`)."""
+    if resolve_robot_backend(robot, backend) == "native":
         return NativeController(robot, config)
     return WholeBodyController(robot, config)
 
@@ -218,6 +248,8 @@ class NativeController:
         config: ControllerConfig | None = None,
         qp_solver: str = "active_set",
     ) -> None:
+        if not robot.is_paper:
+            raise ValueError(NATIVE_PAPER_ONLY.format(name=robot.name, nv=robot.nv, r=robot.r))
         mod = native_module()
         if qp_solver not in NATIVE_QP_SOLVERS:
             raise ValueError(f"qp_solver must be one of {NATIVE_QP_SOLVERS}, got {qp_solver!r}")

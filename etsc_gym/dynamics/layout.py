@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["N_TASK_ROWS", "N_X_E", "X_E", "Block", "Layout"]
+__all__ = ["N_TASK_ROWS", "N_X_E", "TASK_ROWS", "X_E", "Block", "Layout", "extended_layout"]
 
 
 @dataclass(frozen=True)
@@ -141,22 +141,33 @@ class Layout:
         )
 
 
-#: The rows of x_E (module docs).
-X_E = Layout(
-    (
-        Block("com", 0, 3, "m", "com"),
-        Block("base_orientation", 3, 3, "rad", "base"),
-        Block("left_foot_linear", 6, 3, "m", "foot"),
-        Block("left_foot_angular", 9, 3, "rad", "foot"),
-        Block("right_foot_linear", 12, 3, "m", "foot"),
-        Block("right_foot_angular", 15, 3, "rad", "foot"),
-        Block("left_hand", 18, 3, "m", "hand"),
-        Block("right_hand", 21, 3, "m", "hand"),
-        Block("null", 24, 4, "1", None),
+def extended_layout(r: int) -> Layout:
+    """The rows of x_E for a robot with r = nv - 24 null-space rows (the 24 task rows fixed).
+
+    The task blocks are those of the module docs; the null block ``null`` has r rows (4 for
+    the paper's humanoid: :data:`X_E`).
+    """
+    if isinstance(r, bool) or not isinstance(r, int) or r < 1:
+        raise ValueError(f"extended_layout: r must be an int >= 1 (null-space rows), got {r!r}")
+    return Layout(
+        (
+            Block("com", 0, 3, "m", "com"),
+            Block("base_orientation", 3, 3, "rad", "base"),
+            Block("left_foot_linear", 6, 3, "m", "foot"),
+            Block("left_foot_angular", 9, 3, "rad", "foot"),
+            Block("right_foot_linear", 12, 3, "m", "foot"),
+            Block("right_foot_angular", 15, 3, "rad", "foot"),
+            Block("left_hand", 18, 3, "m", "hand"),
+            Block("right_hand", 21, 3, "m", "hand"),
+            Block("null", 24, r, "1", None),
+        )
     )
-)
-#: The 24 task rows (x_G, x_T) that K_P and K_D act on.
+
+
+#: The rows of x_E of the paper's humanoid (module docs): r = 4.
+X_E = extended_layout(4)
+#: The 24 task rows (x_G, x_T) that K_P and K_D act on (the same for every robot).
 TASK_ROWS = X_E.sub(*X_E.names[:-1])
-#: Number of task rows (24) and of rows of x_E (28).
+#: Number of task rows (24) and of rows of the paper robot's x_E (28).
 N_TASK_ROWS: int = TASK_ROWS.size
 N_X_E: int = X_E.size

@@ -11,12 +11,16 @@ import json
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from etsc_gym.model.paths import mjcf_path, params_path
+
+if TYPE_CHECKING:
+    from etsc_gym.robots.description import RobotDescription
+    from etsc_gym.robots.pinocchio_model import PinocchioRobot
 
 _LEG = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 _ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
@@ -35,6 +39,12 @@ N_JOINTS = len(JOINT_NAMES)
 PAPER_INDEX: dict[str, int] = {name: i + 1 for i, name in enumerate(JOINT_NAMES)}
 #: Joints with η_i = 1 in (26) (Sec. 4.1): both spine joints and each shoulder's roll joint.
 POSTURE_JOINTS_PAPER: tuple[int, ...] = (13, 14, 16, 20)
+#: 0-based joint indices (into q̇) of the posture joints: the null-space basis V̂ of (6).
+PAPER_POSTURE_INDICES: tuple[int, ...] = tuple(k - 1 for k in POSTURE_JOINTS_PAPER)
+#: Sole size (length x, width y) of the paper robot [m] (Fig. 2; ``params.json``'s foot).
+PAPER_SOLE_SIZE: tuple[float, float] = (0.16, 0.08)
+#: Contact points per sole that the contact QP (15) handles (the sole corners).
+CONTACT_POINTS_PER_FOOT = 4
 #: Task frames (sites of the MJCF), in the order of the 18-dim task x_T.
 FOOT_FRAMES: tuple[str, str] = ("left_sole", "right_sole")
 HAND_FRAMES: tuple[str, str] = ("left_hand", "right_hand")
@@ -69,6 +79,18 @@ class Robot:
         foot_frames, hand_frames: pinocchio frame ids of the task frames.
         contact_points: (4, 3) corner positions of each sole in its foot frame [m].
         q_stand: standing configuration, soles on the floor (pinocchio order) [m, -, rad].
+        params: the paper robot's parameter table (``params.json``; empty for a description).
+        posture: 0-based joint indices (into q̇, pinocchio order) of the posture joints whose
+            unit vectors span V̂ (6); the paper's 13, 14, 16, 20 by default. r = len(posture).
+        sole_size: (length x, width y) of each sole's support rectangle [m].
+        description: the robot description it was built from (``etsc_gym.robots``), None for
+            the paper robot of ``assets/humanoid.xml`` (:func:`load_robot`).
+        pinocchio: the description's pinocchio build (its index maps), None for the paper
+            robot.
+
+    Every per-joint array is in pinocchio's joint order (v[6:]): for a description built by
+    :func:`etsc_gym.model.described.robot_from_description`, ``joint_names`` says which joint
+    each entry is (the paper robot's: :data:`JOINT_NAMES`).
     """
 
     model: pin.Model
@@ -81,6 +103,35 @@ class Robot:
     contact_points: np.ndarray
     q_stand: np.ndarray
     params: dict[str, Any] = field(repr=False)
+    posture: tuple[int, ...] = PAPER_POSTURE_INDICES
+    sole_size: tuple[float, float] = PAPER_SOLE_SIZE
+    description: RobotDescription | None = field(default=None, repr=False, compare=False)
+    pinocchio: PinocchioRobot | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        n = int(self.model.nv) - 6
+        if len(self.joint_names) != n or np.shape(self.torque_limits) != (n,):
+            raise ValueError(
+                f"Robot: joint_names ({len(self.joint_names)}) and torque_limits "
+                f"{np.shape(self.torque_limits)} must have one entry per joint (n = {n})"
+            )
+        if len(self.posture) != n - 18 or len(set(self.posture)) != len(self.posture):
+            raise ValueError(
+                f"Robot: posture must list r = n - 18 = {n - 18} distinct joint indices, got "
+                f"{self.posture}"
+            )
+        if not all(isinstance(k, int) and 0 <= k < n for k in self.posture):
+            raise ValueError(f"Robot: posture indices must be ints in [0, {n}), got {self.posture}")
+        if np.shape(self.contact_points) != (CONTACT_POINTS_PER_FOOT, 3):
+            raise ValueError(
+                f"Robot: contact_points must be ({CONTACT_POINTS_PER_FOOT}, 3) (the contact QP "
+                f"takes {CONTACT_POINTS_PER_FOOT} points per sole), got "
+                f"{np.shape(self.contact_points)}"
+            )
+        if np.shape(self.q_stand) != (int(self.model.nq),):
+            raise ValueError(f"Robot: q_stand must have shape ({self.model.nq},)")
+        if len(self.sole_size) != 2 or not all(x > 0 for x in self.sole_size):
+            raise ValueError(f"Robot: sole_size must be two lengths > 0 [m], got {self.sole_size}")
 
     @property
     def nq(self) -> int:
@@ -97,9 +148,29 @@ class Robot:
         """Number of actuated joints n."""
         return self.nv - 6
 
+    @property
+    def r(self) -> int:
+        """Null-space rows r = nv - 24 = n - 18 (Sec. 2.2)."""
+        return self.nv - 24
+
+    @property
+    def name(self) -> str:
+        """The robot's name (``"humanoid"`` for the paper robot)."""
+        return "humanoid" if self.description is None else self.description.name
+
+    @property
+    def is_paper(self) -> bool:
+        """True for the paper robot of ``assets/humanoid.xml`` (:func:`load_robot`)."""
+        return self.description is None
+
     def posture_joint_indices(self) -> tuple[int, ...]:
-        """0-based joint indices (into q̇) of the paper's posture joints 13, 14, 16, 20."""
-        return tuple(k - 1 for k in POSTURE_JOINTS_PAPER)
+        """0-based joint indices (into q̇) of the posture joints (paper: 13, 14, 16, 20)."""
+        return self.posture
+
+    def standing_com_height(self) -> float:
+        """Height of the CoM above the floor in the standing pose [m]."""
+        data = self.model.createData()
+        return float(pin.centerOfMass(self.model, data, self.q_stand)[2])
 
     def standing_height(self) -> float:
         """Height of the top of the chest above the floor in the standing pose [m]."""

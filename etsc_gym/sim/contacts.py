@@ -15,7 +15,11 @@ from etsc_gym.sim.records import Measured
 
 
 def contact_geoms(model: mujoco.MjModel) -> np.ndarray:
-    """Per MuJoCo geom, the foot (0 left, 1 right) of a sole contact point, else -1."""
+    """Per MuJoCo geom, the foot (0 left, 1 right) of a sole contact point, else -1.
+
+    The paper robot's MJCF: the colliding geoms of the bodies ``left_foot`` and ``right_foot``
+    (a described robot's are :func:`described_contact_geoms`).
+    """
     geom_foot = np.full(model.ngeom, -1, dtype=np.intp)
     for k, side in enumerate(("left", "right")):
         body = model.body(f"{side}_foot").id
@@ -27,16 +31,43 @@ def contact_geoms(model: mujoco.MjModel) -> np.ndarray:
     return geom_foot
 
 
+def described_contact_geoms(
+    model: mujoco.MjModel, feet: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Per MuJoCo geom, the foot (0 left, 1 right) of a sole contact point, else -1.
+
+    Args:
+        model: the MjModel of ``etsc_gym.robots.build_mujoco``.
+        feet: its ``MujocoRobot.contact_geoms``: each sole's contact sphere geom ids.
+    """
+    geom_foot = np.full(model.ngeom, -1, dtype=np.intp)
+    for k, ids in enumerate(feet):
+        if len(ids) == 0:
+            raise ValueError(f"foot {k} has no contact geoms")
+        geom_foot[np.asarray(ids, dtype=np.intp)] = k
+    return geom_foot
+
+
 class ContactSensor:
     """The feet of one MuJoCo model: which touch the floor, their wrenches and sole motion.
 
     Args:
-        model: the humanoid's MjModel (its sole sites are named as ``FOOT_FRAMES``).
+        model: the robot's MjModel (the paper robot's sole sites are named as
+            ``FOOT_FRAMES``).
+        geom_foot: per geom the foot of its contact point, else -1 (default: the paper
+            robot's, :func:`contact_geoms`).
+        sole_sites: the (left, right) sole site ids (default: the sites ``FOOT_FRAMES``).
     """
 
-    def __init__(self, model: mujoco.MjModel) -> None:
-        self.geom_foot = contact_geoms(model)
-        self.sole_sites = np.array([model.site(name).id for name in FOOT_FRAMES])
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        geom_foot: np.ndarray | None = None,
+        sole_sites: tuple[int, int] | None = None,
+    ) -> None:
+        self.geom_foot = contact_geoms(model) if geom_foot is None else geom_foot
+        sites = [model.site(name).id for name in FOOT_FRAMES] if sole_sites is None else sole_sites
+        self.sole_sites = np.array(list(sites))
         self.sole_site_ids = tuple(int(i) for i in self.sole_sites)
         self._site_vel = np.zeros(6)  # mj_objectVelocity's output
         self._f6 = np.zeros(6)  # one contact's force in its contact frame (mj_contactForce)

@@ -201,6 +201,8 @@ class Randomization:
         touchdown_velocity_range: (lo, hi) [m/s] in [-5, 0), or None: the plan's own.
         mass_randomization: x in [0, 0.5); 0: nominal masses.
         friction_range: (lo, hi) in [0.01, 10], or None: the nominal friction.
+        push_body: the MuJoCo body pushed (the paper robot's ``"chest"``; another robot's is
+            its description's ``push_body``).
     """
 
     push_force: float = 0.0
@@ -209,9 +211,12 @@ class Randomization:
     touchdown_velocity_range: tuple[float, float] | None = None
     mass_randomization: float = 0.0
     friction_range: tuple[float, float] | None = None
+    push_body: str = "chest"
 
     def __post_init__(self) -> None:
         name = "Randomization"
+        if not isinstance(self.push_body, str) or not self.push_body:
+            raise ValueError(f"{name}.push_body must be a body name, got {self.push_body!r}")
         set_ = object.__setattr__
         set_(self, "push_force", _real(name, "push_force", self.push_force, 0.0, 1e4))
         duration = _real(name, "push_duration", self.push_duration, 0.002, 10.0)
@@ -283,6 +288,7 @@ class Randomization:
                 np.asarray(starts, dtype=np.float64),
                 np.asarray(forces, dtype=np.float64).reshape(-1, 3),
                 self.push_duration,
+                self.push_body,
             )
             if self.push_force > 0.0
             else Pushes.none()
@@ -306,12 +312,12 @@ def sole_clearance(robot: Robot, data: pin.Data, q: np.ndarray) -> float:
 
 
 def _leg_rows(robot: Robot) -> np.ndarray:
-    """Indices into the joint vector q[7:] of the leg joints (hips, knees, ankles)."""
+    """Indices into the joint vector q[7:] of the leg joints (hips, knees, ankles; ``leg_*``)."""
     rows = []
     model = robot.model
     for j in range(2, model.njoints):  # 0: universe, 1: the free flyer
         name = model.names[j]
-        if any(part in name for part in ("hip", "knee", "ankle")):
+        if any(part in name for part in ("hip", "knee", "ankle", "leg_")):
             rows.append(model.joints[j].idx_q - 7)
     return np.asarray(rows, dtype=np.intp)
 

@@ -174,6 +174,55 @@ for _i, (_name, _width) in enumerate(RUN_COLUMNS):
 
 
 @dataclass(frozen=True, eq=False)
+class RunLayout:
+    """The per-tick row of a robot with n joints and r null rows: :data:`RUN_COLUMNS` resized.
+
+    Only ``null_rate`` (r) and ``tau`` (n) depend on the robot; the paper robot's layout
+    (:data:`PAPER_RUN_LAYOUT`) is :data:`RUN_COLUMNS` itself, which the compiled run writes.
+
+    Attributes:
+        n: joints; r: null-space rows.
+        columns: (name, width) in order.
+        slices: column name -> its slice of a row.
+        width: the row's length.
+    """
+
+    n: int
+    r: int
+    columns: tuple[tuple[str, int], ...] = ()
+    slices: dict[str, slice] = field(default_factory=dict)
+    width: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("n", "r"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"RunLayout.{name} must be an int >= 1, got {value!r}")
+        sizes = {"null_rate": self.r, "tau": self.n}
+        columns = tuple((name, sizes.get(name, width)) for name, width in RUN_COLUMNS)
+        slices: dict[str, slice] = {}
+        start = 0
+        for name, width in columns:
+            slices[name] = slice(start, start + width)
+            start += width
+        object.__setattr__(self, "columns", columns)
+        object.__setattr__(self, "slices", slices)
+        object.__setattr__(self, "width", start)
+
+
+def run_layout(n: int, r: int) -> RunLayout:
+    """The :class:`RunLayout` of a robot (the paper robot's: :data:`PAPER_RUN_LAYOUT`)."""
+    if (n, r) == (PAPER_RUN_LAYOUT.n, PAPER_RUN_LAYOUT.r):
+        return PAPER_RUN_LAYOUT
+    return RunLayout(n, r)
+
+
+#: The paper robot's row (n = 22, r = 4): :data:`RUN_COLUMNS`.
+PAPER_RUN_LAYOUT = RunLayout(22, 4)
+assert PAPER_RUN_LAYOUT.columns == RUN_COLUMNS and PAPER_RUN_LAYOUT.slices == RUN_SLICES
+
+
+@dataclass(frozen=True, eq=False)
 class TicksRecord:
     """The control ticks of one :meth:`MarchSimulation.run_ticks` call.
 
@@ -190,6 +239,7 @@ class TicksRecord:
         fell, diverged: the simulation's state after the last tick.
         summary: the (SUMMARY_WIDTH,) :data:`SUMMARY_COLUMNS` of these rows computed in C++
             (read-only), when the run was asked for it on the native backend; else None.
+        layout: the rows' columns (:class:`RunLayout`; the paper robot's by default).
     """
 
     rows: np.ndarray
@@ -200,9 +250,10 @@ class TicksRecord:
     fell: bool
     diverged: bool
     summary: np.ndarray | None = None
+    layout: RunLayout = PAPER_RUN_LAYOUT
 
     def _column(self, name: str) -> np.ndarray:
-        return self.rows[:, RUN_SLICES[name]]
+        return self.rows[:, self.layout.slices[name]]
 
     @property
     def ticks(self) -> int:
@@ -260,23 +311,24 @@ class TicksRecord:
         return self._column("push_force")
 
     @staticmethod
-    def row_of(record: TickRecord) -> np.ndarray:
-        """The :data:`RUN_COLUMNS` row of one :meth:`MarchSimulation.control_step` record."""
-        row = np.zeros(RUN_WIDTH)
+    def row_of(record: TickRecord, layout: RunLayout = PAPER_RUN_LAYOUT) -> np.ndarray:
+        """The row (:data:`RUN_COLUMNS`, or `layout`'s) of one ``control_step`` record."""
+        S = layout.slices
+        row = np.zeros(layout.width)
         out = record.output
         row[0] = record.t
-        row[RUN_SLICES["com_error"]] = out.e[0:3]
-        row[RUN_SLICES["null_rate"]] = out.e_N_dot
-        row[RUN_SLICES["tau"]] = out.tau
+        row[S["com_error"]] = out.e[0:3]
+        row[S["null_rate"]] = out.e_N_dot
+        row[S["tau"]] = out.tau
         if record.measured is not None:
             assert record.sole_positions is not None and record.sole_velocities is not None
-            row[RUN_SLICES["measured"]] = 1.0
-            row[RUN_SLICES["in_contact"]] = record.measured.in_contact
-            row[RUN_SLICES["sole_positions"]] = record.sole_positions.ravel()
-            row[RUN_SLICES["sole_velocities"]] = record.sole_velocities.ravel()
+            row[S["measured"]] = 1.0
+            row[S["in_contact"]] = record.measured.in_contact
+            row[S["sole_positions"]] = record.sole_positions.ravel()
+            row[S["sole_velocities"]] = record.sole_velocities.ravel()
         if record.push_force is not None:
-            row[RUN_SLICES["push_active"]] = 1.0
-            row[RUN_SLICES["push_force"]] = record.push_force
+            row[S["push_active"]] = 1.0
+            row[S["push_force"]] = record.push_force
         return row
 
 
@@ -297,6 +349,7 @@ def ticks_record(
     last_measured: Measured | None = None,
     last_output: ControlOutput | None = None,
     summary: np.ndarray | None = None,
+    layout: RunLayout = PAPER_RUN_LAYOUT,
 ) -> TicksRecord:
     """A :class:`TicksRecord` of native rows (optional) followed by control_step records.
 
@@ -310,6 +363,7 @@ def ticks_record(
         last_measured: the native run's last measured contacts.
         last_output: the native run's last controller output.
         summary: the native run's step summary (dropped when `records` follow its rows).
+        layout: the rows' columns (the robot's :func:`run_layout`).
     """
     if not records and rows is not None and planned is not None and feet is not None:
         for a in (rows, planned, feet):  # the native run's arrays themselves, as below
@@ -326,18 +380,19 @@ def ticks_record(
                 "fell": fell,
                 "diverged": diverged,
                 "summary": summary,
+                "layout": layout,
             },
         )
     parts = [] if rows is None else [rows]
     plan_parts = [] if planned is None else [planned]
     feet_parts = [] if feet is None else [feet]
     for record in records:
-        parts.append(TicksRecord.row_of(record)[None])
+        parts.append(TicksRecord.row_of(record, layout)[None])
         plan_parts.append(np.array([record.reference.planned_contact], dtype=bool))
         feet_parts.append(np.stack(record.reference.foot_positions)[None])
         if record.measured is not None:
             last_measured = record.measured
-    all_rows = _joined(parts, np.zeros((0, RUN_WIDTH)))
+    all_rows = _joined(parts, np.zeros((0, layout.width)))
     all_planned = _joined(plan_parts, np.zeros((0, 2), dtype=bool))
     all_feet = _joined(feet_parts, np.zeros((0, 2, 3)))
     for a in (all_rows, all_planned, all_feet):
@@ -353,4 +408,5 @@ def ticks_record(
         fell=fell,
         diverged=diverged,
         summary=summary if not records else None,
+        layout=layout,
     )

@@ -27,7 +27,7 @@ import numpy as np
 from etsc_gym.control.config import ControllerConfig, Gains
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.march_config import InitialPoses, MarchConfig
-from etsc_gym.control.native import Controller, NativeController, resolve_backend
+from etsc_gym.control.native import Controller, NativeController, resolve_robot_backend
 from etsc_gym.control.planner import MarchPlanner
 from etsc_gym.control.reference import Reference, contact_mode
 from etsc_gym.dynamics.coordinates import pin_to_mj
@@ -35,21 +35,28 @@ from etsc_gym.dynamics.coupling import coupling
 from etsc_gym.dynamics.state import compute_state
 from etsc_gym.model.paths import mjcf_path
 from etsc_gym.model.robot import Robot, load_robot
-from etsc_gym.sim.actuators import load_model
-from etsc_gym.sim.contacts import ContactSensor
+from etsc_gym.robots.maps import StateMap
+from etsc_gym.robots.mujoco_model import MujocoRobot, build_mujoco
+from etsc_gym.sim.actuators import hold_torque, load_model
+from etsc_gym.sim.contacts import ContactSensor, described_contact_geoms
 from etsc_gym.sim.controllers import ControllerSet
 from etsc_gym.sim.model_draw import NominalModel
 from etsc_gym.sim.randomization import EpisodeDraw, Pushes
 from etsc_gym.sim.records import (
     Measured,
+    RunLayout,
     TickLog,
     TickRecord,
     TicksRecord,
+    run_layout,
     ticks_record,
 )
 from etsc_gym.sim.rendering import OffscreenRenderer, launch_viewer
 from etsc_gym.sim.stepping import NativeStepper, PythonStepper, StepBackend
 from etsc_gym.sim.tick_plan import TickPlan, tick_plan
+
+#: Standing CoM height of the paper robot [m] (``load_robot().standing_com_height()``).
+PAPER_COM_HEIGHT = 0.8071
 
 
 @dataclass(frozen=True)
@@ -72,6 +79,20 @@ class SimConfig:
     fall_tilt: float = 0.7
     floor_friction: float = 1.0
     actuator_time_constant: float = 0.0
+
+    @classmethod
+    def for_robot(cls, robot: Robot, **kwargs: object) -> SimConfig:
+        """Settings for `robot`: the paper robot's defaults, the fall height scaled.
+
+        For a robot other than the paper's, ``fall_com_height`` (unless given) is the paper's
+        0.55 m scaled by the ratio of the standing CoM heights (0.55 / 0.8071 of the robot's:
+        G1 0.456 m, Talos 0.598 m), so that a fall means the same crouch on every robot.
+        """
+        if not robot.is_paper and "fall_com_height" not in kwargs:
+            kwargs["fall_com_height"] = round(
+                cls.fall_com_height / PAPER_COM_HEIGHT * robot.standing_com_height(), 4
+            )
+        return cls(**kwargs)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         if self.control_decimation < 1:
@@ -123,13 +144,17 @@ class MarchSimulation:
         controller: the controller's configuration (its kind is the active controller).
         march: the plan's configuration.
         sim: the simulation settings.
-        robot: the pinocchio model (default: the shipped robot).
+        robot: the pinocchio model (default: the paper robot). The paper robot is simulated
+            from ``assets/humanoid.xml``; a robot built from a description
+            (:func:`etsc_gym.model.described.load_robot_for`) from its description's MuJoCo
+            build (``etsc_gym.robots.build_mujoco``), its joint order mapped by name.
         log: record every tick in :attr:`log` (the study's per-tick arrays).
         log_coupling: also record ‖Λ̃_N‖ and ‖Γ̃_N‖ per tick (slower).
         backend: "python" or "native": with "native" the controllers are the compiled tick
             and the sensing, contact measurement, MuJoCo stepping and failure check of each tick
             run in C++ on this object's MjData (``etsc_gym._native.Stepper``); None reads
-            ``ETSC_GYM_BACKEND`` (:func:`etsc_gym.control.native.resolve_backend`).
+            ``ETSC_GYM_BACKEND`` (:func:`etsc_gym.control.native.resolve_robot_backend`: a
+            robot other than the paper's runs on "python").
 
     Raises:
         ValueError: when ``sim.control_decimation`` x the MJCF's timestep differs from
@@ -147,11 +172,26 @@ class MarchSimulation:
         log_coupling: bool = False,
         backend: str | None = None,
     ) -> None:
-        self.backend = resolve_backend(backend)
         self.robot = robot if robot is not None else load_robot()
-        self.sim_config = sim if sim is not None else SimConfig()
+        self.backend = resolve_robot_backend(self.robot, backend)
+        self.sim_config = sim if sim is not None else SimConfig.for_robot(self.robot)
         self.march_config = march if march is not None else MarchConfig()
-        self.model = load_model(mjcf_path(), self.sim_config.actuator_time_constant)
+        self._state_map: StateMap | None = None  # MuJoCo <-> pinocchio of a described robot
+        if self.robot.is_paper:
+            self.model = load_model(mjcf_path(), self.sim_config.actuator_time_constant)
+            sensor = ContactSensor(self.model)
+            self._pelvis = self.model.body("pelvis").id
+            self._joint_qpos: np.ndarray | None = None
+            self._ctrl_of_tau: np.ndarray | None = None
+        else:
+            mj, self._state_map = self._build_described()
+            self.model = mj.model
+            sensor = ContactSensor(
+                self.model, described_contact_geoms(self.model, mj.contact_geoms), mj.foot_sites
+            )
+            self._pelvis = int(self.model.jnt_bodyid[0])  # the root body (its free joint)
+            self._joint_qpos = np.asarray(self._state_map.mj_of_pin_q[7:])
+            self._ctrl_of_tau = np.asarray(self._state_map.pin_v) - 6
         self.model.geom_friction[:, 0] = self.sim_config.floor_friction
         self.data = mujoco.MjData(self.model)
         config = controller if controller is not None else ControllerConfig()
@@ -159,8 +199,7 @@ class MarchSimulation:
         self._controllers = ControllerSet(self.robot, config, self.backend)
         self._log_enabled = log
         self._log_coupling = log_coupling
-        self._sensor = ContactSensor(self.model)
-        self._pelvis = self.model.body("pelvis").id
+        self._sensor = sensor
         self._measured: Measured | None = None  # measure_contacts() of the current state ...
         self._measured_key: tuple[int, float] | None = None  # ... and its (tick, time)
         self._pin_data = self.robot.model.createData()
@@ -175,8 +214,7 @@ class MarchSimulation:
         The native one holds the two by address, so a copy of the simulation makes its own
         (:meth:`__setstate__`).
         """
-        kind = NativeStepper if self.backend == "native" else PythonStepper
-        return kind(
+        args = (
             self.model,
             self.data,
             self._sensor,
@@ -185,6 +223,18 @@ class MarchSimulation:
             self.sim_config.fall_com_height,
             self.sim_config.fall_tilt,
         )
+        if self.backend == "native":
+            return NativeStepper(*args)
+        return PythonStepper(*args, state_map=self._state_map)
+
+    def _build_described(self) -> tuple[MujocoRobot, StateMap]:
+        """The MuJoCo build of the robot's description and its map to the pinocchio build."""
+        robot = self.robot
+        assert robot.description is not None and robot.pinocchio is not None
+        mj = build_mujoco(
+            robot.description, actuator_time_constant=self.sim_config.actuator_time_constant
+        )
+        return mj, StateMap.between(robot.pinocchio, mj)
 
     @property
     def _stepper(self) -> Any:
@@ -319,9 +369,20 @@ class MarchSimulation:
         """The arrays of :meth:`observe` without copies: views valid until the next tick.
 
         Returns (q (n,) [rad], q̇ (n,) [rad/s], R_B (3, 3), ω_B (3,) [rad/s], ∫ė_N dt (r,));
-        do not write to them.
+        do not write to them. Joints in pinocchio order (a described robot's: copies,
+        permuted from MuJoCo's order).
         """
         d = self.data
+        joints = self._joint_qpos
+        if joints is not None:
+            assert self._state_map is not None
+            return (
+                d.qpos[joints],
+                d.qvel[self._state_map.mj_of_pin_v[6:]],
+                d.xmat[self._pelvis].reshape(3, 3),
+                d.qvel[3:6],
+                self._controllers.active.e_N_int,
+            )
         return (
             d.qpos[7:],
             d.qvel[6:],
@@ -408,7 +469,8 @@ class MarchSimulation:
         q0 = self.robot.q_stand if q is None else q
         v0 = np.zeros(self.robot.nv) if v is None else v
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:], self.data.qvel[:] = pin_to_mj(q0, v0)
+        to_mj = pin_to_mj if self._state_map is None else self._state_map.pin_to_mj
+        self.data.qpos[:], self.data.qvel[:] = to_mj(q0, v0)
         mujoco.mj_forward(self.model, self.data)
         s = compute_state(self.robot, self._pin_data, q0, v0)
         initial = InitialPoses(
@@ -440,6 +502,19 @@ class MarchSimulation:
                 self.march_config, touchdown_velocity=draw.touchdown_velocity
             )
         self.draw = draw
+
+    def hold_torque(self, tau: np.ndarray) -> None:
+        """Start lagged motors at the torque `tau` (pinocchio joint order) [N m].
+
+        :func:`etsc_gym.sim.actuators.hold_torque` with τ put in the motors' order.
+        """
+        perm = self._ctrl_of_tau
+        hold_torque(self.model, self.data, tau if perm is None else np.asarray(tau)[perm])
+
+    @property
+    def run_layout(self) -> RunLayout:
+        """The per-tick row of :meth:`run_ticks` records for this robot."""
+        return run_layout(self.robot.n, self.robot.r)
 
     @property
     def nominal_friction(self) -> float:
@@ -625,7 +700,7 @@ class MarchSimulation:
 
     def _ticks_record(self, records: list[TickRecord]) -> TicksRecord:
         """A :class:`TicksRecord` of control_step records."""
-        return ticks_record(records, self.fell, self.diverged)
+        return ticks_record(records, self.fell, self.diverged, layout=self.run_layout)
 
     def _tick_plan(self, n: int) -> TickPlan:
         """The plan of the ticks from now on: the current one while it covers n more ticks.

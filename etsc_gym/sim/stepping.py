@@ -21,6 +21,7 @@ from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.native import MODE_FEET, NativeController, native_module
 from etsc_gym.dynamics.coordinates import mj_to_pin
 from etsc_gym.frozen import fast_frozen
+from etsc_gym.robots.maps import StateMap
 from etsc_gym.sim.contacts import ContactSensor
 from etsc_gym.sim.records import (
     RUN_COLUMNS,
@@ -109,6 +110,9 @@ class PythonStepper:
         decimation: MuJoCo steps per control tick.
         fall_com_height: a fall when the CoM drops below this [m] ...
         fall_tilt: ... or the pelvis tilts more than this from upright [rad].
+        state_map: MuJoCo <-> pinocchio joint order of a described robot (None: the paper
+            robot, whose MJCF, MuJoCo and pinocchio agree); ``ctrl[k]`` is then description
+            joint k's torque.
     """
 
     def __init__(
@@ -120,8 +124,12 @@ class PythonStepper:
         decimation: int,
         fall_com_height: float,
         fall_tilt: float,
+        state_map: StateMap | None = None,
     ) -> None:
         self.model, self.data, self.sensor = model, data, sensor
+        self._map = state_map
+        #: ctrl index k -> its joint's index in τ (pinocchio order); None: the same order.
+        self._ctrl_of_tau = None if state_map is None else np.asarray(state_map.pin_v) - 6
         self._pelvis = pelvis
         self._decimation = decimation
         self._fall_com_height = fall_com_height
@@ -129,7 +137,8 @@ class PythonStepper:
 
     def step(self, tau: np.ndarray) -> tuple[bool, bool]:
         """``ctrl`` = tau, ``decimation`` x ``mj_step``, then the failure check."""
-        self.data.ctrl[:] = tau
+        perm = self._ctrl_of_tau
+        self.data.ctrl[:] = tau if perm is None else np.asarray(tau)[perm]
         for _ in range(self._decimation):
             mujoco.mj_step(self.model, self.data)
         return self._failure()
@@ -147,6 +156,8 @@ class PythonStepper:
 
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The estimator: pinocchio (q, v) of the simulated robot."""
+        if self._map is not None:
+            return self._map.mj_to_pin(self.data.qpos, self.data.qvel)
         return mj_to_pin(self.data.qpos, self.data.qvel)
 
     def measure(self) -> Measured:

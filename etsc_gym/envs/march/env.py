@@ -12,6 +12,7 @@ import os
 import sys
 import time
 from collections import deque
+from dataclasses import replace
 from numbers import Integral
 from typing import Any
 
@@ -19,33 +20,39 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from etsc_gym.control.config import CONTROLLERS, ControllerConfig, Gains
+from etsc_gym.control.config import CONTROLLERS, Gains, robot_controller_config, robot_gains
 from etsc_gym.control.controller import ControlOutput
 from etsc_gym.control.march_config import MarchConfig
-from etsc_gym.control.native import Controller, resolve_backend
+from etsc_gym.control.native import Controller, resolve_robot_backend
 from etsc_gym.control.qp.config import ContactQPConfig
 from etsc_gym.envs.march.diagnostics import diagnostics, reset_health, start_health, step_health
 from etsc_gym.envs.march.latency import DelayLine, StepSchedule, join_records
-from etsc_gym.envs.march.rewards import PENALTY_FORMS, get_reward, step_summary
+from etsc_gym.envs.march.rewards import (
+    COM_ERROR_SCALE,
+    COM_PENALTY_FORMS,
+    PENALTY_FORMS,
+    RewardOptions,
+    com_sums,
+    get_reward,
+    step_summary,
+)
 from etsc_gym.envs.march.spaces import (
     ACTION_MODES,
-    OBS_HIGH,
-    OBS_LOW,
     OBSERVATION_STRUCTURE,
-    RESIDUAL_SCALES,
     SELECT_CONTROLLERS,
     action_dim,
     check_action,
     gains_from_action,
     history_bounds,
     history_structure,
+    observation_layout,
     observation_vector,
+    residual_scales,
     select_action_value,
     select_controller,
     stack_history,
 )
-from etsc_gym.model.robot import load_robot
-from etsc_gym.sim.actuators import hold_torque
+from etsc_gym.model.described import PAPER_ROBOT, load_robot_for
 from etsc_gym.sim.randomization import EpisodeDraw, Randomization, draw_reset_state
 from etsc_gym.sim.records import Measured
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
@@ -60,6 +67,7 @@ ON_QP_FAILURE: tuple[str, ...] = ("hold_last", "terminate", "zero_force")
 _MAX_DELAY = 1000  # [ticks] longest action / observation delay accepted (2 s)
 _MAX_HISTORY = 64  # longest observation history accepted
 _MAX_IMAGE = 4096  # [px] largest render width / height accepted
+_MAX_KERNELS = 16  # most CoM reward kernels accepted (com_kernel_widths)
 _REMOVED: Any = object()  # default of the removed arguments (TypeError naming the new name)
 
 
@@ -70,6 +78,23 @@ def _choice(name: str, value: Any, choices: tuple[Any, ...]) -> Any:
     if not any(value is c or (isinstance(value, str) and value == c) for c in choices):
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
     return value
+
+
+def _widths(name: str, value: Any) -> tuple[float, ...]:
+    """A tuple (or list: JSON) of 1 to _MAX_KERNELS finite widths in [1e-4, 1] m."""
+    ok = isinstance(value, (tuple, list)) and 1 <= len(value) <= _MAX_KERNELS
+    widths: list[float] = []
+    for x in value if ok else ():
+        try:
+            widths.append(finite_real(name, x, 1e-4, 1.0))
+        except ValueError:
+            ok = False
+    if not ok:
+        raise ValueError(
+            f"{name} must be a non-empty tuple of at most {_MAX_KERNELS} widths, each a finite "
+            f"number in [0.0001, 1] m, got {value!r}"
+        )
+    return tuple(widths)
 
 
 def _int(name: str, value: Any, lo: int, hi: int) -> int:
@@ -137,6 +162,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     first tick: its null-space integrator ∫ė_N, its ẍ_N,d history (so ẍ_N,d = 0 on that tick)
     and its QP warm starts are forgotten. At reset, the `controller` argument is active.
 
+    **Other robots** (`robot="g1"`, `"talos"` or a description file; (a) is
+    `etsc_gym.robots.robot_names()`; docs/robots.md): the residual has nv = n + 6 rows (G1
+    35, Talos 38; null block 24:nv of r = nv - 24 rows),
+    the observation's `null_error_*` fields r and `joint_*` fields n entries (pinocchio joint
+    order, `robot.joint_names`); `observation_structure` (an instance attribute) names them.
+    `touchdown_velocity` defaults to the description's plan, the gains to its `[gains]`; the
+    controllers run on the Python backend (the compiled tick takes the paper robot only).
+
     ## Observation Space
 
     `Box(float32)` of 112 values; `ETSCMarchEnv.observation_structure` maps each field name to
@@ -178,17 +211,38 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     | term             | per tick quantity q (x: its step mean)                | weight (default) |
     |------------------|-------------------------------------------------------|------------------|
-    | `reward_com`     | exp(-(‖e_G‖ / 0.01 m)²); term `com_weight` * x        | 1.0              |
+    | `reward_com`     | mean_j exp(-(‖e_G‖ / w_j)²) (b); term `com_weight` * x | 1.0              |
     | `reward_slip`    | Σ_k min((‖v_xy,k‖ / 0.05 m/s)², 100); -`slip_weight` * f(x) | 1.0        |
     | `reward_null`    | min(‖ė_N / 0.1 1/s‖², 100); -`null_weight` * f(x)      | 1.0              |
     | `reward_torque`  | mean_i((τ_i / τ_max,i)²); -`torque_weight` * f(x)      | 1.0              |
-    | `reward_healthy` | `healthy_reward` if not fallen at the end of the step  | 5.0              |
+    | `reward_healthy` | `healthy_reward` if the step did not terminate        | 5.0              |
+    | `reward_com_penalty` (c) | min(P(‖e_G‖), 100); -`com_penalty_weight` * x  | 0.0              |
+    | `reward_fall` (c) | -`fall_penalty` on a terminating step, else 0        | 0.0              |
 
     f(x) = x / (1 + x) with `penalty_form="saturated"` (the default), f(x) = x with
     `"linear"`. e_G is the CoM error; v_xy,k the horizontal velocity of the sole of foot k,
     summed over the feet measured in contact after the tick; τ the applied (clipped) torques,
     τ_max the motor limits. The caps (100 per foot and per tick) bound the quantities of a
     falling robot, like Humanoid-v5's `contact_cost_range`.
+
+    (b): w_j the `com_kernel_widths` [m], each kernel weighted `com_weight` / len(widths); the
+    default (0.01,) is the single 1 cm kernel, flat beyond about 2 cm. Several widths, e.g.
+    (0.005, 0.02, 0.08), keep a gradient at every error scale. (c): reported, and summed after
+    the five above in this order, only when the weight is not 0 (the default reward and info
+    are bitwise those without these options). P is the non-saturating CoM penalty of
+    `com_penalty_form`, with x = ‖e_G‖ / 0.01 m and d = `com_huber_delta` / 0.01 m: "huber"
+    (the default) x² / (2 d) for x <= d, x - d / 2 beyond (slope 1 per cm of error beyond
+    `com_huber_delta`), "l2" x², "l1" x; capped at 100 per tick like the penalties above (10
+    cm of error for "l2"). Keep `com_penalty_weight` times the penalty of the errors met while
+    standing well below `healthy_reward` (a standing step should stay worth more than 0), or
+    ending the episode early pays; `fall_penalty` makes a fall cost that much more.
+    The alive bonus `healthy_reward` and the fall penalty are the two weights of the episode's
+    end: `reward_healthy` is withheld and `reward_fall` = -`fall_penalty` paid on the same
+    steps, those that terminate (a fall, a divergence, or a QP failure with
+    `on_qp_failure="terminate"`: a divergence or QP stop exempt from it would be a cheaper way
+    to end an episode), never on a truncation. These terms need the step's per-tick CoM errors:
+    they are computed from its tick rows (exactly, on both backends), and only when the
+    options are not at their defaults.
 
     The defaults follow Humanoid-v5's `healthy_reward` convention and rank staying up first:
     each saturated penalty is below its weight (half of it at one unit: 5 cm/s of slip, 0.1 1/s
@@ -243,7 +297,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     - **Terminated** on a fall, the simulation's fall detection (`SimConfig`): CoM below
       0.55 m or base tilt from upright above 0.7 rad; or on a divergence (non-finite state,
       MuJoCo's bad-acceleration warning, a failed controller evaluation), which also sets
-      `info["diverged"] = True` (never an exception). `reward_healthy` is 0 on that step.
+      `info["diverged"] = True` (never an exception). `reward_healthy` is 0 on that step
+      (and `reward_fall`, when `fall_penalty` > 0, is -`fall_penalty`).
       Calling `step()` again before `reset()` raises `RuntimeError` (so does `step()` before
       the first `reset()`).
     - **Truncated** when the plan's duration is reached: after ceil(`episode_duration` / dt)
@@ -286,6 +341,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `push_interval`            | (1.0, 2.0)   | [push_duration, 600] s, lo <= hi | push period |
     | `touchdown_velocity_range` | None         | None or lo <= hi in [-5, 0) m/s  | touchdown   |
     | `mass_randomization`       | 0.0          | [0, 0.5)                         | mass scale  |
+    | `robot`                    | `"humanoid"` | a shipped name (a) or a description file | robot |
     | `friction_range`           | None         | None or lo <= hi in [0.01, 10]   | friction    |
     | `observation_noise`        | 0.0          | [0, 10] (scaled units)           | obs noise   |
     | `penalty_form`             | "saturated"  | "saturated", "linear"            | penalties   |
@@ -296,13 +352,20 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `actuator_time_constant`   | 0.0          | [0, 1] s                         | motor lag   |
     | `on_qp_failure`            | "hold_last"  | "hold_last", "terminate", "zero_force" (a) |   |
     | `gains_preset`             | None         | None or a registered preset name | base gains  |
+    | `com_kernel_widths`        | (0.01,)      | 1 to 16 widths in [1e-4, 1] m    | reward_com  |
+    | `com_penalty_weight`       | 0.0          | [0, 1e6]                         | CoM penalty |
+    | `com_penalty_form`         | "huber"      | "huber", "l2", "l1"              | its shape   |
+    | `com_huber_delta`          | 0.02         | [1e-4, 1] m                      | Huber's δ   |
+    | `fall_penalty`             | 0.0          | [0, 1e6] (subtracted)            | reward_fall |
 
     (a): the contact-QP failure policy. The five from `action_delay_ticks` to `on_qp_failure` are
-    the Hardware realism section's.
+    the Hardware realism section's. The five from `com_kernel_widths` to `fall_penalty` shape
+    the reward (Rewards, (b) and (c)); their defaults are the reward above, bitwise.
     `residual_scale` multiplies every residual scale above; `gain_range` is the base of the
     gain multipliers (gain = nominal * gain_range ** a). The seven from `push_force` to
     `observation_noise` make the task harder (see Randomization); their defaults are the
-    nominal task, bitwise. Pairs may be given as tuples or lists (JSON).
+    nominal task, bitwise. Pairs and `com_kernel_widths` may be given as tuples or lists
+    (JSON).
     `backend` selects the implementation of the controllers and the simulation step
     (docs/native.md): "native" (the compiled module: an env step's ticks in one C++ call) or
     "python" (the readable reference); None reads `ETSC_GYM_BACKEND`, else native (Python,
@@ -411,7 +474,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         controller: str = "idc",
         control_ticks_per_step: int = 10,
         episode_duration: float = 6.0,
-        touchdown_velocity: float = -0.5,
+        touchdown_velocity: float | None = None,
         reset_noise_scale: float = 0.0,
         render_mode: str | None = None,
         width: int = 640,
@@ -438,6 +501,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         actuator_time_constant: float = 0.0,
         on_qp_failure: str = "hold_last",
         gains_preset: str | None = None,
+        com_kernel_widths: tuple[float, ...] | list[float] = (COM_ERROR_SCALE,),
+        com_penalty_weight: float = 0.0,
+        com_penalty_form: str = "huber",
+        com_huber_delta: float = 0.02,
+        fall_penalty: float = 0.0,
+        robot: str = PAPER_ROBOT,
         *,
         impact_velocity: object = _REMOVED,
         impact_velocity_range: object = _REMOVED,
@@ -459,6 +528,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 f"action_mode='select' the controller must be one of {SELECT_CONTROLLERS}"
             )
         self.control_ticks_per_step = _int("control_ticks_per_step", control_ticks_per_step, 1, 500)
+        # The robot first: the plan's defaults, the sizes and the backend follow from it.
+        self.robot_name = robot if isinstance(robot, str) else str(robot)
+        self.robot = load_robot_for(robot)  # ValueError naming the shipped robots
+        plan = None if self.robot.description is None else self.robot.description.plan
+        if touchdown_velocity is None:
+            touchdown_velocity = -0.5 if plan is None else plan.touchdown_velocity
         defaults = MarchConfig()
         min_duration = defaults.t_settle + defaults.T_D + defaults.t_final
         self.episode_duration = finite_real(
@@ -477,7 +552,14 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "null": finite_real("null_weight", null_weight, 0.0, 1e6),
             "torque": finite_real("torque_weight", torque_weight, 0.0, 1e6),
             "healthy": finite_real("healthy_reward", healthy_reward, 0.0, 1e6),
+            "com_penalty": finite_real("com_penalty_weight", com_penalty_weight, 0.0, 1e6),
+            "fall": finite_real("fall_penalty", fall_penalty, 0.0, 1e6),
         }
+        self.reward_options = RewardOptions(
+            com_kernel_widths=_widths("com_kernel_widths", com_kernel_widths),
+            com_penalty_form=_choice("com_penalty_form", com_penalty_form, COM_PENALTY_FORMS),
+            com_huber_delta=finite_real("com_huber_delta", com_huber_delta, 1e-4, 1.0),
+        )
         self.residual_scale = finite_real("residual_scale", residual_scale, 0.0, 100.0)
         self.gain_range = finite_real("gain_range", gain_range, 1.0, 100.0)
         # The harder variants (ETSCMarchPush-v0); each zero setting is the nominal task.
@@ -501,7 +583,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         )
         self.observation_noise = finite_real("observation_noise", observation_noise, 0.0, 10.0)
         self.penalty_form: str = _choice("penalty_form", penalty_form, PENALTY_FORMS)
-        self.backend: str = resolve_backend(backend)
+        self.backend: str = resolve_robot_backend(self.robot, backend)
         # Hardware realism (etsc_gym.envs.march.latency); each default is today's env, bitwise.
         self.action_delay_ticks = _int("action_delay_ticks", action_delay_ticks, 0, _MAX_DELAY)
         self.observation_delay_ticks = _int(
@@ -516,19 +598,22 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self.control_ticks_per_step, self.action_delay_ticks, self.observation_delay_ticks
         )
 
-        self.robot = load_robot()
         self.gains_preset = gains_preset
         self.nominal_gains = self._base_gains(gains_preset)
         march = MarchConfig(
             duration=self.episode_duration, touchdown_velocity=self.touchdown_velocity
         )
+        if plan is not None:  # the description's plan timing (the paper robot's: the defaults)
+            march = replace(march, T_D=plan.T_D, T_S=plan.T_S, lift_height=plan.lift_height)
         qp = ContactQPConfig(
             on_failure="zero_force" if self.on_qp_failure == "zero_force" else "hold_last"
         )
         self.sim = MarchSimulation(
-            ControllerConfig(kind=self.controller_kind, gains=self.nominal_gains, qp=qp),
+            robot_controller_config(
+                self.robot, kind=self.controller_kind, gains=self.nominal_gains, qp=qp
+            ),
             march,
-            SimConfig(actuator_time_constant=self.actuator_time_constant),
+            SimConfig.for_robot(self.robot, actuator_time_constant=self.actuator_time_constant),
             robot=self.robot,
             log=False,
             backend=self.backend,
@@ -544,26 +629,31 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             touchdown_velocity_range=self.touchdown_velocity_range,
             mass_randomization=self.mass_randomization,
             friction_range=self.friction_range,
+            push_body=self._push_body(),
         )
         self.episode_params: dict[str, Any] = {}
-        self._residual_scales = RESIDUAL_SCALES * self.residual_scale
+        self._obs_layout = observation_layout(self.robot.n, self.robot.r)
+        self._residual_scales = residual_scales(self.robot.r) * self.residual_scale
         self._tau_max = np.asarray(self.robot.torque_limits, dtype=np.float64)
         self._pin_data = self.robot.model.createData()
 
         self.n_steps = math.ceil(self.episode_duration / self.dt - 1e-9)
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt)}
-        dim = action_dim(self.action_mode)
+        dim = action_dim(self.action_mode, self.robot.nv)
         self._action_shape: tuple[int] = (dim,)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
         k = self.observation_history
+        lay = self._obs_layout
         if k == 1:
             self.observation_space = spaces.Box(
-                OBS_LOW.astype(np.float32), OBS_HIGH.astype(np.float32), dtype=np.float32
+                lay.low.astype(np.float32), lay.high.astype(np.float32), dtype=np.float32
             )
+            if not self.robot.is_paper:
+                self.observation_structure = dict(lay.structure)
         else:
-            low, high = history_bounds(k, dim)
+            low, high = history_bounds(k, dim, lay)
             self.observation_space = spaces.Box(low, high, dtype=np.float32)
-            self.observation_structure = history_structure(k, dim)
+            self.observation_structure = history_structure(k, dim, lay)
         self._obs_line: DelayLine[np.ndarray] | None = None  # the delayed observations
         self._obs_history: deque[np.ndarray] = deque(maxlen=k)
         self._action_history: deque[np.ndarray] = deque(maxlen=k - 1)
@@ -578,10 +668,20 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._obs_out: ControlOutput | None = None
         self._measured: Measured | None = None
 
+    def _push_body(self) -> str:
+        """The body pushed: the paper robot's chest, another robot's description's push_body."""
+        desc = self.robot.description
+        if desc is None:
+            return "chest"
+        if desc.push_body is not None:
+            return desc.push_body
+        model = self.sim.model
+        return str(model.body(int(model.jnt_bodyid[0])).name)  # the root body
+
     def _base_gains(self, preset: str | None) -> Gains:
-        """The gains of the zero action: `Gains()`, or a preset's (for its controller only)."""
+        """The gains of the zero action: the robot's (`Gains()`), or a preset's."""
         if preset is None:
-            return Gains()
+            return robot_gains(self.robot)
         from etsc_gym.control.presets import load_preset
 
         found = load_preset(preset)  # ValueError naming the registered presets
@@ -652,7 +752,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._measured = sim.measure_contacts()
         self._obs_out = sim.probe()
         if self._obs_out is not None:  # lagged motors start at the commanded torque
-            hold_torque(sim.model, sim.data, self._obs_out.tau)
+            sim.hold_torque(self._obs_out.tau)
         self._pending.clear()
         self._residual = None
         info = diagnostics(self.sim, self._obs_out, self._measured)
@@ -761,7 +861,12 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._terminated = terminated
         truncated = (not terminated) and self._steps >= self.n_steps
 
-        reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form)
+        options = self.reward_options
+        penalized = self.weights["com_penalty"] != 0.0
+        com = None
+        if penalized or not options.default_kernel:  # the defaults: no per-tick pass at all
+            com = com_sums(run, options, penalized, default_com=summary.com)
+        reward, terms = get_reward(summary, terminated, self.weights, self.penalty_form, com)
         info: dict[str, Any] = dict(terms)
         norms = summary.norms if summary.last_measured is not None else None
         info.update(diagnostics(sim, summary.last_output, self._measured, norms, failures))
@@ -824,6 +929,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self._measured,
             self.observation_noise,
             self.np_random,
+            self._obs_layout,
         )
 
     # ------------------------------------------------------------------ rendering

@@ -132,4 +132,5 @@ def join_records(records: list[TicksRecord]) -> TicksRecord:
         last_measured=last_measured,
         fell=records[-1].fell,
         diverged=records[-1].diverged,
+        layout=records[-1].layout,
     )

@@ -8,14 +8,15 @@ gain multipliers the fields of :class:`etsc_gym.control.config.Gains`.
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import dataclass, fields
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from etsc_gym.control.config import PAPER_CONTROLLERS, Gains
 from etsc_gym.control.controller import ControlOutput
-from etsc_gym.dynamics.layout import TASK_ROWS, X_E
+from etsc_gym.dynamics.layout import TASK_ROWS, X_E, extended_layout
 from etsc_gym.sim.records import Measured
 from etsc_gym.sim.simulation import SimObservation
 
@@ -24,6 +25,7 @@ __all__ = [
     "GAIN_NAMES",
     "OBSERVATION_FIELDS",
     "OBSERVATION_STRUCTURE",
+    "PAPER_OBSERVATION",
     "RESIDUAL_BLOCKS",
     "RESIDUAL_SCALES",
     "SELECT_CONTROLLERS",
@@ -33,7 +35,9 @@ __all__ = [
     "gains_from_action",
     "history_bounds",
     "history_structure",
+    "observation_layout",
     "observation_vector",
+    "residual_scales",
     "select_controller",
     "stack_history",
 ]
@@ -72,9 +76,21 @@ RESIDUAL_SCALES.flags.writeable = False
 GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Gains))
 
 
-def action_dim(action_mode: str) -> int:
-    """The action's size: 28 (residual), 10 (gains) or 11 (select)."""
-    return {"residual": X_E.size, "gains": len(GAIN_NAMES)}.get(action_mode, 1 + len(GAIN_NAMES))
+def residual_scales(r: int) -> np.ndarray:
+    """The (24 + r,) residual scale per unit action of a robot with r null rows (read-only).
+
+    The paper robot's (r = 4) is :data:`RESIDUAL_SCALES`.
+    """
+    if r == X_E["null"].size:
+        return RESIDUAL_SCALES
+    out = extended_layout(r).per_block(_RESIDUAL_SCALE)
+    out.flags.writeable = False
+    return out
+
+
+def action_dim(action_mode: str, nv: int = X_E.size) -> int:
+    """The action's size: nv = n + 6 (residual; the paper robot's 28), 10 (gains), 11 (select)."""
+    return {"residual": nv, "gains": len(GAIN_NAMES)}.get(action_mode, 1 + len(GAIN_NAMES))
 
 
 def constant_action(value: Any, action_mode: str, owner: str) -> tuple[float, ...]:
@@ -249,6 +265,124 @@ _NO_ERRORS.flags.writeable = False
 _NOISELESS = np.flatnonzero(~OBS_NOISE_MASK)
 
 
+@dataclass(frozen=True, eq=False)
+class ObservationLayout:
+    """The observation of a robot with n joints and r null rows: the fields' table resized.
+
+    ``null_error_rate`` and ``null_error_integral`` have r entries, ``joint_positions`` and
+    ``joint_velocities`` n (pinocchio joint order); every other field is the paper robot's.
+    :data:`PAPER_OBSERVATION` (n = 22, r = 4) is the module constants (``OBSERVATION_FIELDS``,
+    ``OBS_LOW``, ...) themselves.
+
+    Attributes:
+        n, r: the robot's sizes.
+        fields: (name, size, scale, low, high, description) in order.
+        structure: field name -> slice.
+        dim: the observation's size.
+        low, high: (dim,) bounds; noise_mask: (dim,) the fields noise is added to.
+        scale_divisors: divisors of the fields task_error .. base_angular_velocity.
+    """
+
+    n: int
+    r: int
+    fields: tuple[tuple[str, int, str, float, float, str], ...]
+    structure: dict[str, slice]
+    dim: int
+    low: np.ndarray
+    high: np.ndarray
+    noise_mask: np.ndarray
+    scale_divisors: np.ndarray
+
+    def __post_init__(self) -> None:
+        if sum(f[1] for f in self.fields) != self.dim or self.low.shape != (self.dim,):
+            raise ValueError("ObservationLayout: the fields, dim and bounds disagree")
+        if (
+            self.structure["null_error_rate"].stop - self.structure["null_error_rate"].start
+            != (self.r)
+            or self.structure["joint_positions"].stop - self.structure["joint_positions"].start
+            != self.n
+        ):
+            raise ValueError("ObservationLayout: field sizes differ from n and r")
+
+    @property
+    def scaled_stop(self) -> int:
+        """End of the fields divided by their scales (base_angular_velocity's stop)."""
+        return self.structure["base_angular_velocity"].stop
+
+    @property
+    def no_errors(self) -> np.ndarray:
+        """Zeros for the error fields (task_error .. null_error_rate) before any tick."""
+        return np.zeros(self.structure["null_error_integral"].start)
+
+    @property
+    def noiseless(self) -> np.ndarray:
+        """Indices that observation noise does not touch (the plan's fields)."""
+        return np.flatnonzero(~self.noise_mask)
+
+
+def _layout_of(n: int, r: int) -> ObservationLayout:
+    sizes = {
+        "null_error_rate": r,
+        "null_error_integral": r,
+        "joint_positions": n,
+        "joint_velocities": n,
+    }
+    table = tuple(
+        (name, sizes.get(name, size), scale, lo, hi, text)
+        for name, size, scale, lo, hi, text in OBSERVATION_FIELDS
+    )
+    structure, start = {}, 0
+    for name, size, *_ in table:
+        structure[name] = slice(start, start + size)
+        start += size
+    low = np.concatenate([np.full(f[1], f[3]) for f in table])
+    high = np.concatenate([np.full(f[1], f[4]) for f in table])
+    mask = np.ones(start, dtype=bool)
+    for name in ("gait_phase", "planned_contact"):
+        mask[structure[name]] = False
+    divisors = np.concatenate(
+        [
+            _E_SCALE,
+            _E_DOT_SCALE,
+            np.full(r, _NULL_RATE_SCALE),
+            np.full(r, _NULL_INTEGRAL_SCALE),
+            np.full(n, 1.0),
+            np.full(n, 2.0),
+            np.full(3, 1.0),
+            np.full(3, 0.5),
+        ]
+    )
+    for a in (low, high, mask, divisors):
+        a.flags.writeable = False
+    return ObservationLayout(n, r, table, structure, start, low, high, mask, divisors)
+
+
+#: The paper robot's observation layout: the module constants.
+PAPER_OBSERVATION = ObservationLayout(
+    22,
+    4,
+    OBSERVATION_FIELDS,
+    OBSERVATION_STRUCTURE,
+    OBS_DIM,
+    OBS_LOW,
+    OBS_HIGH,
+    OBS_NOISE_MASK,
+    _SCALE_DIVISORS,
+)
+_check = _layout_of(22, 4)
+assert _check.structure == OBSERVATION_STRUCTURE and _check.fields == OBSERVATION_FIELDS
+assert np.array_equal(_check.scale_divisors, _SCALE_DIVISORS)
+del _check
+
+
+@lru_cache(maxsize=16)
+def observation_layout(n: int, r: int) -> ObservationLayout:
+    """The observation layout of a robot (:data:`PAPER_OBSERVATION` for n = 22, r = 4)."""
+    if (n, r) == (PAPER_OBSERVATION.n, PAPER_OBSERVATION.r):
+        return PAPER_OBSERVATION
+    return _layout_of(n, r)
+
+
 def build_observation(
     out: ControlOutput | None,
     now: SimObservation,
@@ -301,6 +435,7 @@ def observation_vector(
     measured: Measured | None,
     noise: float = 0.0,
     rng: np.random.Generator | None = None,
+    layout: ObservationLayout = PAPER_OBSERVATION,
 ) -> np.ndarray:
     """:func:`build_observation` from the pieces (the env step's path), bit for bit the same.
 
@@ -316,7 +451,10 @@ def observation_vector(
         measured: the contacts measured last (None: zeros).
         noise: std of the Gaussian noise on the scaled fields of :data:`OBS_NOISE_MASK`.
         rng: the generator of the noise (needed when ``noise > 0``).
+        layout: the robot's fields (:func:`observation_layout`; the paper robot's default).
     """
+    if layout is not PAPER_OBSERVATION:
+        return _observation_vector_sized(out, state, plan, measured, noise, rng, layout)
     q, v, R_B, omega_B, e_N_int = state
     errors = (_NO_ERRORS,) if out is None else (out.e, out.e_dot, out.e_N_dot)
     obs = np.empty(OBS_DIM)
@@ -345,6 +483,48 @@ def observation_vector(
     return obs.astype(np.float32)
 
 
+def _observation_vector_sized(
+    out: ControlOutput | None,
+    state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    plan: tuple[float, tuple[bool, bool]] | None,
+    measured: Measured | None,
+    noise: float,
+    rng: np.random.Generator | None,
+    layout: ObservationLayout,
+) -> np.ndarray:
+    """:func:`observation_vector` for another robot's layout (the same steps)."""
+    q, v, R_B, omega_B, e_N_int = state
+    S = layout.structure
+    errors = (layout.no_errors,) if out is None else (out.e, out.e_dot, out.e_N_dot)
+    obs = np.empty(layout.dim)
+    stop = layout.scaled_stop
+    np.divide(
+        np.concatenate((*errors, e_N_int, q, v, -R_B[2, :], omega_B)),
+        layout.scale_divisors,
+        out=obs[:stop],
+    )
+    gait, planned = S["gait_phase"].start, S["planned_contact"].start
+    measured_at = S["measured_contact"].start
+    if plan is None:
+        obs[gait : planned + 2] = 0.0
+    else:
+        phi = 2.0 * math.pi * plan[0]
+        obs[gait] = math.sin(phi)
+        obs[gait + 1] = math.cos(phi)
+        obs[planned : planned + 2] = plan[1]
+    obs[measured_at : measured_at + 2] = (0.0, 0.0) if measured is None else measured.in_contact
+    if not np.isfinite(obs).all():
+        np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
+    if noise > 0.0:
+        if rng is None:
+            raise ValueError("build_observation: noise > 0 needs an rng")
+        draws = rng.normal(0.0, noise, size=layout.dim)
+        draws[layout.noiseless] = 0.0
+        obs += draws
+    np.minimum(np.maximum(obs, layout.low, out=obs), layout.high, out=obs)
+    return obs.astype(np.float32)
+
+
 # --------------------------------------------------------------------------------------------
 # Observation history
 # --------------------------------------------------------------------------------------------
@@ -361,36 +541,43 @@ def _history_parts(k: int, action_size: int) -> list[tuple[str, int, int]]:
     return parts
 
 
-def history_structure(k: int, action_size: int) -> dict[str, slice]:
+def history_structure(
+    k: int, action_size: int, layout: ObservationLayout | None = None
+) -> dict[str, slice]:
     """Field name -> slice of an observation holding the last `k` observations and actions.
 
     Oldest first: o_{t-k+1}, a_{t-k+1}, o_{t-k+2}, ..., o_{t-1}, a_{t-1}, o_t, where o_t is
     the newest observation and a_{t-j} the action sent together with o_{t-j} seen (so a_{t-1},
     the last action sent, led to o_t). The newest observation's fields keep their names
     (:data:`OBSERVATION_STRUCTURE`), an older one's are ``"<field>@-j"``, the actions
-    ``"action@-j"``. With k = 1 this is :data:`OBSERVATION_STRUCTURE` itself.
+    ``"action@-j"``. With k = 1 this is :data:`OBSERVATION_STRUCTURE` itself (`layout`'s
+    structure for another robot).
     """
+    lay = PAPER_OBSERVATION if layout is None else layout
     if k == 1:
-        return dict(OBSERVATION_STRUCTURE)
+        return dict(lay.structure)
     out: dict[str, slice] = {}
     start = 0
     for suffix, _, size in _history_parts(k, action_size):
         if size == 0:
-            for name, field_slice in OBSERVATION_STRUCTURE.items():
+            for name, field_slice in lay.structure.items():
                 out[name + suffix] = slice(start + field_slice.start, start + field_slice.stop)
-            start += OBS_DIM
+            start += lay.dim
         else:
             out["action" + suffix] = slice(start, start + size)
             start += size
     return out
 
 
-def history_bounds(k: int, action_size: int) -> tuple[np.ndarray, np.ndarray]:
+def history_bounds(
+    k: int, action_size: int, layout: ObservationLayout | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) float32 of the history observation of :func:`history_structure`."""
+    lay = PAPER_OBSERVATION if layout is None else layout
     lows, highs = [], []
     for _, _, size in _history_parts(k, action_size):
-        lows.append(OBS_LOW if size == 0 else np.full(size, -1.0))
-        highs.append(OBS_HIGH if size == 0 else np.full(size, 1.0))
+        lows.append(lay.low if size == 0 else np.full(size, -1.0))
+        highs.append(lay.high if size == 0 else np.full(size, 1.0))
     return (
         np.concatenate(lows).astype(np.float32),
         np.concatenate(highs).astype(np.float32),
