@@ -22,6 +22,7 @@ from etsc_gym.bench.control import (
 )
 from etsc_gym.bench.environment import bench_env, bench_humanoid_v5, bench_import, bench_mujoco_raw
 from etsc_gym.bench.floor import FLOOR_REPEATS, FLOOR_STEPS, bench_floor
+from etsc_gym.bench.instructions import INSTRUCTION_STEPS
 from etsc_gym.bench.ppo import PPO_STEPS, bench_ppo
 from etsc_gym.bench.report import format_report
 from etsc_gym.bench.timing import machine_info, number
@@ -81,6 +82,14 @@ def run_bench(
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.instructions:  # the load-independent mode: instruction counts alone
+        from etsc_gym.bench.instructions import bench_instructions, format_instructions
+
+        if not args.json:
+            print("... the tick, the env step and its floor under callgrind", file=sys.stderr)
+        counts = bench_instructions(2 if args.quick else INSTRUCTION_STEPS)
+        print(json.dumps(counts, indent=2) if args.json else "\n".join(format_instructions(counts)))
+        return 0
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr))
     ppo_steps = args.ppo_steps if args.ppo else None
     results = run_bench(quick=args.quick, progress=progress, ppo_steps=ppo_steps)
@@ -92,7 +101,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``bench [--json] [--quick] [--ppo [--ppo-steps N]]`` on a sub-parser collection."""
+    """Register ``bench [--json] [--quick] [--ppo [--ppo-steps N]] [--instructions]``."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         "bench",
         help="measure controller tick, simulation and env speed against the targets",
@@ -105,6 +114,12 @@ def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="also time SB3 PPO training on ETSCMarch-v0 (native) and Humanoid-v5 "
         "(the rl extra; a few minutes)",
+    )
+    parser.add_argument(
+        "--instructions",
+        action="store_true",
+        help="count instructions instead of timing: the tick of each controller, the env step "
+        "and its floor under valgrind's callgrind (load-independent; about a minute)",
     )
     parser.add_argument(
         "--ppo-steps",

@@ -1,0 +1,256 @@
+"""``etsc-gym bench --instructions``: instruction counts that the machine's load does not move.
+
+Timings on a shared machine move by ±20 % with whatever else runs; the number of instructions
+a piece of code executes does not. :func:`bench_instructions` runs one worker process
+(``python -m etsc_gym.bench.instructions N``) under ``valgrind --tool=callgrind`` and reads
+the instructions (callgrind's ``Ir``) of each measured region. The worker calls
+``os.getppid()`` between regions and callgrind is started with
+``--dump-before=os_getppid`` (the C function behind it), so every region is one dump
+whose total is that region's count alone: the interpreter's start, the imports and the set-up
+are in dumps of their own and count nowhere.
+
+The regions, each over the same N recorded env steps of ``ETSCMarch-v0`` (IDC, native backend,
+zero action, from ``reset(seed=0)``):
+
+- ``env_step``: N env steps (``env.step``, everything the user pays for);
+- ``tick_<controller>``: the compiled tick (``_native.Controller.compute``, one call per
+  control tick, 10 per env step) of each controller at the recorded states;
+- ``mujoco``: the 20 ``mj_step`` of each env step (the native ``Stepper``, 2 per tick) with
+  the recorded torques, from each step's recorded MuJoCo state; the state's restore
+  (``mj_setState`` + ``mj_forward``) is measured on its own (``restore``) and subtracted.
+
+The floor of an env step is 10 IDC ticks plus its 20 ``mj_step``, as in ``bench_floor``; the
+ratio env step / floor in instructions is the figure to read beside the timed one. Counts
+repeat to well under 1 % from run to run (the Python side too, with ``PYTHONHASHSEED=0``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "INSTRUCTION_STEPS",
+    "bench_instructions",
+    "format_instructions",
+    "parse_dumps",
+    "valgrind_available",
+]
+
+#: Env steps of each region in a full run (``--quick``: 2).
+INSTRUCTION_STEPS = 20
+#: The C function of ``os.getppid``: a dump of the counters before each call.
+_MARKER = "os_getppid"
+_TOTAL_RE = re.compile(r"^(?:summary|totals):\s+(\d+)", re.MULTILINE)
+_TICKS_PER_STEP = 10  # control ticks per env step (500 Hz under 50 Hz steps)
+_MJ_STEPS_PER_TICK = 2  # MuJoCo at 1 kHz
+
+
+def valgrind_available() -> str | None:
+    """The path of valgrind, None when it is not installed."""
+    return shutil.which("valgrind")
+
+
+def parse_dumps(paths: list[Path]) -> list[int]:
+    """The total instructions of each callgrind dump file, in dump order."""
+    totals = []
+    for path in paths:
+        match = _TOTAL_RE.search(path.read_text(errors="replace"))
+        if match is None:
+            raise ValueError(f"{path}: no 'summary:' or 'totals:' line (not a callgrind dump)")
+        totals.append(int(match.group(1)))
+    return totals
+
+
+def _dump_files(out: Path) -> list[Path]:
+    """callgrind's dump files of ``out`` (``out.1``, ``out.2``, ... and ``out`` last)."""
+    numbered = sorted(
+        (p for p in out.parent.glob(f"{out.name}.*") if p.suffix[1:].isdigit()),
+        key=lambda p: int(p.suffix[1:]),
+    )
+    return [*numbered, *([out] if out.is_file() else [])]
+
+
+def bench_instructions(n_steps: int = INSTRUCTION_STEPS) -> dict[str, Any]:
+    """Instructions per tick of each controller, per env step and its floor (module docs).
+
+    Returns ``instr_tick_<controller>``, ``instr_env_step``, ``instr_mj_step``,
+    ``instr_floor`` (10 IDC ticks + 20 mj_step), ``instr_floor_ratio`` and
+    ``instr_steps``; each "unavailable: why" without valgrind or the native module.
+    """
+    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+        raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
+    valgrind = valgrind_available()
+    from etsc_gym.control.config import CONTROLLERS
+    from etsc_gym.control.native import native_available
+
+    keys = [f"instr_tick_{c}" for c in CONTROLLERS]
+    keys += ["instr_env_step", "instr_mj_step", "instr_floor", "instr_floor_ratio"]
+    ok, why = native_available()
+    if valgrind is None or not ok:
+        reason = "valgrind is not installed (apt-get install valgrind)" if ok else why
+        return {key: f"unavailable: {reason}" for key in keys}
+    with tempfile.TemporaryDirectory(prefix="etsc_callgrind_") as tmp:
+        out = Path(tmp) / "callgrind.out"
+        cmd = [
+            valgrind,
+            "--tool=callgrind",
+            f"--callgrind-out-file={out}",
+            f"--dump-before={_MARKER}",
+            "--dump-instr=no",
+            "--compress-strings=no",
+            sys.executable,
+            "-m",
+            "etsc_gym.bench.instructions",
+            str(n_steps),
+        ]
+        env = {**os.environ, "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1"}
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+        if done.returncode != 0:
+            tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+            raise RuntimeError(f"the callgrind worker failed ({done.returncode}): {tail}")
+        regions = done.stdout.split()
+        totals = parse_dumps(_dump_files(out))
+    # Each region is the dump that ends at the next marker; the last dump is the exit. Count
+    # from the end: a library calling os.getppid at start-up only adds dumps in front.
+    if len(totals) < len(regions) + 1:
+        raise RuntimeError(f"callgrind wrote {len(totals)} dumps for {len(regions)} regions")
+    counts = dict(zip(regions, totals[-1 - len(regions) : -1], strict=True))
+    ticks = n_steps * _TICKS_PER_STEP
+    result: dict[str, Any] = {"instr_steps": n_steps}
+    for c in CONTROLLERS:
+        result[f"instr_tick_{c}"] = counts[f"tick_{c}"] / ticks
+    mj = (counts["mujoco"] - counts["restore"]) / (ticks * _MJ_STEPS_PER_TICK)
+    floor = _TICKS_PER_STEP * result["instr_tick_idc"] + _TICKS_PER_STEP * _MJ_STEPS_PER_TICK * mj
+    result["instr_env_step"] = counts["env_step"] / n_steps
+    result["instr_mj_step"] = mj
+    result["instr_floor"] = floor
+    result["instr_floor_ratio"] = result["instr_env_step"] / floor
+    return result
+
+
+def format_instructions(results: dict[str, Any]) -> list[str]:
+    """The readable lines of :func:`bench_instructions`'s results."""
+    from etsc_gym.control.config import CONTROLLERS
+
+    lines = [f"instructions (callgrind Ir; {results.get('instr_steps', '?')} env steps per region)"]
+    for c in CONTROLLERS:
+        lines.append(f"  compiled tick, {c.upper():<8s}  {_millions(results[f'instr_tick_{c}'])}")
+    lines += [
+        f"  mj_step                  {_millions(results['instr_mj_step'])}",
+        f"  env step                 {_millions(results['instr_env_step'])}",
+        f"  floor (10 IDC ticks + 20 mj_step) {_millions(results['instr_floor'])}",
+        f"  env step / floor         {_ratio(results['instr_floor_ratio'])}",
+    ]
+    return lines
+
+
+def _millions(value: Any) -> str:
+    return f"{value / 1e6:8.3f} M" if isinstance(value, (int, float)) else str(value)
+
+
+def _ratio(value: Any) -> str:
+    return f"{value:8.3f}" if isinstance(value, (int, float)) else str(value)
+
+
+def _worker(n_steps: int) -> list[str]:
+    """The measured regions, run under callgrind; returns their names in order."""
+    import dataclasses
+
+    import mujoco
+    import numpy as np
+
+    from etsc_gym.bench.environment import make_march_env
+    from etsc_gym.control.config import CONTROLLERS
+    from etsc_gym.control.native import NativeController
+    from etsc_gym.control.reference import flat_reference
+    from etsc_gym.sim.stepping import NativeStepper
+
+    env = make_march_env("native")
+    sim = env.unwrapped.sim
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    size = mujoco.mj_stateSize(sim.model, spec)
+    env.reset(seed=0)
+    env.step(action)
+    states = []
+    for _ in range(n_steps):
+        state = np.empty(size)
+        mujoco.mj_getState(sim.model, sim.data, state, spec)
+        states.append(state)
+        env.step(action)
+    # The tick inputs and torques at the recorded states (IDC drives the recording).
+    data = mujoco.MjData(sim.model)
+    cfg = sim.sim_config
+    stepper = NativeStepper(
+        sim.model,
+        data,
+        sim._sensor,
+        sim._pelvis,
+        cfg.control_decimation,
+        cfg.fall_com_height,
+        cfg.fall_tilt,
+    )
+    idc = NativeController(sim.robot, sim.controller.config)._core
+    small, big = np.empty(idc.small_size), np.empty(idc.big_size)
+    inputs: list[tuple[Any, ...]] = []
+    torques: list[np.ndarray] = []
+    modes = {(False, False): 0, (True, False): 1, (False, True): 2, (True, True): 3}
+    for state in states:
+        mujoco.mj_setState(sim.model, data, state, spec)
+        mujoco.mj_forward(sim.model, data)
+        for _ in range(_TICKS_PER_STEP):
+            q, v = stepper.pin_state()
+            ref = sim.reference_at(float(data.time))
+            planned, measured = ref.planned_contact, stepper.measure().in_contact
+            mode = modes[(planned[0] and measured[0], planned[1] and measured[1])]
+            if mode == 0:
+                mode = modes[(bool(planned[0]), bool(planned[1]))]
+            inputs.append((q.copy(), v.copy(), flat_reference(ref), mode))
+            idc.compute(q, v, inputs[-1][2], mode, None, small, big)
+            torques.append(small[: sim.robot.n].copy())
+            stepper.step(torques[-1])
+    cores = {
+        c: NativeController(sim.robot, dataclasses.replace(sim.controller.config, kind=c))._core
+        for c in CONTROLLERS
+    }
+    names: list[str] = []
+
+    def region(name: str) -> None:
+        names.append(name)
+        os.getppid()  # the marker: callgrind dumps here
+
+    env.reset(seed=0)
+    env.step(action)
+    region("env_step")
+    for _ in range(n_steps):
+        env.step(action)
+    for c, core in cores.items():
+        region(f"tick_{c}")
+        for q, v, flat, mode in inputs:
+            core.compute(q, v, flat, mode, None, small, big)
+    region("restore")
+    for state in states:
+        mujoco.mj_setState(sim.model, data, state, spec)
+        mujoco.mj_forward(sim.model, data)
+    region("mujoco")
+    k = 0
+    for state in states:
+        mujoco.mj_setState(sim.model, data, state, spec)
+        mujoco.mj_forward(sim.model, data)
+        for _ in range(_TICKS_PER_STEP):
+            stepper.step(torques[k])
+            k += 1
+    region("end")
+    env.close()
+    return names[:-1]
+
+
+if __name__ == "__main__":
+    print(" ".join(_worker(int(sys.argv[1]))))
