@@ -129,3 +129,19 @@ def test_compare_command_writes_outputs(tmp_path: Path) -> None:
     ):
         assert (out / name).stat().st_size > 10_000, name
     assert (out / "logs" / "kdc.npz").is_file()
+
+
+def test_study_runs_on_a_described_robot() -> None:
+    """The study takes a robot: G1's plan sets the touchdown speed, and IDC marches on it."""
+    from etsc_gym.robots import has_example_robot_data
+    from etsc_gym.study.compare import StudyConfig, scenario_summary, simulate_controller
+
+    with pytest.raises(ValueError, match="humanoid"):
+        StudyConfig(robot="no_such_robot")
+    if not has_example_robot_data():
+        pytest.skip("the robots extra (example-robot-data) is not installed")
+    config = StudyConfig(controllers=("idc",), duration=2.0, log_coupling=False, robot="g1")
+    scenario = scenario_summary(config)
+    assert scenario["robot"] == "g1" and scenario["march"]["touchdown_velocity"] == -0.3
+    metrics, arrays = simulate_controller("idc", config)
+    assert not metrics["fell"] and arrays["tau"].shape[1] == 29

@@ -27,8 +27,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             touchdown_velocity=args.touchdown_velocity,
             log_coupling=not args.no_coupling,
             jobs=args.jobs,
+            robot=args.robot,
         )
-    except ValueError as exc:
+    except (ValueError, ImportError, FileNotFoundError) as exc:
         print(f"etsc-gym compare: error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
@@ -140,8 +141,14 @@ def register(sub: Any) -> None:
     cmp_.add_argument(
         "--touchdown-velocity",
         type=negative_float,
-        default=-0.5,
-        help="swing-foot impact speed [m/s], < 0",
+        default=None,
+        help="swing-foot impact speed [m/s], < 0 (default: the robot's plan, -0.5 for the paper's)",
+    )
+    cmp_.add_argument(
+        "--robot",
+        default="humanoid",
+        help="the robot: humanoid (the paper's), g1, talos (the robots extra) or a "
+        "description file",
     )
     cmp_.add_argument("--out", default="results", help="output directory")
     cmp_.add_argument("--jobs", type=positive_int, default=2, help="parallel processes")

@@ -22,8 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from etsc_gym.control.config import CONTROLLERS, ControllerConfig
+from etsc_gym.control.config import CONTROLLERS, robot_controller_config
 from etsc_gym.control.march_config import MarchConfig
+from etsc_gym.model.described import PAPER_ROBOT, load_robot_for
+from etsc_gym.model.robot import Robot
 from etsc_gym.sim.metrics import run_metrics
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 
@@ -62,16 +64,20 @@ class StudyConfig:
         controllers: a subset of :data:`CONTROLLERS` (default all four: the paper's three and
             ``osc_full``, today's OSC variant that also compensates Γ_TN ẋ_N).
         duration: simulated time per controller [s].
-        touchdown_velocity: swing-foot speed at impact [m/s] (paper: -0.5).
+        touchdown_velocity: swing-foot speed at impact [m/s] (None: the robot's plan, the
+            paper's -0.5 for its robot).
         log_coupling: also log ‖Λ̃_N‖ and ‖Γ̃_N‖ each tick (about 3x slower).
         jobs: parallel processes.
+        robot: the robot, a name of ``etsc_gym.robots.robot_names()`` (default the paper's
+            humanoid) or the path of a description file.
     """
 
     controllers: tuple[str, ...] = CONTROLLERS
     duration: float = 10.0
-    touchdown_velocity: float = -0.5
+    touchdown_velocity: float | None = None
     log_coupling: bool = True
     jobs: int = 2
+    robot: str = PAPER_ROBOT
 
     def __post_init__(self) -> None:
         bad = [c for c in self.controllers if c not in CONTROLLERS]
@@ -83,21 +89,36 @@ class StudyConfig:
             raise ValueError(f"duration must be >= 2.0 s (settle + one step), got {self.duration}")
         if self.jobs < 1:
             raise ValueError(f"jobs must be >= 1, got {self.jobs}")
+        self.robot_model()  # an unknown robot or a bad description file: its clear error here
+
+    def robot_model(self) -> Robot:
+        """The controllers' :class:`Robot` of :attr:`robot` (cached per name)."""
+        return load_robot_for(self.robot)
 
     def march(self) -> MarchConfig:
-        """The marching plan of the scenario."""
-        return MarchConfig(duration=self.duration, touchdown_velocity=self.touchdown_velocity)
+        """The marching plan of the scenario (the robot's touchdown speed unless given)."""
+        touchdown = self.touchdown_velocity
+        if touchdown is None:
+            desc = self.robot_model().description
+            touchdown = -0.5 if desc is None else desc.plan.touchdown_velocity
+        return MarchConfig(duration=self.duration, touchdown_velocity=touchdown)
 
 
 def scenario_summary(config: StudyConfig) -> dict[str, Any]:
     """The scenario as plain data, for metrics.json."""
     march = config.march()
-    controller = ControllerConfig()
+    robot = config.robot_model()
+    controller = robot_controller_config(robot)
     return {
+        "robot": config.robot,
         "duration_s": config.duration,
         "controllers": list(config.controllers),
         "march": dataclasses.asdict(march),
-        "sim": {**dataclasses.asdict(SimConfig()), "sim_dt_s": 0.001, "control_dt_s": 0.002},
+        "sim": {
+            **dataclasses.asdict(SimConfig.for_robot(robot)),
+            "sim_dt_s": 0.001,
+            "control_dt_s": 0.002,
+        },
         "gains": dataclasses.asdict(controller.gains),
         "qp": dataclasses.asdict(controller.qp),
         "eta_joints_paper": [i + 1 for i, e in enumerate(controller.eta) if e > 0],
@@ -108,8 +129,12 @@ def simulate_controller(
     kind: str, config: StudyConfig, progress: Any = None
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Run one controller on the scenario; returns (metrics, logged arrays)."""
+    robot = config.robot_model()
     sim = MarchSimulation(
-        ControllerConfig(kind=kind), config.march(), log_coupling=config.log_coupling
+        robot_controller_config(robot, kind=kind),
+        config.march(),
+        robot=robot,
+        log_coupling=config.log_coupling,
     )
     n_ticks = round(config.duration / sim.dt)
     for k in range(n_ticks):
