@@ -273,7 +273,7 @@ def test_train_choices_are_the_codes_lists() -> None:
 
 
 def test_evaluate_agent_writes_what_it_is_asked(tmp_path: Path) -> None:
-    """evaluate --agent honours --json (its episodes) and --out (the report beside the baselines)."""
+    """evaluate --agent writes --json (its episodes) and --out (the report beside the baselines)."""
     base = ["evaluate", "--agent", "osc", "--episodes", "1", "--episode-duration", "1.5"]
     assert main([*base, "--json", str(tmp_path / "osc.json")]) == 0
     data = json.loads((tmp_path / "osc.json").read_text())

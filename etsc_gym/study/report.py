@@ -117,7 +117,8 @@ def markdown_report(summary: dict[str, Any]) -> str:
         "control 500 Hz. The null-space error is compared in joint space, V̂ ė_N, common to all "
         "controllers (its norm equals that of each controller's own ė_N); the IDC-coordinate "
         "rows evaluate every run with IDC's J_N, and the posture rows are the angle errors of "
-        "paper joints 13, 14, 16, 20. See docs/results.md.",
+        "the robot's posture joints (the paper's: joints 13, 14, 16, 20). "
+        f"Robot: {sc.get('robot', 'humanoid')}. See docs/results.md.",
         "",
         "| metric | " + " | ".join(k.upper() for k in kinds) + " |",
         "|---|" + "---|" * len(kinds),
