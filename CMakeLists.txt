@@ -54,6 +54,7 @@ find_package(nanobind CONFIG REQUIRED)
 nanobind_add_module(
   _native NOMINSIZE
   src/native/model.cpp
+  src/native/model_text.cpp
   src/native/state.cpp
   src/native/extended.cpp
   src/native/qp.cpp
@@ -67,6 +68,8 @@ nanobind_add_module(
 
 # pinocchio's CMake config from the wheel does not configure (it asks for a urdfdom_headers
 # config the wheels do not ship): its include directories, definitions and libraries by hand.
+# boost_serialization (from the pin wheel's cmeel prefix) reads a described robot's Model from
+# the text archive the Python side writes (src/native/model_text.cpp, docs/native.md).
 target_include_directories(
   _native SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3"
                          "${CMEEL_PREFIX}/include/urdfdom_headers" "${MUJOCO_DIR}/include")
@@ -82,7 +85,8 @@ target_compile_definitions(
           PINOCCHIO_URDFDOM_HEADERS_PATCH_VERSION=0)
 target_link_libraries(
   _native PRIVATE "${CMEEL_PREFIX}/lib/libpinocchio_default.so"
-                  "${CMEEL_PREFIX}/lib/libpinocchio_parsers.so" "${MUJOCO_LIBRARY}")
+                  "${CMEEL_PREFIX}/lib/libpinocchio_parsers.so"
+                  "${CMEEL_PREFIX}/lib/libboost_serialization.so" "${MUJOCO_LIBRARY}")
 
 # At run time the module finds the wheels' libraries next to it in site-packages:
 # <site-packages>/etsc_gym/_native*.so -> <site-packages>/cmeel.prefix/lib, <site-packages>/mujoco.

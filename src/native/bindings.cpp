@@ -182,7 +182,8 @@ struct Native {
   }
 };
 
-Native make_native(const std::string &mjcf, const std::array<std::string, 2> &foot_frames,
+Native make_native(const std::optional<std::string> &mjcf,
+                   const std::array<std::string, 2> &foot_frames,
                    const std::array<std::string, 2> &hand_frames, const Array2 &corners,
                    const std::vector<int> &posture, const std::string &kind, const Array1 &eta,
                    const Array1 &q_d, double kappa, double control_dt, double null_integral_limit,
@@ -190,13 +191,26 @@ Native make_native(const std::string &mjcf, const std::array<std::string, 2> &fo
                    const Array1 &K_D, double kd_null, double ki_null, double qp_mu,
                    const Array1 &qp_W_G, const Array1 &qp_W_C, double qp_regularization,
                    std::optional<double> qp_f_max, double qp_force_scale, double qp_eps_abs,
-                   int qp_max_iter, const std::string &qp_solver, const std::string &qp_on_failure) {
+                   int qp_max_iter, const std::string &qp_solver, const std::string &qp_on_failure,
+                   const std::optional<std::string> &model) {
   if (corners.shape(0) != 4 || corners.shape(1) != 3) {
     throw std::invalid_argument("corners must have shape (4, 3)");
   }
   const etsc::Corners c = Eigen::Map<const etsc::Corners>(corners.data());
   if (!c.allFinite()) throw std::invalid_argument("corners must be finite");
-  etsc::RobotModel robot = etsc::make_robot(mjcf, foot_frames, hand_frames, c, posture);
+  if (mjcf.has_value() == model.has_value()) {
+    throw std::invalid_argument(
+        "give exactly one of mjcf (the path of the paper robot's MJCF) and model (a described "
+        "robot's pinocchio Model, model.saveToString())");
+  }
+  etsc::RobotModel robot;
+  if (mjcf) {
+    robot = etsc::make_robot(*mjcf, foot_frames, hand_frames, c, posture);
+  } else {
+    pinocchio::Model pm;
+    etsc::build_model_from_text(*model, pm);
+    robot = etsc::make_robot(std::move(pm), foot_frames, hand_frames, c, posture);
+  }
   const size_t n = robot.n();
   etsc::ControllerConfig cfg;
   cfg.kind = kind_of(kind);
@@ -381,6 +395,9 @@ NB_MODULE(_native, mod) {
       &lin_alg_error);
   mod.attr("REF_SIZE") = etsc::REF_SIZE;
   mod.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  // The Controller takes any described robot (model=...), the Stepper its joint order, and
+  // run_ticks its row layout (run_columns): etsc_gym.control.native checks for this.
+  mod.attr("DESCRIBED_ROBOTS") = true;
   mod.attr("MUJOCO_VERSION") = mjVERSION_HEADER;
   mod.def("mujoco_library_version", []() { return std::string(mj_versionString()); },
           "The version string of the libmujoco the module is linked to.");
@@ -411,12 +428,15 @@ NB_MODULE(_native, mod) {
       "bound, or None); +inf for non-finite data.");
 
   nb::class_<Native>(mod, "Controller")
-      .def(nb::new_(&make_native), "mjcf"_a, "foot_frames"_a, "hand_frames"_a, "corners"_a,
+      .def(nb::new_(&make_native), "mjcf"_a.none(), "foot_frames"_a, "hand_frames"_a, "corners"_a,
            "posture"_a, "kind"_a, "eta"_a, "q_d"_a, "kappa"_a, "control_dt"_a,
            "null_integral_limit"_a, "clip_torque"_a, "tau_limits"_a, "K_P"_a, "K_D"_a,
            "kd_null"_a, "ki_null"_a, "qp_mu"_a, "qp_W_G"_a, "qp_W_C"_a, "qp_regularization"_a,
            "qp_f_max"_a.none(), "qp_force_scale"_a, "qp_eps_abs"_a, "qp_max_iter"_a,
-           "qp_solver"_a, "qp_on_failure"_a = "hold_last")
+           "qp_solver"_a, "qp_on_failure"_a = "hold_last", "model"_a.none() = nb::none(),
+           "The tick of the robot of `mjcf` (the paper robot's MJCF path; None with `model`) "
+           "or of `model` (a described robot's pinocchio Model as model.saveToString(): the "
+           "Python side's model bit for bit, its created sole and hand frames included).")
       .def("compute", &Native::compute, "q"_a, "v"_a, "ref"_a, "mode"_a,
            "xdd_residual"_a.none(), "small"_a.noconvert(), "big"_a.noconvert(),
            "One tick; fills the output buffers, returns (qp_status, qp_solved, has_M_xi_dot).")

@@ -1,5 +1,6 @@
-// The robot model of the compiled tick: pinocchio's Model built from the shipped MJCF, and the
-// facts about it the controllers need (task frames, sole corners, posture joints, total mass).
+// The robot model of the compiled tick: pinocchio's Model (built from the paper robot's MJCF, or
+// the Python side's model of a described robot, passed serialized) and the facts about it the
+// controllers need (task frames, sole corners, posture joints, total mass).
 #pragma once
 
 #include <array>
@@ -39,7 +40,16 @@ struct RobotModel {
 // pinocchio::mjcf::buildModel of the file (its own translation unit: the parser is heavy).
 void build_model_from_mjcf(const std::string &path, pinocchio::Model &model);
 
+// The Model of pinocchio's text archive (Model::saveToString, Python's model.saveToString()):
+// the same model bit for bit (its own translation unit: the serialization is heavy). Throws
+// std::invalid_argument if `text` is not such an archive.
+void build_model_from_text(const std::string &text, pinocchio::Model &model);
+
 // The model and its facts; throws std::invalid_argument on unknown frames or bad indices.
+RobotModel make_robot(pinocchio::Model model, const std::array<std::string, 2> &foot_frames,
+                      const std::array<std::string, 2> &hand_frames, const Corners &corners,
+                      const std::vector<int> &posture);
+// make_robot of the MJCF file's model (the paper robot).
 RobotModel make_robot(const std::string &mjcf, const std::array<std::string, 2> &foot_frames,
                       const std::array<std::string, 2> &hand_frames, const Corners &corners,
                       const std::vector<int> &posture);

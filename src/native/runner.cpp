@@ -1,6 +1,7 @@
 #include "runner.hpp"
 
 #include <cmath>
+#include <string>
 
 namespace etsc {
 
@@ -27,12 +28,41 @@ void set_push(mjData *d, int body, const TickPlan &plan, long row) {
 
 }  // namespace
 
+RunLayout run_layout(int n, int r) {
+  RunLayout L;
+  L.n = n;
+  L.r = r;
+  int off = 0;
+  for (size_t i = 0; i < RUN_COLUMNS.size(); ++i) {
+    RunColumn c = RUN_COLUMNS[i];
+    const std::string name = c.name;
+    if (name == "null_rate") c.width = r;
+    if (name == "tau") c.width = n;
+    int *at = name == "t"                 ? &L.t
+              : name == "com_error"       ? &L.com_error
+              : name == "null_rate"       ? &L.null_rate
+              : name == "tau"             ? &L.tau
+              : name == "measured"        ? &L.measured
+              : name == "in_contact"      ? &L.in_contact
+              : name == "sole_positions"  ? &L.sole_positions
+              : name == "sole_velocities" ? &L.sole_velocities
+              : name == "push_active"     ? &L.push_active
+                                          : &L.push_force;
+    *at = off;
+    L.columns[i] = c;
+    off += c.width;
+  }
+  L.width = off;
+  return L;
+}
+
 RunResult run_ticks(Controller &ctl, const Stepper &st, const TickPlan &plan, int push_body,
                     long row0, int n, const double *residual, double *out) {
   RunResult res;
   const mjModel *m = st.m;
   mjData *d = st.d;
-  const int nq = m->nq, nv = m->nv;
+  const int nq = m->nq, nv = m->nv, n_tau = ctl.robot().n(), r = ctl.robot().r();
+  const RunLayout L = run_layout(n_tau, r);
   Vec q(nq), v(nv);
   std::array<bool, 2> before{};
   double wrenches[12];
@@ -83,11 +113,11 @@ RunResult run_ticks(Controller &ctl, const Stepper &st, const TickPlan &plan, in
     res.last_mode = mode;
     // The row of the tick.
     const Output &o = ctl.output();
-    double *w = out + static_cast<long>(RUN_WIDTH) * j;
+    double *w = out + static_cast<long>(L.width) * j;
     *w++ = plan.times[row];
     for (int i = 0; i < 3; ++i) *w++ = o.e[i];
-    for (int i = 0; i < 4; ++i) *w++ = o.e_N_dot[i];
-    for (int i = 0; i < 22; ++i) *w++ = o.tau[i];
+    for (int i = 0; i < r; ++i) *w++ = o.e_N_dot[i];
+    for (int i = 0; i < n_tau; ++i) *w++ = o.tau[i];
     if (!res.diverged) {
       st.measure(res.in_contact, res.wrenches.data());
       before = res.in_contact;  // the next tick's contacts: the same state, measured once

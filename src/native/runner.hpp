@@ -23,7 +23,9 @@ struct TickPlan {
   long rows = 0;
 };
 
-// The per-tick row, in order: (name, width). The Python side reads the layout from the module.
+// The per-tick row, in order: (name, width), of the paper robot (n = 22, r = 4); a robot with
+// n joints and r null rows has the same columns with null_rate r and tau n wide (run_layout).
+// The Python side reads the layout from the module (RUN_COLUMNS, run_columns(n, r)).
 struct RunColumn {
   const char *name;
   int width;
@@ -46,6 +48,17 @@ constexpr int run_width() {
   return w;
 }
 constexpr int RUN_WIDTH = run_width();
+
+// The row of a robot with n joints and r null rows: RUN_COLUMNS with null_rate r and tau n
+// wide, and the offset of each column.
+struct RunLayout {
+  std::array<RunColumn, RUN_COLUMNS.size()> columns{};
+  int width = 0;
+  int t = 0, com_error = 0, null_rate = 0, tau = 0, measured = 0, in_contact = 0,
+      sole_positions = 0, sole_velocities = 0, push_active = 0, push_force = 0;
+  int n = 0, r = 0;
+};
+RunLayout run_layout(int n, int r);
 
 struct RunResult {
   int ticks = 0;          // ticks completed (rows written)

@@ -43,8 +43,12 @@ etsc::TickPlan checked_plan(const etsc::Controller &ctl, const etsc::Stepper &st
                             int n, const std::optional<Array1> &residual, const Out2 &out,
                             const double *&res) {
   const etsc::RobotModel &robot = ctl.robot();
-  need(robot.n() == 22 && robot.r() == 4 && st.m->nu == robot.n() && st.m->nv == robot.nv(),
-       "run_ticks needs the 22-joint robot (n = 22, r = 4) in the controller and the MjModel");
+  need(st.m->nu == robot.n() && st.m->nv == robot.nv() && st.m->nq == robot.model.nq,
+       "the controller's robot (nq " + std::to_string(robot.model.nq) + ", nv " +
+           std::to_string(robot.nv()) + ", n " + std::to_string(robot.n()) +
+           ") is not the stepper's MjModel (nq " + std::to_string(st.m->nq) + ", nv " +
+           std::to_string(st.m->nv) + ", nu " + std::to_string(st.m->nu) + ")");
+  const int width = etsc::run_layout(robot.n(), robot.r()).width;
   const size_t rows = times.shape(0);
   need(refs.shape(0) == rows && refs.shape(1) == static_cast<size_t>(etsc::REF_SIZE),
        "refs must have shape " + shape(rows, etsc::REF_SIZE) + ", got " +
@@ -59,9 +63,10 @@ etsc::TickPlan checked_plan(const etsc::Controller &ctl, const etsc::Stepper &st
            std::to_string(row0) + " need rows up to " + std::to_string(row0 + n));
   need(push_body >= -1 && push_body < st.m->nbody,
        "push_body must be -1 (no pushes) or a body id < " + std::to_string(st.m->nbody));
-  need(out.shape(0) >= static_cast<size_t>(n) && out.shape(1) == static_cast<size_t>(etsc::RUN_WIDTH),
-       "out must have shape (>= " + std::to_string(n) + ", " + std::to_string(etsc::RUN_WIDTH) +
-           "), got " + shape(out.shape(0), out.shape(1)));
+  need(out.shape(0) >= static_cast<size_t>(n) && out.shape(1) == static_cast<size_t>(width),
+       "out must have shape (>= " + std::to_string(n) + ", " + std::to_string(width) +
+           ") (run_columns(" + std::to_string(robot.n()) + ", " + std::to_string(robot.r()) +
+           ")), got " + shape(out.shape(0), out.shape(1)));
   // Finiteness of the plan rows used (the reference; the pushes).
   for (long i = row0; i <= row0 + n; ++i) {
     for (int c = 0; c < etsc::REF_SIZE; ++c) {
@@ -150,6 +155,20 @@ void bind_runner(nb::module_ &mod) {
   for (const etsc::RunColumn &c : etsc::RUN_COLUMNS) layout.append(nb::make_tuple(c.name, c.width));
   mod.attr("RUN_COLUMNS") = layout;
   mod.attr("RUN_WIDTH") = etsc::RUN_WIDTH;
+  mod.def(
+      "run_columns",
+      [](int n, int r) {
+        need(n > 18 && r == n - 18, "run_columns needs n > 18 joints and r = n - 18 null rows, "
+                                    "got n = " + std::to_string(n) + ", r = " + std::to_string(r));
+        nb::list cols;
+        for (const etsc::RunColumn &c : etsc::run_layout(n, r).columns) {
+          cols.append(nb::make_tuple(c.name, c.width));
+        }
+        return cols;
+      },
+      "n"_a, "r"_a,
+      "The run_ticks row of a robot with n joints and r null rows: RUN_COLUMNS with null_rate "
+      "r and tau n wide (the paper robot's, n = 22 and r = 4, is RUN_COLUMNS).");
   mod.def("run_ticks", &run_ticks, "controller"_a, "stepper"_a, "times"_a, "refs"_a,
           "planned"_a, "push"_a, "push_on"_a, "push_body"_a, "row0"_a, "n"_a,
           "xdd_residual"_a.none(), "out"_a.noconvert(),

@@ -8,14 +8,22 @@ namespace etsc {
 
 void Stepper::pin_state(double *q, double *v) const {
   const int nq = m->nq, nv = m->nv;
-  for (int i = 0; i < nq; ++i) q[i] = d->qpos[i];
+  if (qpos_of_q.empty()) {
+    for (int i = 0; i < nq; ++i) q[i] = d->qpos[i];
+  } else {
+    for (int i = 0; i < nq; ++i) q[i] = d->qpos[qpos_of_q[i]];
+  }
   const double w = d->qpos[3], x = d->qpos[4], y = d->qpos[5], z = d->qpos[6];
   q[3] = x;
   q[4] = y;
   q[5] = z;
   q[6] = w;
   const Eigen::Matrix3d R = Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
-  for (int i = 0; i < nv; ++i) v[i] = d->qvel[i];
+  if (qvel_of_v.empty()) {
+    for (int i = 0; i < nv; ++i) v[i] = d->qvel[i];
+  } else {
+    for (int i = 0; i < nv; ++i) v[i] = d->qvel[qvel_of_v[i]];
+  }
   const double p0 = d->qvel[0], p1 = d->qvel[1], p2 = d->qvel[2];
   for (int j = 0; j < 3; ++j) v[j] = p0 * R(0, j) + p1 * R(1, j) + p2 * R(2, j);  // R^T ṗ_B
 }
@@ -53,7 +61,11 @@ void Stepper::measure(std::array<bool, 2> &in_contact, double *wrenches) const {
 }
 
 void Stepper::step(const double *tau, bool &fell, bool &diverged) const {
-  for (int i = 0; i < m->nu; ++i) d->ctrl[i] = tau[i];
+  if (tau_of_ctrl.empty()) {
+    for (int i = 0; i < m->nu; ++i) d->ctrl[i] = tau[i];
+  } else {
+    for (int i = 0; i < m->nu; ++i) d->ctrl[i] = tau[tau_of_ctrl[i]];
+  }
   for (int s = 0; s < decimation; ++s) mj_step(m, d);
   fell = diverged = false;
   bool finite = true;

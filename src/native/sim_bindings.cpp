@@ -1,10 +1,13 @@
 // The checked binding of the native simulation step (Stepper), on the Python mujoco objects.
 #include <cmath>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/optional.h>
 
 #include "sim.hpp"
 
@@ -79,9 +82,39 @@ struct PyStepper {
   }
 };
 
+// A permutation of 0..size-1 that keeps its first `fixed` entries in place (the free joint's),
+// as a vector; empty for none given.
+std::vector<int> permutation_of(const char *name, const std::optional<IntArray1> &a, size_t size,
+                                size_t fixed) {
+  if (!a) return {};
+  if (a->shape(0) != size) {
+    throw std::invalid_argument(std::string(name) + " must have shape (" + std::to_string(size) +
+                                ",), got (" + std::to_string(a->shape(0)) + ",)");
+  }
+  std::vector<int> out(size);
+  std::vector<bool> seen(size, false);
+  for (size_t i = 0; i < size; ++i) {
+    const long k = a->data()[i];
+    if (k < 0 || static_cast<size_t>(k) >= size || seen[k]) {
+      throw std::invalid_argument(std::string(name) + " must be a permutation of 0.." +
+                                  std::to_string(size - 1));
+    }
+    if (i < fixed && static_cast<size_t>(k) != i) {
+      throw std::invalid_argument(std::string(name) + " must keep the free joint's first " +
+                                  std::to_string(fixed) + " entries in place");
+    }
+    seen[k] = true;
+    out[i] = static_cast<int>(k);
+  }
+  return out;
+}
+
 PyStepper make_stepper(nb::object model, nb::object data, const IntArray1 &geom_foot,
                        const std::array<int, 2> &sole_sites, int pelvis, int decimation,
-                       double fall_com_height, double fall_tilt) {
+                       double fall_com_height, double fall_tilt,
+                       const std::optional<IntArray1> &qpos_of_q,
+                       const std::optional<IntArray1> &qvel_of_v,
+                       const std::optional<IntArray1> &tau_of_ctrl) {
   PyStepper p;
   p.s.m = reinterpret_cast<const mjModel *>(address_of(model, "MjModel"));
   p.s.d = reinterpret_cast<mjData *>(address_of(data, "MjData"));
@@ -121,6 +154,9 @@ PyStepper make_stepper(nb::object model, nb::object data, const IntArray1 &geom_
   if (!std::isfinite(fall_com_height) || !std::isfinite(fall_tilt)) {
     throw std::invalid_argument("the fall thresholds must be finite");
   }
+  p.s.qpos_of_q = permutation_of("qpos_of_q", qpos_of_q, m->nq, 7);
+  p.s.qvel_of_v = permutation_of("qvel_of_v", qvel_of_v, m->nv, 6);
+  p.s.tau_of_ctrl = permutation_of("tau_of_ctrl", tau_of_ctrl, m->nu, 0);
   p.s.fall_com_height = fall_com_height;
   p.s.fall_tilt = fall_tilt;
   p.model = model;
@@ -141,7 +177,12 @@ const etsc::Stepper &stepper_of(nb::handle stepper) {
 void bind_sim(nb::module_ &mod) {
   nb::class_<PyStepper>(mod, "Stepper")
       .def(nb::new_(&make_stepper), "model"_a, "data"_a, "geom_foot"_a, "sole_sites"_a,
-           "pelvis"_a, "decimation"_a, "fall_com_height"_a, "fall_tilt"_a)
+           "pelvis"_a, "decimation"_a, "fall_com_height"_a, "fall_tilt"_a,
+           "qpos_of_q"_a.none() = nb::none(), "qvel_of_v"_a.none() = nb::none(),
+           "tau_of_ctrl"_a.none() = nb::none(),
+           "A described robot's joint order (None: MuJoCo's is pinocchio's): the qpos index of "
+           "each pinocchio q entry, the qvel index of each v entry, the τ index of each "
+           "actuator.")
       .def("pin_state", &PyStepper::pin_state, "(q, v): MuJoCo's state in pinocchio's conventions.")
       .def("measure", &PyStepper::measure,
            "(left in contact, right in contact, wrenches (2, 6)) about the sole origins.")

@@ -144,6 +144,9 @@ void crba_world(const pinocchio::Model &model, const pinocchio::Data &data, Mat 
         data.J.middleCols(j0, nvi).transpose() * data.Ag.middleCols(j0, nsub);
   }
   M.triangularView<Eigen::StrictlyLower>() = M.transpose();
+  // The rotor inertias, as crba adds them (a described robot's armature; the paper robot has
+  // none, and its M stays bit for bit what it was).
+  if ((model.armature.array() != 0.0).any()) M.diagonal() += model.armature;
 }
 
 }  // namespace

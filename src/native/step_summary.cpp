@@ -5,34 +5,6 @@
 
 namespace etsc {
 
-namespace {
-
-constexpr int column_offset(const char *name) {
-  int off = 0;
-  for (const RunColumn &c : RUN_COLUMNS) {
-    bool same = true;
-    for (int i = 0; name[i] != '\0' || c.name[i] != '\0'; ++i) {
-      if (name[i] != c.name[i]) {
-        same = false;
-        break;
-      }
-    }
-    if (same) return off;
-    off += c.width;
-  }
-  return -1;
-}
-
-constexpr int COM = column_offset("com_error"), NULL_RATE = column_offset("null_rate"),
-              TAU = column_offset("tau"), MEASURED = column_offset("measured"),
-              CONTACT = column_offset("in_contact"), SOLES = column_offset("sole_positions"),
-              SOLE_V = column_offset("sole_velocities"), PUSHED = column_offset("push_active"),
-              PUSH = column_offset("push_force");
-static_assert(COM >= 0 && NULL_RATE >= 0 && TAU >= 0 && MEASURED >= 0 && CONTACT >= 0 &&
-              SOLES >= 0 && SOLE_V >= 0 && PUSHED >= 0 && PUSH >= 0);
-
-}  // namespace
-
 double null_task_inertia_norm(const Mat &T_E_inv, const Mat &M_xi, int r) {
   const long nv = T_E_inv.cols();
   return ((T_E_inv.rightCols(r).transpose() * M_xi) * T_E_inv.leftCols(nv - r)).norm();
@@ -43,14 +15,18 @@ void summarize_step(const double *rows, int ticks, const unsigned char *planned,
                     bool has_output, const double *wrenches, double *summary) {
   double com = 0, null = 0, com_sq = 0, null_sq = 0, slip_sum = 0, slip = 0, slip_speed = 0;
   double torque = 0, tau_sq = 0;
+  const RunLayout L = run_layout(n, ctl.robot().r());
+  const int COM = L.com_error, NULL_RATE = L.null_rate, TAU = L.tau, MEASURED = L.measured,
+            CONTACT = L.in_contact, SOLES = L.sole_positions, SOLE_V = L.sole_velocities,
+            PUSHED = L.push_active, PUSH = L.push_force, r = L.r;
   const double *push_force = nullptr;
   bool measured = false;  // a row is measured: `wrenches` are of the run
   for (int i = 0; i < ticks; ++i) {
-    const double *row = rows + static_cast<long>(RUN_WIDTH) * i;
+    const double *row = rows + static_cast<long>(L.width) * i;
     const double *c = row + COM;
     const double e_G = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
     double e_N = 0.0;
-    for (int k = 0; k < 4; ++k) e_N += row[NULL_RATE + k] * row[NULL_RATE + k];
+    for (int k = 0; k < r; ++k) e_N += row[NULL_RATE + k] * row[NULL_RATE + k];
     com += std::exp(-e_G / (COM_ERROR_SCALE * COM_ERROR_SCALE));
     null += std::min(e_N / (NULL_ERROR_SCALE * NULL_ERROR_SCALE), PENALTY_CAP);
     com_sq += e_G;
