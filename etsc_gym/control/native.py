@@ -145,31 +145,52 @@ def _default_backend() -> str:
     return _default_resolved
 
 
-#: Why a robot other than the paper's runs on the Python backend (the warning says it).
+#: Why a robot other than the paper's runs on the Python backend: a compiled module built
+#: before it took described robots (the warning says it).
 NATIVE_PAPER_ONLY = (
-    "the compiled tick etsc_gym._native is built for the paper robot's MJCF "
-    "(assets/humanoid.xml: its sizes, task frames and joint order); robot {name!r} "
-    "(nv = {nv}, r = {r}) runs the Python controllers"
+    "this build of the compiled tick etsc_gym._native takes the paper robot only "
+    "(assets/humanoid.xml); robot {name!r} (nv = {nv}, r = {r}) runs the Python controllers; "
+    "rebuild the module for the compiled tick of described robots"
 )
 _warned_robots: set[str] = set()
 
 
-def resolve_robot_backend(robot: Robot, backend: str | None = None) -> str:
-    """:func:`resolve_backend` for `robot`: "python" for any robot but the paper's.
+def native_takes(robot: Robot) -> tuple[bool, str]:
+    """(True, "") if the compiled tick can run `robot`, else (False, why).
 
-    The compiled tick takes the paper robot only, so for another robot the default (and
-    ``$ETSC_GYM_BACKEND``) select "python", with one :class:`RuntimeWarning` per robot name
-    and process saying why.
+    The paper robot needs the module only; a described robot a module that takes described
+    robots (``etsc_gym._native.DESCRIBED_ROBOTS``: the model passed from Python, its joint
+    order and row layout).
+    """
+    ok, why = native_available()
+    if not ok or robot.is_paper:
+        return ok, why
+    if not getattr(native_module(), "DESCRIBED_ROBOTS", False):  # pragma: no cover - old build
+        return False, NATIVE_PAPER_ONLY.format(name=robot.name, nv=robot.nv, r=robot.r)
+    return True, ""
+
+
+def resolve_robot_backend(robot: Robot, backend: str | None = None) -> str:
+    """:func:`resolve_backend` for `robot`.
+
+    Every robot runs on the compiled tick, the paper robot's and a described one's alike. Only
+    a module built before it took described robots sends a described robot to "python" (the
+    default and ``$ETSC_GYM_BACKEND``, with one :class:`RuntimeWarning` per robot name and
+    process) or refuses it (``backend="native"`` by name).
 
     Raises:
-        ValueError: ``backend="native"`` asked for by name for a robot other than the paper's.
+        ValueError: ``backend="native"`` asked for by name and the module does not take the
+            described robot.
     """
-    if robot.is_paper:
-        return resolve_backend(backend)
-    why = NATIVE_PAPER_ONLY.format(name=robot.name, nv=robot.nv, r=robot.r)
+    resolved = resolve_backend(backend)
+    if robot.is_paper or resolved == "python" or not native_available()[0]:
+        return resolved  # a missing module: NativeController's ImportError, as for the paper's
+    ok, why = native_takes(robot)
+    if ok:
+        return resolved
     if backend == "native":
         raise ValueError(f"backend='native' is not available: {why}; use backend='python'")
-    if resolve_backend(backend) == "native" and robot.name not in _warned_robots:
+    if robot.name not in _warned_robots:
         _warned_robots.add(robot.name)
         warnings.warn(f"etsc-gym uses backend='python': {why}", RuntimeWarning, stacklevel=2)
     return "python"
@@ -226,12 +247,34 @@ def _layout(
     return off, out
 
 
+def _model_source(robot: Robot) -> dict[str, Any]:
+    """The core's model arguments: the paper robot's MJCF, else the described robot's model.
+
+    The paper robot's core reads ``assets/humanoid.xml`` as :func:`load_robot` does (every
+    existing result). A described robot's core gets the Python side's pinocchio model itself
+    as pinocchio's text archive (``saveToString``: the same model bit for bit, with the sole
+    and hand frames the description created, the armature, the limits), and the task frames
+    by name, so one source builds the model (docs/native.md, "Described robots").
+    """
+    if robot.is_paper:
+        return {"mjcf": str(robot.mjcf), "foot_frames": FOOT_FRAMES, "hand_frames": HAND_FRAMES}
+    frames = robot.model.frames
+    return {
+        "mjcf": None,
+        "model": robot.model.saveToString(),
+        "foot_frames": tuple(str(frames[i].name) for i in robot.foot_frames),
+        "hand_frames": tuple(str(frames[i].name) for i in robot.hand_frames),
+    }
+
+
 class NativeController:
     """KDC, IDC, OSC or osc_full computed by ``etsc_gym._native`` (Sec. 3).
 
-    The interface of :class:`~etsc_gym.control.controller.WholeBodyController`. The C++ core
-    rebuilds the pinocchio model from ``robot.mjcf`` (``pinocchio::mjcf::buildModel``, as
-    :func:`~etsc_gym.model.robot.load_robot` does), holds the integrator ∫ė_N dt, the previous
+    The interface of :class:`~etsc_gym.control.controller.WholeBodyController`, for the paper
+    robot and any described one. The C++ core rebuilds the paper robot's pinocchio model from
+    ``robot.mjcf`` (``pinocchio::mjcf::buildModel``, as :func:`~etsc_gym.model.robot.load_robot`
+    does) and reads a described robot's from the Python model's text archive
+    (:func:`_model_source`), holds the integrator ∫ė_N dt, the previous
     ẋ_N,d and the QP working sets. ``timer`` is accepted for compatibility, but only the whole
     tick is timed (stage "total").
 
@@ -248,9 +291,10 @@ class NativeController:
         config: ControllerConfig | None = None,
         qp_solver: str = "active_set",
     ) -> None:
-        if not robot.is_paper:
-            raise ValueError(NATIVE_PAPER_ONLY.format(name=robot.name, nv=robot.nv, r=robot.r))
         mod = native_module()
+        ok, why = native_takes(robot)
+        if not ok:  # pragma: no cover - a module built before it took described robots
+            raise ValueError(why)
         if qp_solver not in NATIVE_QP_SOLVERS:
             raise ValueError(f"qp_solver must be one of {NATIVE_QP_SOLVERS}, got {qp_solver!r}")
         self.robot = robot
@@ -259,9 +303,7 @@ class NativeController:
         self.gains: Gains = cfg.gains
         self.qp_solver = qp_solver
         self._core = mod.Controller(
-            mjcf=str(robot.mjcf),
-            foot_frames=FOOT_FRAMES,
-            hand_frames=HAND_FRAMES,
+            **_model_source(robot),
             corners=np.ascontiguousarray(robot.contact_points, dtype=float),
             posture=list(robot.posture_joint_indices()),
             kind=cfg.kind,
@@ -297,8 +339,8 @@ class NativeController:
         )
         if not same:
             raise ValueError(
-                f"the C++ model of {robot.mjcf} differs from the Python one (nq, nv, task "
-                f"frames or mass); {REBUILD_HINT}"
+                f"the C++ model of {robot.name} ({robot.mjcf}) differs from the Python one (nq, "
+                f"nv, task frames or mass); {REBUILD_HINT}"
             )
         self.qp = NativeQPCounters(core)
         #: Optional tick timer; the native tick records the stage "total" only.

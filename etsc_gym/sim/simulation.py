@@ -153,8 +153,9 @@ class MarchSimulation:
         backend: "python" or "native": with "native" the controllers are the compiled tick
             and the sensing, contact measurement, MuJoCo stepping and failure check of each tick
             run in C++ on this object's MjData (``etsc_gym._native.Stepper``); None reads
-            ``ETSC_GYM_BACKEND`` (:func:`etsc_gym.control.native.resolve_robot_backend`: a
-            robot other than the paper's runs on "python").
+            ``ETSC_GYM_BACKEND`` (:func:`etsc_gym.control.native.resolve_robot_backend`); a
+            described robot's native Stepper permutes between MuJoCo's and pinocchio's joint
+            order as the Python one does.
 
     Raises:
         ValueError: when ``sim.control_decimation`` x the MJCF's timestep differs from
@@ -224,7 +225,7 @@ class MarchSimulation:
             self.sim_config.fall_tilt,
         )
         if self.backend == "native":
-            return NativeStepper(*args)
+            return NativeStepper(*args, state_map=self._state_map)
         return PythonStepper(*args, state_map=self._state_map)
 
     def _build_described(self) -> tuple[MujocoRobot, StateMap]:
@@ -764,6 +765,7 @@ class MarchSimulation:
             run.measured,
             run.last_output,
             run.summary,
+            layout=self.run_layout,
         )
 
     def _record(self, t: float, ref: Reference, measured: Measured, out: ControlOutput) -> None:

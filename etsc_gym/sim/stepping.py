@@ -24,12 +24,13 @@ from etsc_gym.frozen import fast_frozen
 from etsc_gym.robots.maps import StateMap
 from etsc_gym.sim.contacts import ContactSensor
 from etsc_gym.sim.records import (
+    PAPER_RUN_LAYOUT,
     RUN_COLUMNS,
-    RUN_SLICES,
-    RUN_WIDTH,
     SUMMARY_COLUMNS,
     SUMMARY_WIDTH,
     Measured,
+    RunLayout,
+    run_layout,
 )
 from etsc_gym.sim.tick_plan import TickPlan
 
@@ -53,7 +54,21 @@ def run_module() -> Any:
     return _RUN_MODULE
 
 
-_MEASURED = RUN_SLICES["measured"]
+_LAYOUTS: dict[tuple[int, int], RunLayout] = {(22, 4): PAPER_RUN_LAYOUT}
+
+
+def native_run_layout(n: int, r: int) -> RunLayout:
+    """:func:`run_layout` (n, r), checked once against the module's ``run_columns(n, r)``."""
+    layout = _LAYOUTS.get((n, r))
+    if layout is None:
+        layout = run_layout(n, r)
+        if tuple(tuple(c) for c in run_module().run_columns(n, r)) != layout.columns:
+            raise ImportError(
+                f"etsc_gym._native writes another run_ticks row for n = {n}, r = {r} than "
+                f"etsc_gym.sim reads; rebuild it (`pip install -e . --no-build-isolation`)"
+            )
+        _LAYOUTS[(n, r)] = layout
+    return layout
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +78,8 @@ class NativeRun:
     Attributes:
         ticks: ticks run (k).
         fell, diverged: the state after the last tick.
-        rows: (k, RUN_WIDTH) the :data:`RUN_COLUMNS` rows.
+        rows: (k, width) the rows of the robot's :func:`run_layout` (:data:`RUN_COLUMNS`
+            for the paper robot).
         planned: (k, 2) bool, the planned contacts; feet: (k, 2, 3) the foot references [m].
         last_output: the output of the last tick that completed (None if none).
         measured: the contacts after the last tick that did not diverge (None if none).
@@ -169,7 +185,9 @@ class NativeStepper:
     """The step backend in C++: ``etsc_gym._native.Stepper`` on the simulation's MjModel/MjData.
 
     The Stepper holds the two by address, so a copy of the simulation makes its own.
-    Arguments as :class:`PythonStepper`'s.
+    Arguments as :class:`PythonStepper`'s; a described robot's `state_map` gives the Stepper
+    its joint order (the qpos / qvel index of each pinocchio q / v entry, the τ index of each
+    actuator), as :class:`PythonStepper` permutes.
     """
 
     def __init__(
@@ -181,7 +199,17 @@ class NativeStepper:
         decimation: int,
         fall_com_height: float,
         fall_tilt: float,
+        state_map: StateMap | None = None,
     ) -> None:
+        order: dict[str, np.ndarray] = {}
+        if state_map is not None:
+            order = {
+                "qpos_of_q": np.ascontiguousarray(state_map.mj_of_pin_q, dtype=np.int64),
+                "qvel_of_v": np.ascontiguousarray(state_map.mj_of_pin_v, dtype=np.int64),
+                "tau_of_ctrl": np.ascontiguousarray(
+                    np.asarray(state_map.pin_v) - 6, dtype=np.int64
+                ),
+            }
         self._stepper = native_module().Stepper(
             model,
             data,
@@ -191,6 +219,7 @@ class NativeStepper:
             decimation,
             fall_com_height,
             fall_tilt,
+            **order,
         )
 
     def step(self, tau: np.ndarray) -> tuple[bool, bool]:
@@ -230,7 +259,9 @@ class NativeStepper:
             tau_max: the (n,) motor limits [N m]: with them the run also computes its step
                 summary in C++ (``etsc_gym._native.run_step``, :attr:`NativeRun.summary`).
         """
-        out = np.empty((n, RUN_WIDTH))
+        robot = controller.robot
+        layout = native_run_layout(robot.n, robot.r)
+        out = np.empty((n, layout.width))
         mod = run_module()
         summary: np.ndarray | None = None
         if tau_max is None:
@@ -274,7 +305,7 @@ class NativeStepper:
         if has_output and ticks:
             last_output = controller.last_tick_output(MODE_FEET[mode])
         measured: Measured | None = None
-        if ticks and rows[:, _MEASURED].any():
+        if ticks and rows[:, layout.slices["measured"]].any():
             w = np.array(wrenches).reshape(2, 6)
             w.flags.writeable = False
             measured = fast_frozen(

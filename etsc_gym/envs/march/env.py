@@ -168,7 +168,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     the observation's `null_error_*` fields r and `joint_*` fields n entries (pinocchio joint
     order, `robot.joint_names`); `observation_structure` (an instance attribute) names them.
     `touchdown_velocity` defaults to the description's plan, the gains to its `[gains]`; the
-    controllers run on the Python backend (the compiled tick takes the paper robot only).
+    controllers and the simulation step run on either backend, the compiled one by default
+    (docs/native.md, "Described robots").
 
     ## Observation Space
 
