@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import pickle
 import warnings
 from pathlib import Path
@@ -63,7 +62,7 @@ def robot(request: pytest.FixtureRequest) -> Robot:
 
 def _quiet_env(env_id: str, **kwargs: Any) -> gym.Env:
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the Python-backend notice
+        warnings.simplefilter("ignore", RuntimeWarning)  # the no-module notice
         return gym.make(env_id, **kwargs)
 
 
@@ -245,30 +244,27 @@ def test_push_forces_scale_with_mass() -> None:
 
 # ------------------------------------------------------------------------------ errors
 def test_a_bad_robot_is_a_clear_error() -> None:
-    """An unknown robot names the shipped ones; explicit native for G1 says why not."""
+    """An unknown robot names the shipped ones."""
     with pytest.raises(ValueError, match="shipped robots") as info:
         ETSCMarchEnv(robot="g2")
     for name in robot_names():
         assert repr(name) in str(info.value)
-    with pytest.raises(ValueError, match="compiled tick"):
-        ETSCMarchEnv(robot="g1", backend="native")
 
 
-def test_python_backend_is_chosen_once_with_a_warning() -> None:
-    """A non-paper robot's default backend is Python, with one warning naming the reason."""
+def test_the_native_backend_is_chosen_without_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A non-paper robot defaults to the compiled tick, unwarned; Python stays selectable."""
     from etsc_gym.control import native
 
     robot = load_robot_for("g1")
-    native._warned_robots.discard("g1")
-    os.environ.pop(native.BACKEND_ENV, None)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    monkeypatch.delenv(native.BACKEND_ENV, raising=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        if native.native_available()[0]:
+            assert resolve_robot_backend(robot) == "native"
+        assert resolve_robot_backend(robot, "python") == "python"
+        monkeypatch.setenv(native.BACKEND_ENV, "python")
         assert resolve_robot_backend(robot) == "python"
-        assert resolve_robot_backend(robot) == "python"
-    msgs = [str(w.message) for w in caught if "compiled tick" in str(w.message)]
-    if native.native_available()[0]:
-        assert len(msgs) == 1 and "'g1'" in msgs[0]
-    assert resolve_robot_backend(load_robot()) in ("native", "python")
+    assert resolve_robot_backend(load_robot()) == "python"
 
 
 # ------------------------------------------------------------------------------ paper robot
