@@ -41,9 +41,9 @@ constexpr int SUMMARY_WIDTH = summary_width();
 constexpr double COM_ERROR_SCALE = 0.01, SLIP_SPEED_SCALE = 0.05, NULL_ERROR_SCALE = 0.1,
                  PENALTY_CAP = 100.0;
 
-// Writes the SUMMARY_COLUMNS of `ticks` rows (run_layout(n, ctl's r) each) into `summary`: planned (ticks, 2)
-// the planned contacts, feet (ticks, 2, 3) the foot references [m], tau_max (n) the motor
-// limits [N m]. The norms are those of ctl's last tick when has_output (else 0); δ_C uses the
+// Writes the SUMMARY_COLUMNS of `ticks` rows (run_layout(n, r of ctl's robot) each) into
+// `summary`: planned (ticks, 2) the planned contacts, feet (ticks, 2, 3) the foot references
+// [m], tau_max (n) the motor limits [N m]. The norms are those of ctl's last tick when has_output (else 0); δ_C uses the
 // contact wrenches (12) measured after the run's last measured tick (0 if no row is measured).
 void summarize_step(const double *rows, int ticks, const unsigned char *planned,
                     const double *feet, const double *tau_max, int n, const Controller &ctl,
