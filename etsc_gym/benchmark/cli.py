@@ -311,7 +311,7 @@ def register(subparsers: Any) -> None:
         help="name the preset <controller>_tuned_c<100 R> also for a single --max-com-ratio",
     )
     t.add_argument("--seed", type=nonnegative_int, default=0, help="the CMA-ES sampler's seed")
-    t.add_argument("--out", default="runs/tune", help="Ray Tune results and the preset file")
+    t.add_argument("--out", default="runs/tune", help="the search's episodes, log and preset files")
     t.add_argument(
         "--install", action="store_true", help="also register the preset (write it into etsc_gym)"
     )
