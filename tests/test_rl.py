@@ -635,3 +635,33 @@ def test_linear_schedule_reaches_zero() -> None:
     assert model.lr_schedule(1.0) == pytest.approx(3e-4)
     assert model.lr_schedule(0.5) == pytest.approx(1.5e-4)
     assert model.lr_schedule(0.0) == 0.0
+
+
+@pytest.mark.parametrize("env_id", ["ETSCMarchG1Push-v0", "ETSCMarchTalosPush-v0"])
+def test_training_works_on_a_real_robot(env_id: str, tmp_path: Path) -> None:
+    """A short PPO run on a real robot's id saves a policy that replays deterministically."""
+    from etsc_gym.robots import has_example_robot_data
+
+    if not has_example_robot_data():
+        pytest.skip("the robots extra (example-robot-data) is not installed")
+    from etsc_gym.envs.evaluate import evaluate_baseline
+
+    config = TrainConfig(
+        **{**TINY_TRAIN, "env_id": env_id, "eval_every": 10_000, "checkpoint_every": 10_000}
+    )
+    out = train(config, tmp_path / "run", progress_bar=False)
+    policy = load_policy(out)
+    env = gym.make(env_id, episode_duration=1.4)
+    assert policy.observation_size == env.observation_space.shape[0]
+    assert policy.action_size == env.action_space.shape[0]
+    runs = [
+        evaluate_baseline(
+            controller="idc",
+            seed=3,
+            policy=policy,
+            env_id=env_id,
+            env_kwargs={"episode_duration": 1.4},
+        )[0]
+        for _ in range(2)
+    ]
+    assert runs[0] == runs[1] and runs[0]["length"] > 0
