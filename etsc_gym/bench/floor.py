@@ -41,14 +41,32 @@ def bench_floor(n_steps: int = FLOOR_STEPS, repeats: int = FLOOR_REPEATS) -> dic
         return {key: f"unavailable: {exc}" for key in keys}
 
 
+#: The compiled tick's contact mode of (left, right) in contact.
+_MODES = {(False, False): 0, (True, False): 1, (False, True): 2, (True, True): 3}
+
+
+def tick_inputs(sim: Any, stepper: Any, data: Any) -> tuple[Any, Any, Any, int]:
+    """(q, v, flat reference, contact mode) of the compiled tick at ``data``'s state.
+
+    The mode is that of the feet planned and measured in contact, else the planned ones.
+    """
+    from etsc_gym.control.reference import flat_reference
+
+    q, v = stepper.pin_state()
+    ref = sim.reference_at(float(data.time))
+    planned, measured = ref.planned_contact, stepper.measure().in_contact
+    mode = _MODES[(bool(planned[0] and measured[0]), bool(planned[1] and measured[1]))]
+    if mode == 0:
+        mode = _MODES[(bool(planned[0]), bool(planned[1]))]
+    return q, v, flat_reference(ref), mode
+
+
 def _bench_floor(n_steps: int, repeats: int) -> dict[str, Any]:
     import mujoco
     import numpy as np
 
     from etsc_gym.bench.environment import make_march_env
     from etsc_gym.control.native import NativeController, native_module
-    from etsc_gym.control.reference import flat_reference
-    from etsc_gym.sim.stepping import NativeStepper
 
     native_module()
     env = make_march_env("native")
@@ -81,21 +99,11 @@ def _bench_floor(n_steps: int, repeats: int) -> dict[str, Any]:
 
     # The floor, replayed from the recorded states on a second MjData.
     data = mujoco.MjData(sim.model)
-    cfg = sim.sim_config
-    stepper = NativeStepper(
-        sim.model,
-        data,
-        sim._sensor,
-        sim._pelvis,
-        cfg.control_decimation,
-        cfg.fall_com_height,
-        cfg.fall_tilt,
-    )
+    stepper = sim.stepper_on(data, native=True)
     controller = NativeController(sim.robot, sim.controller.config)
     core = controller._core
     small, big = np.empty(core.small_size), np.empty(core.big_size)
     ticks = env.unwrapped.control_ticks_per_step
-    modes = {(False, False): 0, (True, False): 1, (False, True): 2, (True, True): 3}
 
     def replay() -> tuple[float, float]:
         """CPU ns per step of the 10 ticks and of the 20 mj_step."""
@@ -104,14 +112,7 @@ def _bench_floor(n_steps: int, repeats: int) -> dict[str, Any]:
             mujoco.mj_setState(sim.model, data, state, spec)
             mujoco.mj_forward(sim.model, data)
             for _ in range(ticks):
-                q, v = stepper.pin_state()
-                ref = sim.reference_at(float(data.time))
-                flat = flat_reference(ref)
-                measured = stepper.measure().in_contact
-                planned = ref.planned_contact
-                mode = modes[(planned[0] and measured[0], planned[1] and measured[1])]
-                if mode == 0:
-                    mode = modes[(bool(planned[0]), bool(planned[1]))]
+                q, v, flat, mode = tick_inputs(sim, stepper, data)
                 t0 = clock()
                 core.compute(q, v, flat, mode, None, small, big)
                 t1 = clock()

@@ -167,10 +167,9 @@ def _worker(n_steps: int) -> list[str]:
     import numpy as np
 
     from etsc_gym.bench.environment import make_march_env
+    from etsc_gym.bench.floor import tick_inputs
     from etsc_gym.control.config import CONTROLLERS
     from etsc_gym.control.native import NativeController
-    from etsc_gym.control.reference import flat_reference
-    from etsc_gym.sim.stepping import NativeStepper
 
     env = make_march_env("native")
     sim = env.unwrapped.sim
@@ -187,33 +186,18 @@ def _worker(n_steps: int) -> list[str]:
         env.step(action)
     # The tick inputs and torques at the recorded states (IDC drives the recording).
     data = mujoco.MjData(sim.model)
-    cfg = sim.sim_config
-    stepper = NativeStepper(
-        sim.model,
-        data,
-        sim._sensor,
-        sim._pelvis,
-        cfg.control_decimation,
-        cfg.fall_com_height,
-        cfg.fall_tilt,
-    )
+    stepper = sim.stepper_on(data, native=True)
     idc = NativeController(sim.robot, sim.controller.config)._core
     small, big = np.empty(idc.small_size), np.empty(idc.big_size)
     inputs: list[tuple[Any, ...]] = []
     torques: list[np.ndarray] = []
-    modes = {(False, False): 0, (True, False): 1, (False, True): 2, (True, True): 3}
     for state in states:
         mujoco.mj_setState(sim.model, data, state, spec)
         mujoco.mj_forward(sim.model, data)
         for _ in range(_TICKS_PER_STEP):
-            q, v = stepper.pin_state()
-            ref = sim.reference_at(float(data.time))
-            planned, measured = ref.planned_contact, stepper.measure().in_contact
-            mode = modes[(planned[0] and measured[0], planned[1] and measured[1])]
-            if mode == 0:
-                mode = modes[(bool(planned[0]), bool(planned[1]))]
-            inputs.append((q.copy(), v.copy(), flat_reference(ref), mode))
-            idc.compute(q, v, inputs[-1][2], mode, None, small, big)
+            q, v, flat, mode = tick_inputs(sim, stepper, data)
+            inputs.append((q.copy(), v.copy(), flat, mode))
+            idc.compute(q, v, flat, mode, None, small, big)
             torques.append(small[: sim.robot.n].copy())
             stepper.step(torques[-1])
     cores = {

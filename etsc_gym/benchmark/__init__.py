@@ -4,7 +4,7 @@
 - :mod:`~etsc_gym.benchmark.agents`: the :class:`Agent` protocol and the agent specs;
 - :mod:`~etsc_gym.benchmark.runner`: the episodes as Ray tasks or serially, resumable;
 - :mod:`~etsc_gym.benchmark.scorecard`: the scorecard (JSON, Markdown, figures);
-- :mod:`~etsc_gym.benchmark.tune`: tuned analytic presets (Optuna's CMA-ES, trials as Ray tasks), and
+- :mod:`~etsc_gym.benchmark.tune`: tuned analytic presets (Optuna's CMA-ES, Ray tasks), and
   :mod:`~etsc_gym.benchmark.front` the front of falls against CoM error they reach.
 
 ``etsc-gym benchmark`` and ``etsc-gym tune`` are the commands (docs/benchmark.md). Nothing

@@ -215,16 +215,24 @@ class MarchSimulation:
         The native one holds the two by address, so a copy of the simulation makes its own
         (:meth:`__setstate__`).
         """
+        return self.stepper_on(self.data, native=self.backend == "native")
+
+    def stepper_on(self, data: mujoco.MjData, native: bool) -> StepBackend:
+        """A step backend of this simulation's model on another ``MjData`` of it.
+
+        The simulation's own sensor, root body, decimation, fall limits and joint maps; the
+        bench's floor replays recorded states through it.
+        """
         args = (
             self.model,
-            self.data,
+            data,
             self._sensor,
             self._pelvis,
             self.sim_config.control_decimation,
             self.sim_config.fall_com_height,
             self.sim_config.fall_tilt,
         )
-        if self.backend == "native":
+        if native:
             return NativeStepper(*args, state_map=self._state_map)
         return PythonStepper(*args, state_map=self._state_map)
 

@@ -257,12 +257,6 @@ _SCALE_DIVISORS = np.concatenate(
 )
 assert _SCALE_DIVISORS.shape == (_SCALED_STOP,)
 _SCALE_DIVISORS.flags.writeable = False
-_GAIT = OBSERVATION_STRUCTURE["gait_phase"].start
-_PLANNED = OBSERVATION_STRUCTURE["planned_contact"].start
-_MEASURED = OBSERVATION_STRUCTURE["measured_contact"].start
-_NO_ERRORS = np.zeros(OBSERVATION_STRUCTURE["null_error_integral"].start)
-_NO_ERRORS.flags.writeable = False
-_NOISELESS = np.flatnonzero(~OBS_NOISE_MASK)
 
 
 @dataclass(frozen=True, eq=False)
@@ -453,46 +447,6 @@ def observation_vector(
         rng: the generator of the noise (needed when ``noise > 0``).
         layout: the robot's fields (:func:`observation_layout`; the paper robot's default).
     """
-    if layout is not PAPER_OBSERVATION:
-        return _observation_vector_sized(out, state, plan, measured, noise, rng, layout)
-    q, v, R_B, omega_B, e_N_int = state
-    errors = (_NO_ERRORS,) if out is None else (out.e, out.e_dot, out.e_N_dot)
-    obs = np.empty(OBS_DIM)
-    np.divide(
-        np.concatenate((*errors, e_N_int, q, v, -R_B[2, :], omega_B)),
-        _SCALE_DIVISORS,
-        out=obs[:_SCALED_STOP],
-    )
-    if plan is None:
-        obs[_GAIT : _PLANNED + 2] = 0.0
-    else:
-        phi = 2.0 * math.pi * plan[0]
-        obs[_GAIT] = math.sin(phi)
-        obs[_GAIT + 1] = math.cos(phi)
-        obs[_PLANNED : _PLANNED + 2] = plan[1]
-    obs[_MEASURED : _MEASURED + 2] = (0.0, 0.0) if measured is None else measured.in_contact
-    if not np.isfinite(obs).all():
-        np.nan_to_num(obs, copy=False, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
-    if noise > 0.0:
-        if rng is None:
-            raise ValueError("build_observation: noise > 0 needs an rng")
-        draws = rng.normal(0.0, noise, size=OBS_DIM)
-        draws[_NOISELESS] = 0.0
-        obs += draws
-    np.minimum(np.maximum(obs, OBS_LOW, out=obs), OBS_HIGH, out=obs)  # np.clip, fewer calls
-    return obs.astype(np.float32)
-
-
-def _observation_vector_sized(
-    out: ControlOutput | None,
-    state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    plan: tuple[float, tuple[bool, bool]] | None,
-    measured: Measured | None,
-    noise: float,
-    rng: np.random.Generator | None,
-    layout: ObservationLayout,
-) -> np.ndarray:
-    """:func:`observation_vector` for another robot's layout (the same steps)."""
     q, v, R_B, omega_B, e_N_int = state
     S = layout.structure
     errors = (layout.no_errors,) if out is None else (out.e, out.e_dot, out.e_N_dot)
