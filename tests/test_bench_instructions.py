@@ -42,3 +42,16 @@ def test_instruction_mode_counts_a_short_run() -> None:
     # The env step does the floor's work and more; its Python glue is a fraction of it.
     assert 1.0 < counts["instr_floor_ratio"] < 3.0
     assert counts["instr_env_step"] == pytest.approx(counts["instr_floor_ratio"] * floor)
+
+
+def test_format_names_the_robot_and_reads_its_keys() -> None:
+    """A robot's lines read its suffixed keys; a robot not run says so instead of raising."""
+    from etsc_gym.bench.instructions import format_instructions
+
+    keys = [f"instr_tick_{c}" for c in CONTROLLERS]
+    keys += ["instr_mj_step", "instr_env_step", "instr_floor"]
+    counts = {f"{k}_g1": 2e6 for k in keys} | {"instr_floor_ratio_g1": 1.5, "instr_steps_g1": 3}
+    lines = format_instructions(counts, "g1")
+    assert lines[0].startswith("instructions, g1") and "3 env steps" in lines[0]
+    assert all("2.000 M" in line for line in lines[1:-1]) and "1.500" in lines[-1]
+    assert "not run" in format_instructions(counts, "talos")[1]

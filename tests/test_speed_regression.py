@@ -354,6 +354,11 @@ def test_bench_quick_json_has_every_key(capsys: pytest.CaptureFixture[str]) -> N
         keys |= {"floor_ratio"}
         keys |= {f"vector_{kind}_{n}" for kind in ("sps", "ratio") for n in vector_counts()}
         keys |= {"vector_sps_plain", "vector_serial_fraction", "vector_glue_us"}
+        keys |= {f"robot_{r}_{k}" for r in ("g1", "talos") for k in ("env_step_us", "floor_ratio")}
+        from etsc_gym.robots import has_example_robot_data
+
+        if has_example_robot_data():
+            keys |= {f"robot_{r}_{k}" for r in ("g1", "talos") for k in ("vs_paper", "rss_mb")}
     assert keys <= set(results), sorted(keys - set(results))
     assert results["quick"] is True
     assert format_vector(results)[1].startswith("threaded vector env")

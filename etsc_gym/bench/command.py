@@ -25,6 +25,7 @@ from etsc_gym.bench.floor import FLOOR_REPEATS, FLOOR_STEPS, bench_floor
 from etsc_gym.bench.instructions import INSTRUCTION_STEPS
 from etsc_gym.bench.ppo import PPO_STEPS, bench_ppo
 from etsc_gym.bench.report import format_report
+from etsc_gym.bench.robots import bench_robots, format_robots
 from etsc_gym.bench.timing import machine_info, number
 from etsc_gym.bench.vector import bench_vector, format_vector
 from etsc_gym.control.config import CONTROLLERS
@@ -64,6 +65,14 @@ def run_bench(
     if results["backend_native"]:
         say("the floor: 20 mj_step + 10 ticks")
         results.update(bench_floor(20 if quick else FLOOR_STEPS, 2 if quick else FLOOR_REPEATS))
+        say("per robot: the env step and its floor")
+        results.update(
+            bench_robots(
+                20 if quick else FLOOR_STEPS,
+                2 if quick else FLOOR_REPEATS,
+                results.get("floor_env_step_us"),
+            )
+        )
     say("threaded vector env")
     results.update(bench_vector(10, 2) if quick else bench_vector(300, 5))
     say("references")
@@ -87,8 +96,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         if not args.json:
             print("... the tick, the env step and its floor under callgrind", file=sys.stderr)
-        counts = bench_instructions(2 if args.quick else INSTRUCTION_STEPS)
-        print(json.dumps(counts, indent=2) if args.json else "\n".join(format_instructions(counts)))
+        from etsc_gym.robots import has_example_robot_data
+
+        robots = ["humanoid", *(("g1", "talos") if has_example_robot_data() else ())]
+        counts: dict[str, Any] = {}
+        for robot in robots:
+            counts.update(bench_instructions(2 if args.quick else INSTRUCTION_STEPS, robot))
+        if args.json:
+            print(json.dumps(counts, indent=2))
+        else:
+            print("\n\n".join("\n".join(format_instructions(counts, r)) for r in robots))
         return 0
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr))
     ppo_steps = args.ppo_steps if args.ppo else None
@@ -96,7 +113,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results, indent=2))
     else:
-        print("\n".join([format_report(results), *format_vector(results)]))
+        print("\n".join([format_report(results), *format_vector(results), *format_robots(results)]))
     return 0
 
 

@@ -9,8 +9,8 @@ from typing import Any
 from etsc_gym.bench.timing import rss_mb, run_python, run_python_together
 
 
-def make_march_env(backend: str | None = None) -> Any:
-    """``gymnasium.make("ETSCMarch-v0", backend=...)``, registering the envs first.
+def make_march_env(backend: str | None = None, robot: str = "humanoid") -> Any:
+    """``gymnasium.make("ETSCMarch-v0", backend=..., robot=...)``, registering the envs first.
 
     Picklable for worker processes (with ``functools.partial`` for the backend).
     """
@@ -19,14 +19,16 @@ def make_march_env(backend: str | None = None) -> Any:
     from etsc_gym.envs.registration import register_envs
 
     register_envs()
-    return gymnasium.make("ETSCMarch-v0", backend=backend)
+    return gymnasium.make("ETSCMarch-v0", backend=backend, robot=robot)
 
 
-def env_probe(n_steps: int, n_timed: int, backend: str = "python") -> dict[str, float]:
+def env_probe(
+    n_steps: int, n_timed: int, backend: str = "python", robot: str = "humanoid"
+) -> dict[str, float]:
     """In this process: one env's steps/s over `n_timed` steps, RSS after `n_steps` steps."""
     import numpy as np
 
-    env = make_march_env(backend)
+    env = make_march_env(backend, robot)
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
 

@@ -21,12 +21,15 @@ FLOOR_STEPS = 200
 FLOOR_REPEATS = 5
 
 
-def bench_floor(n_steps: int = FLOOR_STEPS, repeats: int = FLOOR_REPEATS) -> dict[str, Any]:
+def bench_floor(
+    n_steps: int = FLOOR_STEPS, repeats: int = FLOOR_REPEATS, robot: str = "humanoid"
+) -> dict[str, Any]:
     """CPU µs of one native env step, of its floor (20 mj_step + 10 ticks) and their ratio.
 
     Args:
         n_steps: env steps per timed block (>= 1); the floor replays the first block's states.
         repeats: timed blocks (>= 1); each figure is the median over the blocks.
+        robot: the robot of ``ETSCMarch-v0`` (default the paper's).
 
     Returns ``floor_env_step_us``, ``floor_us``, ``floor_tick_us`` (10 ticks),
     ``floor_mujoco_us`` (20 mj_step) and ``floor_ratio``; each "unavailable: why" without the
@@ -36,7 +39,7 @@ def bench_floor(n_steps: int = FLOOR_STEPS, repeats: int = FLOOR_REPEATS) -> dic
         raise ValueError(f"n_steps and repeats must be >= 1, got {n_steps}, {repeats}")
     keys = ("floor_env_step_us", "floor_us", "floor_tick_us", "floor_mujoco_us", "floor_ratio")
     try:
-        return _bench_floor(n_steps, repeats)
+        return _bench_floor(n_steps, repeats, robot)
     except ImportError as exc:  # the native module is not built
         return {key: f"unavailable: {exc}" for key in keys}
 
@@ -61,7 +64,7 @@ def tick_inputs(sim: Any, stepper: Any, data: Any) -> tuple[Any, Any, Any, int]:
     return q, v, flat_reference(ref), mode
 
 
-def _bench_floor(n_steps: int, repeats: int) -> dict[str, Any]:
+def _bench_floor(n_steps: int, repeats: int, robot: str) -> dict[str, Any]:
     import mujoco
     import numpy as np
 
@@ -69,7 +72,7 @@ def _bench_floor(n_steps: int, repeats: int) -> dict[str, Any]:
     from etsc_gym.control.native import NativeController, native_module
 
     native_module()
-    env = make_march_env("native")
+    env = make_march_env("native", robot)
     sim = env.unwrapped.sim
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
     spec = mujoco.mjtState.mjSTATE_INTEGRATION

@@ -77,12 +77,13 @@ def _dump_files(out: Path) -> list[Path]:
     return [*numbered, *([out] if out.is_file() else [])]
 
 
-def bench_instructions(n_steps: int = INSTRUCTION_STEPS) -> dict[str, Any]:
+def bench_instructions(n_steps: int = INSTRUCTION_STEPS, robot: str = "humanoid") -> dict[str, Any]:
     """Instructions per tick of each controller, per env step and its floor (module docs).
 
     Returns ``instr_tick_<controller>``, ``instr_env_step``, ``instr_mj_step``,
     ``instr_floor`` (10 IDC ticks + 20 mj_step), ``instr_floor_ratio`` and
-    ``instr_steps``; each "unavailable: why" without valgrind or the native module.
+    ``instr_steps``; each "unavailable: why" without valgrind or the native module. With
+    another ``robot`` (a shipped name) every key has ``_<robot>`` appended.
     """
     if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
         raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
@@ -109,6 +110,7 @@ def bench_instructions(n_steps: int = INSTRUCTION_STEPS) -> dict[str, Any]:
             "-m",
             "etsc_gym.bench.instructions",
             str(n_steps),
+            robot,
         ]
         env = {**os.environ, "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1"}
         done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
@@ -132,21 +134,29 @@ def bench_instructions(n_steps: int = INSTRUCTION_STEPS) -> dict[str, Any]:
     result["instr_mj_step"] = mj
     result["instr_floor"] = floor
     result["instr_floor_ratio"] = result["instr_env_step"] / floor
+    if robot != "humanoid":
+        result = {f"{key}_{robot}": value for key, value in result.items()}
     return result
 
 
-def format_instructions(results: dict[str, Any]) -> list[str]:
-    """The readable lines of :func:`bench_instructions`'s results."""
+def format_instructions(results: dict[str, Any], robot: str = "humanoid") -> list[str]:
+    """The readable lines of :func:`bench_instructions`'s results for one robot."""
     from etsc_gym.control.config import CONTROLLERS
 
-    lines = [f"instructions (callgrind Ir; {results.get('instr_steps', '?')} env steps per region)"]
+    tag = "" if robot == "humanoid" else f"_{robot}"
+
+    def get(key: str) -> Any:
+        return results.get(f"{key}{tag}", "not run")
+
+    steps = get("instr_steps")
+    lines = [f"instructions, {robot} (callgrind Ir; {steps} env steps per region)"]
     for c in CONTROLLERS:
-        lines.append(f"  compiled tick, {c.upper():<8s}  {_millions(results[f'instr_tick_{c}'])}")
+        lines.append(f"  compiled tick, {c.upper():<8s}  {_millions(get(f'instr_tick_{c}'))}")
     lines += [
-        f"  mj_step                  {_millions(results['instr_mj_step'])}",
-        f"  env step                 {_millions(results['instr_env_step'])}",
-        f"  floor (10 IDC ticks + 20 mj_step) {_millions(results['instr_floor'])}",
-        f"  env step / floor         {_ratio(results['instr_floor_ratio'])}",
+        f"  mj_step                  {_millions(get('instr_mj_step'))}",
+        f"  env step                 {_millions(get('instr_env_step'))}",
+        f"  floor (10 IDC ticks + 20 mj_step) {_millions(get('instr_floor'))}",
+        f"  env step / floor         {_ratio(get('instr_floor_ratio'))}",
     ]
     return lines
 
@@ -159,7 +169,7 @@ def _ratio(value: Any) -> str:
     return f"{value:8.3f}" if isinstance(value, (int, float)) else str(value)
 
 
-def _worker(n_steps: int) -> list[str]:
+def _worker(n_steps: int, robot: str) -> list[str]:
     """The measured regions, run under callgrind; returns their names in order."""
     import dataclasses
 
@@ -171,7 +181,7 @@ def _worker(n_steps: int) -> list[str]:
     from etsc_gym.control.config import CONTROLLERS
     from etsc_gym.control.native import NativeController
 
-    env = make_march_env("native")
+    env = make_march_env("native", robot)
     sim = env.unwrapped.sim
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -237,4 +247,4 @@ def _worker(n_steps: int) -> list[str]:
 
 
 if __name__ == "__main__":
-    print(" ".join(_worker(int(sys.argv[1]))))
+    print(" ".join(_worker(int(sys.argv[1]), sys.argv[2])))
