@@ -79,6 +79,14 @@ def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
         residual = com_residual(t, sim.robot.nv, RESIDUAL)
         assert sim.control_step(residual) is not None, "the march fell"
 
+    return lockstep_errors(pairs)
+
+
+def lockstep_errors(
+    pairs: list[tuple[ControlOutput, ControlOutput]],
+) -> tuple[dict[str, list[float]], int, int]:
+    """Per field, each tick's max |native - python| over the field's largest |python|."""
+
     def field(out: ControlOutput, name: str) -> np.ndarray:
         for obj in (out, out.state, out.space):
             if hasattr(obj, name):

@@ -41,7 +41,7 @@ from etsc_gym.sim.records import run_layout
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 from etsc_gym.sim.stepping import NativeStepper
 from tests.conftest import com_residual, random_state
-from tests.test_native import KINDS, OUTPUT_FIELDS, SPACE_FIELDS, STATE_FIELDS
+from tests.test_native import KINDS, SPACE_FIELDS, STATE_FIELDS, lockstep_errors
 from tests.test_robot_envs import _initial
 
 _OK, _WHY = native_available()
@@ -121,20 +121,7 @@ def _lockstep(robot: Robot, kind: str) -> tuple[dict[str, list[float]], int, int
         sim.data.xfrc_applied[root, 0:3] = push if PUSH[0] <= t < PUSH[1] else 0.0
         assert sim.control_step(com_residual(t, robot.nv, RESIDUAL)) is not None, "it fell"
 
-    def field(out: ControlOutput, name: str) -> np.ndarray:
-        for obj in (out, out.state, out.space):
-            if hasattr(obj, name):
-                return np.asarray(getattr(obj, name))
-        raise AttributeError(name)
-
-    errors: dict[str, list[float]] = {}
-    for name in OUTPUT_FIELDS + STATE_FIELDS + SPACE_FIELDS:
-        scale = max(float(np.abs(field(a, name)).max()) for a, _ in pairs) or 1.0
-        errors[name] = [
-            float(np.abs(field(b, name) - field(a, name)).max()) / scale for a, b in pairs
-        ]
-    mismatches = sum(a.qp_status != b.qp_status for a, b in pairs)
-    return errors, len(pairs), mismatches
+    return lockstep_errors(pairs)
 
 
 # ------------------------------------------------------------------------------ the model

@@ -45,6 +45,8 @@ from tests.test_dynamics import (  # noqa: F401
     test_task_jacobian_base_columns,
     test_torque_forms_agree,
 )
+from tests.test_env import _rollout
+from tests.test_torque_laws import _T_sharp
 
 pytestmark = pytest.mark.skipif(
     not has_example_robot_data(), reason="G1 and Talos need the robots extra"
@@ -64,16 +66,6 @@ def _quiet_env(env_id: str, **kwargs: Any) -> gym.Env:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # the no-module notice
         return gym.make(env_id, **kwargs)
-
-
-def _rollout(env: gym.Env, actions: list[np.ndarray], seed: int) -> list[Any]:
-    out: list[Any] = [env.reset(seed=seed)]
-    for a in actions:
-        step = env.step(a)
-        out.append(step)
-        if step[2] or step[3]:
-            break
-    return out
 
 
 # ------------------------------------------------------------------------------ sizes
@@ -156,18 +148,6 @@ def test_forward_dynamics_achieves_the_closed_loop(robot: Robot, kind: str) -> N
             predicted = xdd_ref - np.linalg.solve(o.Lambda_E, wrench)
         scale = max(1.0, float(np.abs(predicted).max()))
         assert float(np.abs(achieved - predicted).max()) / scale < 1e-9
-
-
-def _T_sharp(o: Oracle) -> np.ndarray:
-    J = o.J_hat_T
-    Winv_Jt = np.linalg.solve(o.M22, J.T)
-    J_sharp = Winv_Jt @ np.linalg.inv(J @ Winv_Jt)
-    n, m = J_sharp.shape
-    Ts = np.zeros((6 + n, 6 + m))
-    Ts[:6, :6] = np.eye(6)
-    Ts[6:, :6] = -J_sharp @ o.Q_T_t
-    Ts[6:, 6:] = J_sharp
-    return Ts
 
 
 def _initial(robot: Robot) -> Any:
