@@ -652,8 +652,9 @@ def test_training_works_on_a_real_robot(env_id: str, tmp_path: Path) -> None:
     out = train(config, tmp_path / "run", progress_bar=False)
     policy = load_policy(out)
     env = gym.make(env_id, episode_duration=1.4)
-    assert policy.observation_size == env.observation_space.shape[0]
-    assert policy.action_size == env.action_space.shape[0]
+    obs_shape, action_shape = env.observation_space.shape, env.action_space.shape
+    assert obs_shape is not None and action_shape is not None
+    assert (policy.observation_size, policy.action_size) == (obs_shape[0], action_shape[0])
     runs = [
         evaluate_baseline(
             controller="idc",
