@@ -36,6 +36,19 @@ from etsc_gym.rl.experiment_config import ExperimentConfig
 from etsc_gym.rl.train import TrainConfig, _config_json, config_from_dict, train
 
 SHORT: dict[str, Any] = {"episode_duration": 1.5}
+#: Two PPO rollouts of 256 steps on one env, under a budget below the baseline's error (λ rises).
+TWO_ROLLOUTS: dict[str, Any] = {
+    "env_id": "ETSCMarch-v0",
+    "timesteps": 512,
+    "n_envs": 1,
+    "vec_env": "dummy",
+    "n_steps": 256,
+    "batch_size": 64,
+    "n_epochs": 1,
+    "env_kwargs": SHORT,
+    "eval_every": 10**6,
+    "com_budget": 1e-5,
+}
 
 
 class _CostEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -156,20 +169,7 @@ def test_short_ppo_run_writes_lambda_trajectory(
         record(self, key, value, exclude)
 
     monkeypatch.setattr(Logger, "record", spy)
-    config = TrainConfig(
-        env_id="ETSCMarch-v0",
-        timesteps=512,
-        n_envs=1,
-        vec_env="dummy",
-        n_steps=256,
-        batch_size=64,
-        n_epochs=1,
-        env_kwargs=SHORT,
-        checkpoint_every=10**6,
-        eval_every=10**6,
-        eval_episodes=1,
-        com_budget=1e-5,  # below the baseline's error: λ rises
-    )
+    config = TrainConfig(**TWO_ROLLOUTS, checkpoint_every=10**6, eval_episodes=1)
     out = train(config, tmp_path / "run", progress_bar=False)
     rows = read_budget_rows(out / BUDGET_FILE)
     with (out / BUDGET_FILE).open() as fh:
@@ -277,19 +277,7 @@ def test_cli_budget_flags(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_resume_continues_the_multiplier(tmp_path: Path) -> None:
     """A resume from a checkpoint keeps the budget rows up to it and ascends from its λ."""
-    config = TrainConfig(
-        env_id="ETSCMarch-v0",
-        timesteps=512,
-        n_envs=1,
-        vec_env="dummy",
-        n_steps=256,
-        batch_size=64,
-        n_epochs=1,
-        env_kwargs=SHORT,
-        checkpoint_every=256,
-        eval_every=10**6,
-        com_budget=1e-5,
-    )
+    config = TrainConfig(**TWO_ROLLOUTS, checkpoint_every=256)
     first = train(config, tmp_path / "run", progress_bar=False)
     rows = read_budget_rows(first / BUDGET_FILE)
     ckpt = first / "checkpoints" / "model_256_steps.zip"
