@@ -58,10 +58,23 @@ def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
     status mismatches.
     """
     sim = MarchSimulation(ControllerConfig(kind=kind), march=MARCH, log=False, backend="python")
+    pairs = lockstep_pairs(sim)
+    chest = sim.model.body("chest").id
+    n_ticks = round(MARCH.duration / sim.dt)
+    for _ in range(n_ticks):
+        t = sim.time
+        sim.data.xfrc_applied[chest, 0:3] = PUSH[2] if PUSH[0] <= t < PUSH[1] else 0.0
+        residual = com_residual(t, sim.robot.nv, RESIDUAL)
+        assert sim.control_step(residual) is not None, "the march fell"
+
+    return lockstep_errors(pairs)
+
+
+def lockstep_pairs(sim: MarchSimulation) -> list[tuple[ControlOutput, ControlOutput]]:
+    """From now on every tick of `sim`'s Python controller also runs a native one: their outputs."""
     py = sim.controller
     assert isinstance(py, WholeBodyController)
     nat = NativeController(sim.robot, py.config)
-    chest = sim.model.body("chest").id
     pairs: list[tuple[ControlOutput, ControlOutput]] = []
     py_compute = py.compute
 
@@ -72,14 +85,7 @@ def _lockstep(kind: str) -> tuple[dict[str, list[float]], int, int]:
         return a
 
     py.compute = compute  # type: ignore[method-assign]
-    n_ticks = round(MARCH.duration / sim.dt)
-    for _ in range(n_ticks):
-        t = sim.time
-        sim.data.xfrc_applied[chest, 0:3] = PUSH[2] if PUSH[0] <= t < PUSH[1] else 0.0
-        residual = com_residual(t, sim.robot.nv, RESIDUAL)
-        assert sim.control_step(residual) is not None, "the march fell"
-
-    return lockstep_errors(pairs)
+    return pairs
 
 
 def lockstep_errors(

@@ -24,7 +24,7 @@ import pytest
 
 import etsc_gym  # noqa: F401  (registers the ids)
 from etsc_gym.control.config import robot_controller_config
-from etsc_gym.control.controller import ControlOutput, WholeBodyController
+from etsc_gym.control.controller import WholeBodyController
 from etsc_gym.control.march_config import MarchConfig
 from etsc_gym.control.native import (
     BACKEND_ENV,
@@ -41,7 +41,13 @@ from etsc_gym.sim.records import run_layout
 from etsc_gym.sim.simulation import MarchSimulation, SimConfig
 from etsc_gym.sim.stepping import NativeStepper
 from tests.conftest import com_residual, random_state
-from tests.test_native import KINDS, SPACE_FIELDS, STATE_FIELDS, lockstep_errors
+from tests.test_native import (
+    KINDS,
+    SPACE_FIELDS,
+    STATE_FIELDS,
+    lockstep_errors,
+    lockstep_pairs,
+)
 from tests.test_robot_envs import _initial
 
 _OK, _WHY = native_available()
@@ -101,21 +107,9 @@ def _lockstep(robot: Robot, kind: str) -> tuple[dict[str, list[float]], int, int
     mismatches.
     """
     sim = _sim(robot, kind, "python")
-    py = sim.controller
-    assert isinstance(py, WholeBodyController)
-    nat = NativeController(robot, py.config)
+    pairs = lockstep_pairs(sim)
     root = _root_body(sim)
     push = np.array([0.0, PUSH[2] * robot.total_mass, 0.0])
-    pairs: list[tuple[ControlOutput, ControlOutput]] = []
-    py_compute = py.compute
-
-    def compute(q, v, ref, feet, xdd_residual=None):
-        a = py_compute(q, v, ref, feet, xdd_residual)
-        b = nat.compute(q, v, ref, feet, xdd_residual)
-        pairs.append((a, b))
-        return a
-
-    py.compute = compute  # type: ignore[method-assign]
     for _ in range(round(DURATION / sim.dt)):
         t = sim.time
         sim.data.xfrc_applied[root, 0:3] = push if PUSH[0] <= t < PUSH[1] else 0.0
