@@ -138,6 +138,16 @@ def test_shipped_benchmark_configs_are_valid(name: str) -> None:
             "osc_tuned",
             "osc_full_tuned",
         }
+    if name in ("rl_benchmark_residual.json", "rl_benchmark_gains_budget.json"):
+        from etsc_gym.benchmark.front import limit_presets
+
+        assert len(config.seeds) == 3 and config.train["timesteps"] >= 1_000_000
+        assert config.train["action_mode"] == (
+            "residual" if name == "rl_benchmark_residual.json" else "gains"
+        )
+        assert config.train["com_budget"] > 0 and config.validation_limit == 160
+        assert config.test_limit is None
+        assert set(config.front) == {"osc", *limit_presets("osc")}  # the whole front
 
 
 @pytest.fixture(scope="module")
@@ -222,9 +232,97 @@ def test_smoke_best_agent_and_aggregate(smoke: dict[str, Any]) -> None:
     for row in smoke["seeds"]:
         assert row["best_baseline"] == best["name"]
         assert row["target_met"] == (
-            row["fewer_falls_resolved"] and row["com_not_resolvably_worse"]
+            row["fewer_falls_resolved"] and row["com_not_resolvably_worse"] and row["front_met"]
         )
         assert row["paired_vs_best"]["episodes"] == smoke["test_episodes"]
+
+
+def test_smoke_front_verdicts_are_the_paired_scores_of_the_test_records(
+    smoke: dict[str, Any],
+) -> None:
+    """Each seed's verdict against each front point is front_verdict of their test records."""
+    from etsc_gym.benchmark.runner import safe_name
+    from etsc_gym.benchmark.scorecard import paired_scores
+    from etsc_gym.rl.benchmark_experiment import POLICY_PREFIX, front_verdict
+
+    front = smoke["config"]["front"]
+    assert front == ["osc", "osc_tuned"] and set(smoke["front"]["points"]) == set(front)
+    test_dir = Path(smoke["_out"]) / "test" / "episodes"
+
+    def load_records(folder: Path, name: str) -> list[dict[str, Any]]:
+        records: list[dict[str, Any]] = json.loads(
+            (folder / f"{safe_name(name)}.json").read_text()
+        )["records"]
+        return records[: smoke["test_episodes"]]
+
+    for row in smoke["seeds"]:
+        assert set(row["vs_front"]) == set(front)
+        mine = load_records(test_dir, f"{POLICY_PREFIX}{row['seed']}")
+        for point in front:
+            expected = front_verdict(paired_scores(mine, load_records(test_dir, point), point))
+            assert row["vs_front"][point] == expected
+        assert row["front_met"] == all(v["met"] for v in row["vs_front"].values())
+    for point in front:
+        assert smoke["beats_references_every_seed"][point] == all(
+            r["vs_front"][point]["met"] for r in smoke["seeds"]
+        )
+    assert (Path(smoke["_out"]) / "front_position.png").is_file()
+
+
+def _records(falls: list[bool], com: list[float]) -> list[dict[str, Any]]:
+    """Episode records with these falls and CoM errors [m], the other metrics 0."""
+    from etsc_gym.benchmark.scorecard import METRICS
+
+    return [
+        {"index": i, "fell": f, **{k: 0.0 for k, *_ in METRICS}, "com_error_rms_m": c}
+        for i, (f, c) in enumerate(zip(falls, com, strict=True))
+    ]
+
+
+def test_front_verdict_is_fewer_falls_or_a_resolvably_better_point() -> None:
+    """Met iff the falls are resolvably fewer or the point tracks resolvably better when both up."""
+    from etsc_gym.benchmark.scorecard import paired_scores
+    from etsc_gym.rl.benchmark_experiment import front_verdict
+
+    n = 60
+    rng = np.random.default_rng(3)
+    base = list(0.005 + 0.001 * rng.random(n))
+    point_falls = [i % 2 == 0 for i in range(n)]  # the point falls on half the episodes
+    # The policy falls on none: fewer falls, resolved.
+    v = front_verdict(paired_scores(_records([False] * n, base), _records(point_falls, base), "p"))
+    assert v["fewer_falls_resolved"] and v["met"] and v["falls_diff"] == -0.5
+    # The same falls, the policy 2 mm worse on every episode both survive: the point is exempt.
+    worse = [c + 0.002 for c in base]
+    v = front_verdict(paired_scores(_records(point_falls, worse), _records(point_falls, base), "p"))
+    assert not v["fewer_falls_resolved"] and v["point_com_resolvably_better"] and v["met"]
+    assert v["com_error_common_m"]["episodes"] == n // 2
+    assert v["com_error_common_m"]["diff"] == pytest.approx(0.002)
+    # The same falls and the policy 2 mm better: neither, so not met.
+    better = _records(point_falls, [c - 0.002 for c in base])
+    v = front_verdict(paired_scores(better, _records(point_falls, base), "p"))
+    assert not v["fewer_falls_resolved"] and not v["point_com_resolvably_better"]
+    assert not v["met"]
+
+
+def test_budget_trajectory_thins_and_averages_budget_csv(tmp_path: Path) -> None:
+    """budget_trajectory keeps <= BUDGET_ROWS + 1 rows with the last, and the last tenth's means."""
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.benchmark_experiment import BUDGET_ROWS, budget_trajectory
+    from etsc_gym.rl.budget import BUDGET_COLUMNS, BUDGET_FILE
+
+    assert budget_trajectory(tmp_path, 0.005) is None  # no file
+    rows = [(512 * (k + 1), 0.1 * k, 0.004 + 1e-5 * k, 0.0, 0.0) for k in range(257)]
+    text = ",".join(BUDGET_COLUMNS) + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows)
+    (tmp_path / BUDGET_FILE).write_text(text)
+    assert budget_trajectory(tmp_path, None) is None  # no budget
+    b = budget_trajectory(tmp_path, 0.005)
+    assert b is not None and b["updates"] == 257 and b["budget_m"] == 0.005
+    assert len(b["trajectory"]) <= BUDGET_ROWS + 1
+    assert b["trajectory"][-1] == {"steps": 512 * 257, "lambda": 25.6, "cost_m": rows[-1][2]}
+    tail = rows[-25:]
+    assert b["last_tenth_mean_lambda"] == pytest.approx(np.mean([r[1] for r in tail]))
+    assert b["last_tenth_mean_cost_m"] == pytest.approx(np.mean([r[2] for r in tail]))
+    assert b["final_lambda"] == b["max_lambda"] == 25.6
 
 
 def test_smoke_policy_ships_and_replays_its_episode(smoke: dict[str, Any], tmp_path: Path) -> None:

@@ -91,7 +91,7 @@ def _comparable(summary: dict[str, Any], runs: Path) -> Any:
 
 
 def test_one_seed_is_stored_without_a_summary(sessions: dict[str, Any]) -> None:
-    """Training seed 0 alone writes STORE/seed0 (curve, exported policies) and no summary."""
+    """Training seed 0 alone writes STORE/seed0 (curve, policies, budget.csv) and no summary."""
     root, store = sessions["root"], sessions["store"]
     assert sessions["first"]["trained"] == ["seed0"]
     stored = sessions["first"]["mtimes"]
@@ -99,6 +99,8 @@ def test_one_seed_is_stored_without_a_summary(sessions: dict[str, Any]) -> None:
     files = {f.removeprefix("seed0/") for f in stored}
     assert {"curve.json", "train_config.json", "run_info.json", "model.zip"} <= files
     assert "vecnormalize.pkl" in files
+    budget = (store / "seed0" / "budget.csv").read_bytes()  # the smoke trains under a budget
+    assert budget == (root / "out_a" / "seed0" / "budget.csv").read_bytes()
     for steps in (256, 512):
         assert f"checkpoints/model_{steps}_steps.zip" in files
         assert f"checkpoints/model_vecnormalize_{steps}_steps.pkl" in files

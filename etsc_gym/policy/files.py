@@ -15,6 +15,7 @@ from typing import Any
 
 __all__ = [
     "BEST_MODEL_FILE",
+    "BUDGET_FILE",
     "CONFIG_FILE",
     "MODEL_FILE",
     "NORMALIZE_FILE",
@@ -28,6 +29,8 @@ MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
 BEST_MODEL_FILE = "best_model.zip"  # written by EvalCallback into best/
 CONFIG_FILE = "train_config.json"
+#: A run trained under a CoM budget: the multiplier's trajectory (`etsc_gym.rl.budget`).
+BUDGET_FILE = "budget.csv"
 _CHECKPOINT_RE = re.compile(r"model_(\d+)_steps\.zip")
 
 

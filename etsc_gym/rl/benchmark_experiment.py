@@ -39,6 +39,7 @@ finishes the experiment.
 
 from __future__ import annotations
 
+import math
 import json
 import time
 from collections.abc import Sequence
@@ -48,7 +49,7 @@ from typing import Any
 from etsc_gym.benchmark.agents import Agent, AnalyticAgent, PolicyAgent
 from etsc_gym.benchmark.protocol import Protocol, get_protocol
 from etsc_gym.benchmark.runner import run_agents
-from etsc_gym.benchmark.scorecard import build_scorecard
+from etsc_gym.benchmark.scorecard import build_scorecard, paired_scores
 from etsc_gym.rl.experiment_config import ExperimentConfig, preset_reference
 from etsc_gym.rl.experiment_store import (
     StoredSeed,
@@ -66,8 +67,10 @@ __all__ = [
     "POLICY_PREFIX",
     "analytic_candidates",
     "best_analytic",
+    "budget_trajectory",
     "curve_rows",
     "curve_trend",
+    "front_verdict",
     "run_benchmark_experiment",
 ]
 
@@ -160,6 +163,69 @@ def curve_trend(curve: list[dict[str, Any]]) -> dict[str, Any]:
         "whole": slope(curve),
         "second_half": slope(curve[(len(curve) - 1) // 2 :]),
         "kendall_falls_vs_steps": tau,
+    }
+
+
+def front_verdict(paired: dict[str, Any]) -> dict[str, Any]:
+    """A policy against one front point (paired scores, policy minus point): met or not, why.
+
+    Met when the falls are resolvably fewer (the paired 95 % interval of the fall-rate
+    difference lies below 0) or when the point's CoM error is resolvably better on the episodes
+    both survive (the interval of that difference lies above 0: the point buys its falls with
+    better tracking, so fewer falls are not asked of the policy).
+    """
+    ci = paired["falls_diff_ci"]
+    fewer = ci is not None and ci[1] < 0
+    common = paired["com_error_rms_common_m"]
+    point_better = common["diff_ci"] is not None and common["diff_ci"][0] > 0
+    return {
+        "falls_diff": paired["falls_diff"],
+        "falls_diff_ci": ci,
+        "mcnemar_p": paired["mcnemar_p"],
+        "com_error_common_m": {
+            "episodes": common["episodes"],
+            "diff": common["diff"],
+            "ci": common["diff_ci"],
+        },
+        "fewer_falls_resolved": bool(fewer),
+        "point_com_resolvably_better": bool(point_better),
+        "met": bool(fewer or point_better),
+    }
+
+
+#: At most this many rows of a run's multiplier trajectory go into the summary.
+BUDGET_ROWS = 100
+
+
+def budget_trajectory(run: Path, budget_m: float | None) -> dict[str, Any] | None:
+    """A run's CoM budget and its multiplier λ's trajectory from budget.csv (None: no budget).
+
+    The trajectory is thinned to at most `BUDGET_ROWS` evenly spaced updates (the last one
+    kept); the means are over all updates of the run's last tenth.
+    """
+    from etsc_gym.rl.budget import BUDGET_FILE, read_budget_rows
+
+    path = Path(run) / BUDGET_FILE
+    if budget_m is None or not path.is_file():
+        return None
+    rows = read_budget_rows(path)
+    if not rows:
+        return None
+    step = max(1, math.ceil(len(rows) / BUDGET_ROWS))
+    kept = rows[::step]
+    if kept[-1] is not rows[-1]:
+        kept.append(rows[-1])
+    tail = rows[-max(1, len(rows) // 10) :]
+    return {
+        "budget_m": budget_m,
+        "updates": len(rows),
+        "final_lambda": rows[-1]["lambda"],
+        "max_lambda": max(r["lambda"] for r in rows),
+        "last_tenth_mean_lambda": sum(r["lambda"] for r in tail) / len(tail),
+        "last_tenth_mean_cost_m": sum(r["cost"] for r in tail) / len(tail),
+        "trajectory": [
+            {"steps": int(r["steps"]), "lambda": r["lambda"], "cost_m": r["cost"]} for r in kept
+        ],
     }
 
 
@@ -323,6 +389,8 @@ def run_benchmark_experiment(
         for i, seed in enumerate(config.seeds)
     }
     test_agents[best] = candidates[best]
+    for name in config.front:
+        test_agents[name] = candidates[name]
     test = run_agents(
         test_agents,
         protocol,
@@ -357,6 +425,11 @@ def run_benchmark_experiment(
         # adds error the agent never has); no such episode: not shown, so not met.
         common = paired["com_error_rms_common_m"]
         com_ok = common["diff_ci"] is not None and common["diff_ci"][0] <= 0
+        vs_front = {
+            point: front_verdict(paired_scores(test[name], test[point], point))
+            for point in config.front
+        }
+        front_met = all(v["met"] for v in vs_front.values())
         seeds.append(
             {
                 "seed": seed,
@@ -394,7 +467,10 @@ def run_benchmark_experiment(
                 "paired_vs_best": paired,
                 "fewer_falls_resolved": bool(fewer),
                 "com_not_resolvably_worse": bool(com_ok),
-                "target_met": bool(fewer and com_ok),
+                "vs_front": vs_front,
+                "front_met": front_met,
+                "target_met": bool(fewer and com_ok and front_met),
+                "budget": budget_trajectory(runs[i], train_config.com_budget),
             }
         )
     group = card["groups"].get(POLICY_PREFIX.removesuffix("_seed"))
@@ -451,7 +527,25 @@ def run_benchmark_experiment(
         "aggregate": aggregate,
         "target_met": bool(target_every_seed and aggregate is not None and aggregate["above_half"]),
         "references": references,
-        "beats_references_every_seed": {best: target_every_seed},
+        "beats_references_every_seed": {
+            best: target_every_seed,
+            **{p: all(s["vs_front"][p]["met"] for s in seeds) for p in config.front},
+        },
+        "front": {
+            "rule": (
+                "a seed meets a point when its test falls are fewer (paired bootstrap 95 % "
+                "interval of policy minus point below 0) or the point's CoM error is resolvably "
+                "better on the episodes both survive (that interval above 0)"
+            ),
+            "points": {
+                p: {
+                    "spec": candidates[p].describe(),
+                    "validation": val_candidates[p],
+                    "test": card["agents"][p],
+                }
+                for p in config.front
+            },
+        },
         "config": config.to_json(),
         "parallel": backend,
         "compute_backend": compute_backend,

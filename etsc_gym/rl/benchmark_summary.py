@@ -4,8 +4,10 @@
 :func:`etsc_gym.rl.benchmark_experiment.run_benchmark_experiment` returns: ``summary.json``,
 ``summary.md`` (:func:`benchmark_markdown`) and, with matplotlib, ``learning_curves.png``
 (validation falls and mean CoM error against environment steps per seed, the best analytic
-agent's levels as lines) and ``test_falls.png`` (test falls of every selected policy and of
-that agent, Wilson 95 % intervals).
+agent's levels as lines), ``test_falls.png`` (test falls of every selected policy and of
+that agent, Wilson 95 % intervals), with a front ``front_position.png`` (test fall rate
+against CoM error of the front's points and of every seed's policy) and with a CoM budget
+``budget.png`` (the multiplier λ and the rollouts' mean cost against env steps, per seed).
 """
 
 from __future__ import annotations
@@ -32,6 +34,57 @@ def _common(seed_row: dict[str, Any]) -> str:
     if c["diff"] is None:
         return f"- ({c['episodes']})"
     return f"{1e3 * c['diff']:+.2f} {_ci(c['ci'], 1e3, 2)} ({c['episodes']})"
+
+
+def _front_lines(summary: dict[str, Any]) -> list[str]:
+    """The verdict against each front point (none for a summary without a front)."""
+    front = summary.get("front")
+    if not front or not front["points"]:
+        return []
+    lines = [
+        "",
+        "Against the analytic front on the test split (policy minus point; paired bootstrap "
+        "95 %; met: fewer falls resolved, or the point's CoM error resolvably better on the "
+        "episodes both survive):",
+        "",
+        "| seed | point (test falls, CoM RMS [mm]) | fall rate diff [pp] | CoM diff, both up [mm] "
+        "(episodes) | met |",
+        "|---|---|---|---|---|",
+    ]
+    for s in summary["seeds"]:
+        for name, v in s["vs_front"].items():
+            t = front["points"][name]["test"]
+            c = v["com_error_common_m"]
+            com = "-" if c["diff"] is None else f"{1e3 * c['diff']:+.2f} {_ci(c['ci'], 1e3, 2)}"
+            lines.append(
+                f"| {s['seed']} | {name} ({t['falls']}, {1e3 * t['com_error_rms_m']:.2f}) | "
+                f"{100 * v['falls_diff']:+.1f} {_ci(v['falls_diff_ci'], 100, 1)} | {com} "
+                f"({c['episodes']}) | {'yes' if v['met'] else 'no'} |"
+            )
+    return lines
+
+
+def _budget_lines(summary: dict[str, Any]) -> list[str]:
+    """The CoM budget and λ per seed (none for a run without a budget)."""
+    rows = [(s["seed"], s.get("budget")) for s in summary["seeds"]]
+    rows = [(seed, b) for seed, b in rows if b is not None]
+    if not rows:
+        return []
+    lines = [
+        "",
+        f"CoM budget D = {1e3 * rows[0][1]['budget_m']:.2f} mm on the mean per-step CoM error "
+        "(the multiplier λ [reward/m] at the end, its maximum, and over the last tenth of the "
+        "updates its mean and the rollouts' mean cost):",
+        "",
+        "| seed | updates | final λ | max λ | last tenth: mean λ | last tenth: mean cost [mm] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for seed, b in rows:
+        lines.append(
+            f"| {seed} | {b['updates']} | {b['final_lambda']:.1f} | {b['max_lambda']:.1f} | "
+            f"{b['last_tenth_mean_lambda']:.1f} | {1e3 * b['last_tenth_mean_cost_m']:.2f} |"
+        )
+    return lines
 
 
 def benchmark_markdown(summary: dict[str, Any]) -> str:
@@ -79,6 +132,7 @@ def benchmark_markdown(summary: dict[str, Any]) -> str:
             f"{_ci(c['ci'], 1e3, 2)} | {_common(s)} | {s['mcnemar_vs_best']['p']:.3g} | "
             f"{'yes' if s['target_met'] else 'no'} |"
         )
+    lines += _front_lines(summary) + _budget_lines(summary)
     agg = summary["aggregate"]
     if agg is not None:
         lo, hi = agg["prob_improvement_ci"]
@@ -201,7 +255,80 @@ def plot_benchmark(summary: dict[str, Any], out: Path) -> list[Path]:
     paths.append(out / "test_falls.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
+    paths += _plot_front_position(summary, out, plt)
+    paths += _plot_budget(summary, out, plt)
     return paths
+
+
+def _plot_front_position(summary: dict[str, Any], out: Path, plt: Any) -> list[Path]:
+    """front_position.png: test fall rate against CoM RMS, the front's points and the policies."""
+    from etsc_gym.benchmark.scorecard import wilson
+
+    front = summary.get("front")
+    if not front or not front["points"]:
+        return []
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+
+    def point(card: dict[str, Any], label: str, **style: Any) -> tuple[float, float]:
+        x = 1e3 * card["com_error_rms_m"]
+        y = 100 * card["falls"] / max(card["episodes"], 1)
+        lo, hi = wilson(card["falls"], card["episodes"])
+        cx = card.get("com_error_rms_m_ci") or [card["com_error_rms_m"]] * 2
+        ax.errorbar(
+            [x],
+            [y],
+            xerr=[[x - 1e3 * cx[0]], [1e3 * cx[1] - x]],
+            yerr=[[y - 100 * lo], [100 * hi - y]],
+            capsize=3,
+            **style,
+        )
+        ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8)
+        return x, y
+
+    pts = sorted(
+        point(p["test"], name, color="0.4", marker="o") for name, p in front["points"].items()
+    )
+    ax.plot(*zip(*pts, strict=True), color="0.6", linestyle="--", linewidth=1, zorder=0)
+    for s in summary["seeds"]:
+        point(s["policy"], f"seed {s['seed']}", marker="*", markersize=12)
+    ax.set_xlabel("mean CoM error RMS [mm] (bootstrap 95 %)")
+    ax.set_ylabel("test fall rate [%] (Wilson 95 %)")
+    ax.set_title(f"{summary['protocol']} test: the policies on the analytic front", fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out / "front_position.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def _plot_budget(summary: dict[str, Any], out: Path, plt: Any) -> list[Path]:
+    """budget.png: λ and the rollouts' mean cost against env steps per seed, D as a line."""
+    rows = [(s["seed"], s.get("budget")) for s in summary["seeds"]]
+    rows = [(seed, b) for seed, b in rows if b is not None]
+    if not rows:
+        return []
+    fig, (ax, ax_cost) = plt.subplots(1, 2, figsize=(11, 4.0))
+    for seed, b in rows:
+        x = [r["steps"] for r in b["trajectory"]]
+        ax.plot(x, [r["lambda"] for r in b["trajectory"]], label=f"seed {seed}")
+        ax_cost.plot(x, [1e3 * r["cost_m"] for r in b["trajectory"]], alpha=0.8)
+    ax_cost.axhline(1e3 * rows[0][1]["budget_m"], color="k", ls="--", label="budget D")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("λ [reward / m]")
+    ax.set_title("the CoM budget's multiplier", fontsize=10)
+    ax.legend(fontsize=8)
+    ax_cost.set_xlabel("environment steps")
+    ax_cost.set_ylabel("rollout mean CoM cost [mm]")
+    ax_cost.set_title("the constrained cost (thinned)", fontsize=10)
+    ax_cost.legend(fontsize=8)
+    for a in (ax, ax_cost):
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out / "budget.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
 
 
 def write_benchmark_summary(summary: dict[str, Any], out: Path) -> list[Path]:

@@ -45,6 +45,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
+from etsc_gym.policy.files import BUDGET_FILE
+
 __all__ = [
     "BUDGET_COLUMNS",
     "BUDGET_FILE",
@@ -66,8 +68,6 @@ BUDGET_METHODS: tuple[str, ...] = ("rcpo", "pid")
 COST_INFO_KEY = "com_error_rms"
 #: A step's cost is at most this [m] (a non-finite error counts as this).
 COST_CAP = 1.0
-#: The multiplier's trajectory in a run directory: one row per update.
-BUDGET_FILE = "budget.csv"
 #: Its columns: env steps so far (summed over envs), λ after the update [reward / m], the mean
 #: cost C̄ [m] and the violation C̄ - D [m] of the updating rollout, the PID integral I [m].
 BUDGET_COLUMNS: tuple[str, ...] = ("steps", "lambda", "cost", "violation", "integral")

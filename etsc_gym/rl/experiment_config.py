@@ -65,6 +65,12 @@ class ExperimentConfig:
             gains preset, ``{"preset": NAME}``.
         validation_limit, test_limit: with a protocol, the episodes scored per split (the
             first N; None: the whole split).
+        front: with a protocol, the analytic front the policies are judged against: names
+            among `baselines` and `references` (e.g. ``osc`` and its presets
+            ``osc_tuned_c<N>``), each scored on the test split beside the best analytic
+            agent. A seed meets the target against a point when its falls are fewer (paired
+            95 % interval of the difference below 0) or the point's CoM error is resolvably
+            better on the episodes both survive (`etsc_gym.rl.benchmark_experiment`).
     """
 
     train: dict[str, Any] = field(default_factory=dict)
@@ -83,6 +89,7 @@ class ExperimentConfig:
     protocol: str | None = None
     validation_limit: int | None = None
     test_limit: int | None = None
+    front: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         from etsc_gym.control.config import CONTROLLERS
@@ -138,6 +145,18 @@ class ExperimentConfig:
                 f"ExperimentConfig.compute_backend must be None or one of {COMPUTE_BACKENDS}, "
                 f"got {self.compute_backend!r}"
             )
+        object.__setattr__(self, "front", tuple(self.front))
+        known = (*self.baselines, *self.references)
+        bad_front = [n for n in self.front if n not in known]
+        if bad_front or len(set(self.front)) != len(self.front):
+            raise ValueError(
+                f"ExperimentConfig.front must name distinct baselines or references {known}, "
+                f"got {list(self.front)}"
+            )
+        if self.front and self.protocol is None:
+            raise ValueError(
+                "ExperimentConfig.front is judged on a protocol's test split: it needs `protocol`"
+            )
         if self.protocol is not None:
             self._check_protocol()
         else:
@@ -184,6 +203,7 @@ class ExperimentConfig:
         data = dataclasses.asdict(self)
         data["seeds"] = list(self.seeds)
         data["baselines"] = list(self.baselines)
+        data["front"] = list(self.front)
         return data
 
 

@@ -30,6 +30,8 @@ DIR/seed<k>`` and :class:`~etsc_gym.benchmark.agents.PolicyAgent` read it like t
 - ``model.zip`` and ``vecnormalize.pkl``: the final model, exported the same way. Not a
   candidate of the benchmark selection (the curve's checkpoints are), kept as the run's result
   (what ``evaluate --policy DIR/seed<k>`` reads and what a policy would be shipped from).
+- ``budget.csv`` of a run trained under a CoM budget: the multiplier λ and the rollouts' mean
+  cost at every update (:mod:`etsc_gym.rl.budget`), which the summary reports.
 - ``train_config.json`` and ``run_info.json``: the run's settings (checked against the config
   before anything is reused: a store of another training run is an error, not a silent reuse)
   and what ran it (compute backend, torch and SB3 versions).
@@ -53,7 +55,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from etsc_gym.policy.files import CONFIG_FILE, MODEL_FILE, NORMALIZE_FILE, checkpoint_files
+from etsc_gym.policy.files import (
+    BUDGET_FILE,
+    CONFIG_FILE,
+    MODEL_FILE,
+    NORMALIZE_FILE,
+    checkpoint_files,
+)
 from etsc_gym.rl.experiment_config import ExperimentConfig
 
 __all__ = [
@@ -312,6 +320,8 @@ def store_seed(
             (scratch / src).replace(target)
     shutil.rmtree(scratch)
     export_policy(run, tmp)  # the final model, train_config.json and run_info.json
+    if (run / BUDGET_FILE).is_file():
+        shutil.copyfile(run / BUDGET_FILE, tmp / BUDGET_FILE)
     (tmp / CURVE_FILE).write_text(_curve_json(seed, curve, settings, timings_s))
     if dest.exists():  # not stored (no curve.json): what an older attempt left
         shutil.rmtree(dest)
