@@ -64,7 +64,9 @@ nanobind_add_module(
   src/native/sim_bindings.cpp
   src/native/runner.cpp
   src/native/step_summary.cpp
-  src/native/runner_bindings.cpp)
+  src/native/runner_bindings.cpp
+  src/native/batch.cpp
+  src/native/batch_bindings.cpp)
 
 # pinocchio's CMake config from the wheel does not configure (it asks for a urdfdom_headers
 # config the wheels do not ship): its include directories, definitions and libraries by hand.

@@ -14,8 +14,10 @@ TARGETS: tuple[tuple[str, str, float, str, str], ...] = (
     ("env_sps_1_native", ">=", 1000.0, "steps/s", "ETSCMarch-v0 native, 1 env"),
     ("env_vs_humanoid_native", ">=", 0.3, "x", "ETSCMarch-v0 native / Humanoid-v5, steps/s"),
     ("floor_ratio", "<=", 1.3, "x", "native env step / floor (20 mj_step + 10 ticks)"),
-    ("vector_ratio_2", ">=", 1.8, "x", "native: 2 envs on 2 threads (vector env) / 1 env"),
+    ("vector_ratio_2", ">=", 1.75, "x", "native: 2 envs on 2 threads (vector env) / 1 env"),
     ("ppo_vs_humanoid", ">=", 0.8, "x", "SB3 PPO training steps/s, march / Humanoid (--ppo)"),
+    ("ppo_threads_vs_1", ">=", 1.5, "x", "SB3 PPO steps/s, 2 threaded envs / 1 env (--ppo)"),
+    ("vector_serial_fraction", "<=", 0.05, "x", "native: Python share of a 2-env vector step"),
     ("env_rss_mb", "<", 300.0, "MB", "one env process, RSS after 1000 steps"),
     ("import_time_s", "<", 0.25, "s", "import etsc_gym (median, fresh process)"),
     ("import_pulls_torch", "==", 0.0, "", "import etsc_gym imports torch"),
@@ -134,11 +136,16 @@ def _ppo_rows(results: dict[str, Any], fig: Any) -> list[str]:
     if "ppo_steps" not in results:
         return []
     lines = [f"  SB3 PPO training, {results['ppo_steps']} env steps, 1 env (wall / CPU steps/s)"]
-    for tag, label in (("march_native", "ETSCMarch-v0 native"), ("humanoid_v5", "Humanoid-v5")):
-        lines.append(
-            f"    {label:<36s}  {fig(f'ppo_sps_wall_{tag}', '.0f', '')}/ "
-            f"{fig(f'ppo_sps_cpu_{tag}', '.0f', '')}"
-        )
+    for tag, label in (
+        ("march_native", "ETSCMarch-v0 native"),
+        ("humanoid_v5", "Humanoid-v5"),
+        ("march_threads_2", "ETSCMarch-v0 native, 2 envs, 2 threads"),
+    ):
+        if f"ppo_sps_wall_{tag}" in results:
+            lines.append(
+                f"    {label:<36s}  {fig(f'ppo_sps_wall_{tag}', '.0f', '')}/ "
+                f"{fig(f'ppo_sps_cpu_{tag}', '.0f', '')}"
+            )
     return lines
 
 

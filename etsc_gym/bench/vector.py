@@ -5,9 +5,11 @@ per second of wall time) of one plain ``ETSCMarchEnv``, of ``ETSCMarchVectorEnv`
 and n threads for n = 1, 2 (and 4, 8 when the machine has more than 2 cores) and of SB3's
 ``SubprocVecEnv`` with 2 envs, as medians over repeats that interleave the configurations (so
 a change of the machine's load hits them all alike), and each one's ratio to one plain env.
-It also splits one env step into the compiled call (``run_step``, which releases the GIL and
-so runs in parallel) and the rest, the Python glue that the threads run one at a time: the
-serial fraction s bounds the speedup of any number of threads by 1 / s.
+The vector env steps all its envs in one compiled call (``BatchStepper.step``, the GIL released
+once, :mod:`etsc_gym.envs.batched`); the per-env path (``batched=False``: each env's step on a
+Python thread) is measured beside it. :func:`serial_fraction` splits a 2-env vector step into
+that compiled call and the rest, the Python that holds the GIL and so runs one thread at a time:
+its share s bounds the speedup of any number of cores by Amdahl's 1 / (s + (1 - s) / p).
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+#: The core counts of the Amdahl projection of the serial fraction.
+AMDAHL_CORES: tuple[int, ...] = (8, 16, 64)
 #: The run's n for n envs on n threads.
 BASE_COUNTS: tuple[int, ...] = (1, 2)
 WIDE_COUNTS: tuple[int, ...] = (4, 8)  # also, when os.cpu_count() > 2
@@ -68,6 +72,24 @@ class _TimedRunModule:
             self.ns += time.thread_time_ns() - t0
 
 
+class _TimedBatch:
+    """A ``BatchStepper`` whose ``step`` adds its calling thread's CPU time to ``ns``."""
+
+    def __init__(self, batch: Any) -> None:
+        self._batch = batch
+        self.ns = 0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._batch, name)
+
+    def step(self, *args: Any) -> Any:
+        t0 = time.thread_time_ns()
+        try:
+            return self._batch.step(*args)
+        finally:
+            self.ns += time.thread_time_ns() - t0
+
+
 def free_thread_cores(n_threads: int = 2, megabytes: int = 16, rounds: int = 6) -> float:
     """The cores the machine gives `n_threads` threads of GIL-free work (process CPU / wall).
 
@@ -92,12 +114,62 @@ def free_thread_cores(n_threads: int = 2, megabytes: int = 16, rounds: int = 6) 
     return (time.process_time_ns() - c0) / (time.perf_counter_ns() - t0)
 
 
+def amdahl(serial: float, cores: int) -> float:
+    """Amdahl's speedup on `cores` cores of work whose share `serial` runs on one."""
+    return 1.0 / (serial + (1.0 - serial) / cores)
+
+
 def serial_fraction(n_steps: int) -> dict[str, float]:
-    """One native env's step split into the compiled call (run_step) and the glue [µs/step].
+    """A 2-env vector step and one env's step, split into the compiled call and the rest.
 
     CPU time of the stepping thread (``time.thread_time``), so a loaded machine's waits do not
-    count. ``vector_serial_fraction`` = glue / step: the share of a step that holds the GIL.
+    count; the vector env runs on one thread here, so that all of its step is that thread's.
+    ``vector_serial_fraction`` = the vector step's Python part / the whole vector step: the
+    share that holds the GIL (``vector_glue_us``, per vector step), with ``vector_amdahl_<p>``
+    the speedup it allows on p cores. ``vector_env_*``: the same split of one plain env's step
+    (``run_step`` and its Python glue), the per-env path's serial part.
     """
+    from etsc_gym.envs.vector import ETSCMarchVectorEnv
+
+    vec = ETSCMarchVectorEnv(2, num_threads=1, backend="native")
+    out: dict[str, float] = {}
+    if vec._batched is not None:
+        vec.reset(seed=0)
+        actions = _zeros(vec.action_space)
+        vec.step(actions)
+        timed = _TimedBatch(vec._batched._batch)
+        vec._batched._batch = timed
+        cpu = 0
+        for _ in range(n_steps):
+            t0 = time.thread_time_ns()
+            vec.step(actions)  # it resets finished envs itself (inside the timing: rare)
+            cpu += time.thread_time_ns() - t0
+        step_us = cpu * 1e-3 / n_steps
+        compiled_us = timed.ns * 1e-3 / n_steps
+        share = (step_us - compiled_us) / step_us
+        out.update(
+            vector_step_us=step_us,
+            vector_compiled_us=compiled_us,
+            vector_glue_us=step_us - compiled_us,
+            vector_serial_fraction=share,
+        )
+        out.update({f"vector_amdahl_{p}": amdahl(share, p) for p in AMDAHL_CORES})
+    vec.close()
+    out.update(_env_serial_fraction(n_steps))
+    if "vector_serial_fraction" not in out:  # no batched step: the per-env path's
+        out.update(
+            vector_step_us=2 * out["vector_env_step_us"],
+            vector_compiled_us=2 * out["vector_env_compiled_us"],
+            vector_glue_us=2 * out["vector_env_glue_us"],
+            vector_serial_fraction=out["vector_env_serial_fraction"],
+        )
+        share = out["vector_serial_fraction"]
+        out.update({f"vector_amdahl_{p}": amdahl(share, p) for p in AMDAHL_CORES})
+    return out
+
+
+def _env_serial_fraction(n_steps: int) -> dict[str, float]:
+    """One native env's step split into the compiled call (run_step) and the glue [µs/step]."""
     from etsc_gym.envs.march import ETSCMarchEnv
     from etsc_gym.sim import stepping
 
@@ -123,10 +195,10 @@ def serial_fraction(n_steps: int) -> dict[str, float]:
     step_us = cpu / steps * 1e6
     tick_us = timed.ns * 1e-3 / steps
     return {
-        "vector_step_us": step_us,
-        "vector_compiled_us": tick_us,
-        "vector_glue_us": step_us - tick_us,
-        "vector_serial_fraction": (step_us - tick_us) / step_us,
+        "vector_env_step_us": step_us,
+        "vector_env_compiled_us": tick_us,
+        "vector_env_glue_us": step_us - tick_us,
+        "vector_env_serial_fraction": (step_us - tick_us) / step_us,
     }
 
 
@@ -168,12 +240,16 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
         if terminated or truncated:
             plain.reset()
 
-    vectors = {n: ETSCMarchVectorEnv(n, num_threads=n, backend="native") for n in counts}
+    vectors = {str(n): ETSCMarchVectorEnv(n, num_threads=n, backend="native") for n in counts}
+    vectors["2_per_env"] = ETSCMarchVectorEnv(2, num_threads=2, backend="native", batched=False)
+    vectors["2_one_thread"] = ETSCMarchVectorEnv(2, num_threads=1, backend="native")
+    out["vector_batched"] = vectors["2"].batched
+    out["vector_batch_reason"] = vectors["2"].batch_reason
     runs: dict[str, tuple[Callable[[], None], int]] = {"plain": (plain_step, 1)}
-    for n, vec in vectors.items():
+    for name, vec in vectors.items():
         vec.reset(seed=0)
         zeros = _zeros(vec.action_space)
-        runs[str(n)] = (_stepper(vec, zeros), n)
+        runs[name] = (_stepper(vec, zeros), vec.num_envs)
     subproc = _subproc_pair()
     if isinstance(subproc, str):
         out["vector_sps_subproc_2"] = out["vector_ratio_subproc_2"] = subproc
@@ -183,6 +259,7 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
         runs["subproc_2"] = (_stepper(subproc, zeros2), 2)
     samples: dict[str, list[float]] = {name: [] for name in runs}
     cores: dict[str, list[float]] = {name: [] for name in runs}
+    cpu_us: dict[str, list[float]] = {name: [] for name in runs}
     free: list[float] = []
     try:
         for step, _ in runs.values():
@@ -192,6 +269,7 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
                 wall, cpu = _timed_steps(step, n_steps)
                 samples[name].append(envs * n_steps / wall)
                 cores[name].append(cpu / wall)
+                cpu_us[name].append(cpu * 1e6 / (envs * n_steps))
             free.append(free_thread_cores(max(counts)))
     finally:
         plain.close()
@@ -208,6 +286,7 @@ def bench_vector(n_steps: int, repeats: int) -> dict[str, Any]:
             out[f"vector_ratio_{name}"] = out[f"vector_sps_{name}"] / base
         if name != "subproc_2":  # its workers' CPU time is not this process's
             out[f"vector_cores_{name}"] = statistics.median(cores[name])
+            out[f"vector_cpu_us_{name}"] = statistics.median(cpu_us[name])
     out.update(serial_fraction(max(n_steps, 20)))
     return out
 
@@ -245,31 +324,48 @@ def format_vector(results: dict[str, Any]) -> list[str]:
     lines = [
         "",
         f"threaded vector env, native (medians of {results['vector_repeats']} x "
-        f"{results['vector_steps']} steps)     steps/s   / 1 env   cores used",
+        f"{results['vector_steps']} steps)     steps/s   / 1 env   cores used  CPU/env step",
         f"  1 plain env                                {results['vector_sps_plain']:8.0f}"
-        f"      1.00      {results['vector_cores_plain']:4.2f}",
+        f"      1.00      {results['vector_cores_plain']:4.2f}"
+        f"     {results['vector_cpu_us_plain']:6.0f} µs",
     ]
-    names = [str(n) for n in vector_counts()] + ["subproc_2"]
+    batched = "batched" if results.get("vector_batched") else "per-env path"
+    names = [str(n) for n in vector_counts()] + ["2_one_thread", "2_per_env", "subproc_2"]
+    labels = {
+        "subproc_2": "SubprocVecEnv, 2 envs",
+        "2_per_env": "ETSCMarchVectorEnv, 2 envs, per-env path",
+        "2_one_thread": f"ETSCMarchVectorEnv, 2 envs, 1 thread ({batched})",
+    }
     for name in names:
         sps = results.get(f"vector_sps_{name}")
-        label = (
-            "SubprocVecEnv, 2 envs" if name == "subproc_2" else f"ETSCMarchVectorEnv, {name} envs"
-        )
+        label = labels.get(name, f"ETSCMarchVectorEnv, {name} envs ({batched})")
         if isinstance(sps, float):
             ratio = results[f"vector_ratio_{name}"]
             used = results.get(f"vector_cores_{name}")
             shown = f"      {used:4.2f}" if isinstance(used, float) else ""
+            cpu = results.get(f"vector_cpu_us_{name}")
+            shown += f"     {cpu:6.0f} µs" if isinstance(cpu, float) else ""
             lines.append(f"  {label:<43s}{sps:8.0f}      {ratio:4.2f}{shown}")
         else:
             lines.append(f"  {label:<43s}{sps}")
+    if results.get("vector_batch_reason"):
+        lines.append(f"  (not batched: {results['vector_batch_reason']})")
     lines.append(
         f"  control: {max(vector_counts())} threads of GIL-free work (SHA-256) got "
         f"{results['vector_free_thread_cores']:.2f} cores"
     )
+    share = results["vector_serial_fraction"]
+    amdahl_text = ", ".join(f"{p} cores {results[f'vector_amdahl_{p}']:.1f}x" for p in AMDAHL_CORES)
     lines.append(
-        f"  one step (CPU): {results['vector_step_us']:.0f} µs, compiled call "
-        f"{results['vector_compiled_us']:.0f} µs, Python glue {results['vector_glue_us']:.0f}"
-        f" µs: serial fraction {results['vector_serial_fraction']:.2f} (speedup <= "
-        f"{1.0 / results['vector_serial_fraction']:.1f}x)"
+        f"  2-env vector step (CPU, 1 thread): {results['vector_step_us']:.0f} µs, compiled call "
+        f"{results['vector_compiled_us']:.0f} µs, Python {results['vector_glue_us']:.0f} µs: "
+        f"serial fraction {share:.3f} (target <= 0.05)"
     )
+    lines.append(f"  Amdahl's speedup with that serial fraction: {amdahl_text}")
+    if "vector_env_step_us" in results:
+        lines.append(
+            f"  one env step (CPU): {results['vector_env_step_us']:.0f} µs, compiled call "
+            f"{results['vector_env_compiled_us']:.0f} µs, Python glue "
+            f"{results['vector_env_glue_us']:.0f} µs (the per-env path's serial part)"
+        )
     return lines

@@ -18,6 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
 from gymnasium.wrappers import TimeLimit
 
+from etsc_gym.envs.batched import BatchedSteps, batch_support
 from etsc_gym.envs.march.env import ETSCMarchEnv
 from etsc_gym.envs.thread_pool import EnvThreadPool, check_count
 
@@ -27,7 +28,7 @@ __all__ = ["ENV_ARGUMENTS", "ETSCMarchVectorEnv"]
 ENV_ARGUMENTS: tuple[str, ...] = tuple(
     name for name in inspect.signature(ETSCMarchEnv.__init__).parameters if name != "self"
 )
-_VECTOR_ARGUMENTS = ("num_envs", "num_threads", "autoreset_mode", "max_episode_steps")
+_VECTOR_ARGUMENTS = ("num_envs", "num_threads", "autoreset_mode", "max_episode_steps", "batched")
 
 _Step = tuple[np.ndarray, float, bool, bool, dict[str, Any], dict[str, Any] | None]
 
@@ -55,6 +56,12 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
       stepping a contiguous chunk of the envs; the calling thread runs the last chunk.
     - **Rendering**: `render()` returns each env's frame (render_mode="rgb_array"); the
       "human" viewer is not supported (it would be driven from the worker threads).
+    - **One compiled call per step** (`batched`): when every env's configuration allows it
+      (`etsc_gym.envs.batched.batch_support`: the native backend, no observation noise, delays
+      or history, the default CoM reward), a step of all the envs is one call of
+      `etsc_gym._native.BatchStepper`, the GIL released once and the envs stepped on its C++
+      threads, bitwise the envs' own steps; otherwise each env steps on a Python thread.
+      `batched` (bool) says which, `batch_reason` why not ("" when batched).
 
     Args:
         num_envs: number of envs, an int >= 1.
@@ -63,6 +70,9 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         autoreset_mode: an `AutoresetMode` or its value ("next_step", "same_step", "disabled").
         max_episode_steps: None (the envs truncate themselves when the plan ends), or an int
             >= 1: each env is wrapped in Gymnasium's `TimeLimit` (as `gymnasium.make` does).
+        batched: None (the batched step when the configuration allows it), False (each env
+            steps on a Python thread) or True (the batched step; ValueError naming the reason
+            when the configuration does not allow it).
         **env_kwargs: the `ETSCMarchEnv` arguments, the same for every env (`gymnasium.make_vec`
             passes the registered spec's kwargs and the caller's here). A name that is not an
             `ETSCMarchEnv` argument raises `TypeError` naming it and the valid names.
@@ -79,6 +89,7 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         num_threads: int | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
+        batched: bool | None = None,
         **env_kwargs: Any,
     ) -> None:
         owner = type(self).__name__
@@ -131,6 +142,29 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._terminations = np.zeros((num_envs,), dtype=np.bool_)
         self._truncations = np.zeros((num_envs,), dtype=np.bool_)
         self._autoreset_envs = np.zeros((num_envs,), dtype=np.bool_)
+        if batched not in (None, True, False):
+            raise ValueError(f"{owner}: batched must be None, True or False, got {batched!r}")
+        self._batched: BatchedSteps | None = None
+        self.batch_reason: str = "batched=False" if batched is False else self._support()
+        if batched is True and self.batch_reason:
+            raise ValueError(
+                f"{owner}: batched=True, but the batched step cannot run: {self.batch_reason}"
+            )
+        if not self.batch_reason:
+            self._batched = BatchedSteps(self.envs, self.num_threads)
+
+    @property
+    def batched(self) -> bool:
+        """True while a step of all the envs is one compiled call (see `batch_reason`)."""
+        return self._batched is not None
+
+    def _support(self) -> str:
+        """Why the batched step cannot run these envs ("" when it can)."""
+        for env in self.envs:
+            reason = batch_support(env)
+            if reason:
+                return reason
+        return ""
 
     # ---------------------------------------------------------------- reset and step
     def reset(
@@ -174,14 +208,22 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 return None
             return self.envs[i].reset(seed=seeds[i], options=options)
 
+        batch = self._batched
+        if batch is not None:
+            for i in np.flatnonzero(mask).tolist():
+                batch.sync(i)
         env_infos: list[dict[str, Any] | None] = [None] * n
         for i, result in enumerate(self._pool.map(reset_one)):
             if result is not None:
                 self._env_obs[i], env_infos[i] = result
+                if batch is not None:
+                    batch.start_episode(i, result[0])
         infos: dict[str, Any] = {}
         for i, env_info in enumerate(env_infos):
             if env_info is not None:
                 infos = self._add_info(infos, env_info, i)
+        if batch is not None:
+            return batch.observations(), infos
         return self._gather_observations(), infos
 
     def step(
@@ -194,7 +236,12 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             "next_step" autoreset an env whose episode ended at the previous step is reset
             instead of stepped (reward 0, not terminated, not truncated, the reset's info).
         """
-        rows = list(iterate(self.action_space, actions))
+        batch = self._batched
+        rows = (
+            self._batch_actions(actions)
+            if batch is not None
+            else list(iterate(self.action_space, actions))
+        )
         if len(rows) != self.num_envs:
             raise ValueError(
                 f"step: actions must have num_envs={self.num_envs} rows "
@@ -207,6 +254,9 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 f"step: envs {done} ended their episode and autoreset_mode is 'disabled'; "
                 "reset them first with reset(options={'reset_mask': mask})"
             )
+        if batch is not None:
+            assert isinstance(rows, np.ndarray)
+            return self._batched_step(batch, rows)
 
         def step_one(i: int) -> _Step:
             env = self.envs[i]
@@ -240,6 +290,88 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             infos,
         )
 
+    def _batch_actions(self, actions: Any) -> np.ndarray:
+        """`actions` as a C-ordered float64 (num_envs, d) array; ValueError for bad ones."""
+        n, d = self.num_envs, self.single_action_space.shape[0]  # type: ignore[index]
+        if type(actions) is np.ndarray and actions.dtype.kind == "f" and actions.shape == (n, d):
+            return np.ascontiguousarray(actions, dtype=np.float64)
+        expected = f"a number array of shape ({n}, {d}) (num_envs rows of the env's action)"
+        try:
+            raw = np.asarray(actions)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"step: actions must be {expected}, got {actions!r}") from exc
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"step: actions must be {expected}, got dtype {raw.dtype}")
+        if raw.ndim != 2 or raw.shape[0] != n:
+            raise ValueError(
+                f"step: actions must have num_envs={n} rows (shape ({n}, {d})), got shape "
+                f"{raw.shape}"
+            )
+        if raw.shape[1] != d:
+            raise ValueError(f"step: actions must be {expected}, got shape {raw.shape}")
+        return np.ascontiguousarray(raw, dtype=np.float64)
+
+    def _batched_step(
+        self, batch: BatchedSteps, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One compiled call for the envs' steps; the (rare) resets in Python around it."""
+        mode = self.autoreset_mode
+        if not all(batch.started):
+            raise RuntimeError("step: call reset() before step()")
+        skip = np.zeros((self.num_envs,), dtype=np.bool_)
+        resets: dict[int, dict[str, Any]] = {}
+        if mode == AutoresetMode.NEXT_STEP and self._autoreset_envs.any():
+            skip = self._autoreset_envs.copy()
+            for i in np.flatnonzero(skip).tolist():
+                batch.sync(i)
+                obs_i, resets[i] = self.envs[i].reset()
+                batch.start_episode(i, obs_i)
+        obs, rewards, terminated, truncated, infos = batch.step(actions, skip)
+        ended = np.logical_or(terminated, truncated)
+        if (mode == AutoresetMode.SAME_STEP and ended.any()) or infos is None:
+            infos = {}
+            for i in range(self.num_envs):
+                if i in resets:
+                    infos = self._add_info(infos, resets[i], i)
+                    continue
+                info = batch.env_info(i)
+                if mode == AutoresetMode.SAME_STEP and ended[i]:
+                    final = {"final_obs": obs[i].copy(), "final_info": info}
+                    batch.sync(i)
+                    obs_i, info = self.envs[i].reset()
+                    batch.start_episode(i, obs_i)
+                    obs[i] = obs_i
+                    infos = self._add_info(infos, final, i)
+                infos = self._add_info(infos, info, i)
+        self._terminations[:] = terminated
+        self._truncations[:] = truncated
+        self._autoreset_envs = ended
+        return obs, rewards, terminated, truncated, infos
+
+    def _sync(self) -> None:
+        """Bring the envs' Python objects up to the batched step's state (before reading them)."""
+        if self._batched is not None:
+            self._batched.sync_all()
+
+    def _reconfigure(self) -> None:
+        """After `call` / `set_attr`: give the batch the envs' configuration again, or stop it."""
+        batch = self._batched
+        if batch is None:
+            return
+        self.batch_reason = self._support()
+        if self.batch_reason:
+            for i in range(self.num_envs):
+                self._env_obs[i] = batch.observations()[i]
+            batch.close()
+            self._batched = None
+            gymnasium.logger.warn(
+                f"ETSCMarchVectorEnv: the envs' new configuration is not batched "
+                f"({self.batch_reason}); each env steps on a Python thread from now on"
+            )
+            return
+        for i in range(self.num_envs):
+            batch.attach(i)
+
     def _gather_observations(self) -> np.ndarray:
         self._observations = concatenate(
             self.single_observation_space, self._env_obs, self._observations
@@ -249,14 +381,18 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     # ---------------------------------------------------------------- the rest of the API
     def render(self) -> tuple[RenderFrame, ...] | None:
         """Each env's frame (from the calling thread), as `SyncVectorEnv.render`."""
+        self._sync()
         return tuple(env.render() for env in self.envs)  # type: ignore[misc]
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
         """Each env's method `name` called with the arguments (or its attribute `name`)."""
+        self._sync()
         results = []
         for env in self.envs:
             value = env.get_wrapper_attr(name)
             results.append(value(*args, **kwargs) if callable(value) else value)
+        if any(callable(env.get_wrapper_attr(name)) for env in self.envs[:1]):
+            self._reconfigure()  # a method may have changed the envs
         return tuple(results)
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
@@ -271,8 +407,10 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise ValueError(
                 f"set_attr: values must have num_envs={self.num_envs} entries, got {len(values)}"
             )
+        self._sync()
         for env, value in zip(self.envs, values, strict=True):
             env.set_wrapper_attr(name, value)
+        self._reconfigure()
 
     @property
     def np_random_seed(self) -> tuple[int, ...]:  # type: ignore[override]
@@ -280,7 +418,10 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return self.get_attr("np_random_seed")
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Close the envs and stop the thread pool."""
+        """Close the envs and stop the thread pools."""
+        if self._batched is not None:
+            self._batched.close()
+            self._batched = None
         for env in self.envs:
             env.close()
         self._pool.shutdown()

@@ -16,6 +16,7 @@ using namespace nb::literals;
 
 etsc::Controller &controller_of(nb::handle core);         // bindings.cpp
 const etsc::Stepper &stepper_of(nb::handle stepper);      // sim_bindings.cpp
+void bind_batch(nb::module_ &mod);                        // batch_bindings.cpp
 
 namespace {
 
@@ -151,6 +152,7 @@ nb::tuple run_step(nb::handle core, nb::handle stepper, const Array1 &times, con
 }  // namespace
 
 void bind_runner(nb::module_ &mod) {
+  bind_batch(mod);
   nb::list layout;
   for (const etsc::RunColumn &c : etsc::RUN_COLUMNS) layout.append(nb::make_tuple(c.name, c.width));
   mod.attr("RUN_COLUMNS") = layout;
