@@ -122,6 +122,17 @@ class BatchedSteps:
         self._terminated = np.zeros(n, dtype=np.bool_)
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         self._layout = self._info_layout()
+        # The batched infos' keys in order (each followed by its mask) and where each value
+        # comes from in the list [float rows..., int rows..., bool rows..., the others]:
+        nf, ni, nb = len(self._float_keys), len(self._int_keys), len(self._bool_keys)
+        base_of = {"f": 0, "i": nf, "b": nf + ni}
+        other = {"status": 0, "controller": 1, "gains": 2, "push": 3}
+        self._info_keys = [k for key, _, _ in self._layout for k in (key, f"_{key}")]
+        self._info_source = [
+            base_of[src] + row if src in base_of else nf + ni + nb + other[src]
+            for _, src, row in self._layout
+        ]
+        self._gain_keys = [k for name in GAIN_NAMES for k in (name, f"_{name}")]
 
     # ------------------------------------------------------------------ configuration
     def attach(self, i: int) -> None:
@@ -332,10 +343,14 @@ class BatchedSteps:
             controller,
             noise,
         )
-        stepped = ~skip
-        self._terminated[stepped] = terminated[stepped]
-        for i in np.flatnonzero(stepped).tolist():
-            self._stale[i] = True
+        if skip.any():
+            stepped = ~skip
+            self._terminated[stepped] = terminated[stepped]
+            for i in np.flatnonzero(stepped).tolist():
+                self._stale[i] = True
+        else:
+            self._terminated[:] = terminated
+            self._stale = [True] * n
         self._last = (info_f, info_i, info_b, push, gains, controller, status)
         self._failed = dict(errors)
         for i, message in errors:
@@ -401,34 +416,37 @@ class BatchedSteps:
         return layout
 
     def _batched_infos(self) -> dict[str, Any]:
-        """The last step's infos in Gymnasium's vector layout (every env stepped)."""
+        """The last step's infos in Gymnasium's vector layout (every env stepped).
+
+        What ``_add_info`` of the envs' info dicts gives (the same keys in the same order, each
+        value an array over the envs of the value's type, all masks True), made directly: the
+        rows of the compiled step's info arrays, and fresh arrays for the rest.
+        """
         info_f, info_i, info_b, push, gains, controller, status = self._last
         n = self.num_envs
-        masks = np.ones((len(self._layout) + len(GAIN_NAMES), n), dtype=np.bool_)
+        masks = list(np.ones((len(self._layout) + len(GAIN_NAMES), n), dtype=np.bool_))
         kinds = self._kinds
-        infos: dict[str, Any] = {}
-        for m, (key, source, row) in enumerate(self._layout):
-            if source == "f":
-                value: Any = info_f[row]
-            elif source == "i":
-                value = info_i[row]
-            elif source == "b":
-                value = info_b[row]
-            elif source == "status":
-                value = np.array(status, dtype=object)
-            elif source == "controller":
-                value = np.array([kinds[i][c] for i, c in enumerate(controller.tolist())], object)
-            elif source == "gains":
-                columns = gains.T.copy()
-                value = {}
-                for k, name in enumerate(GAIN_NAMES):
-                    value[name] = columns[k]
-                    value[f"_{name}"] = masks[len(self._layout) + k]
-            else:
-                value = push
-            infos[key] = value
-            infos[f"_{key}"] = masks[m]
-        return infos
+        names = [kinds[i][c] for i, c in enumerate(controller.tolist())]
+        gain_values = list(gains.T.copy())
+        gain_masks = masks[len(self._layout) :]
+        gain_info = dict(
+            zip(
+                self._gain_keys,
+                [x for pair in zip(gain_values, gain_masks, strict=True) for x in pair],
+                strict=True,
+            )
+        )
+        rows = [
+            *info_f,
+            *info_i,
+            *info_b,
+            np.array(status, dtype=object),
+            np.array(names, dtype=object),
+            gain_info,
+            push,
+        ]
+        values = [x for j, m in zip(self._info_source, masks, strict=False) for x in (rows[j], m)]
+        return dict(zip(self._info_keys, values, strict=True))
 
     def env_info(self, i: int) -> dict[str, Any]:
         """Env i's info dict of the last step, as the env's own step returns it."""
