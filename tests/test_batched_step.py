@@ -249,3 +249,46 @@ def test_batch_binding_rejects_misuse_with_clear_errors() -> None:
         vec.step(np.zeros((2, 28), dtype=bool))
     assert not vec.step(np.zeros((2, 28), dtype=np.float32))[2].any()  # nothing was changed
     vec.close()
+
+
+def test_sb3_adapter_equals_dummy_vec_env_and_trains() -> None:
+    """GymnasiumVecEnv over the batched env gives DummyVecEnv's results; PPO trains on it."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from etsc_gym.rl.vec_env import GymnasiumVecEnv
+
+    kwargs = {**PUSHED, "push_force": 400.0}
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        GymnasiumVecEnv(ETSCMarchVectorEnv(2, **kwargs))
+    spec = {**gym.spec("ETSCMarchPush-v0").kwargs, **kwargs}
+    adapter = GymnasiumVecEnv(ETSCMarchVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **spec))
+    dummy = DummyVecEnv([lambda: _make("ETSCMarchPush-v0", kwargs)] * 2)
+    for vec in (adapter, dummy):
+        vec.seed(4)
+    assert_identical(adapter.reset(), dummy.reset())
+    rng = np.random.default_rng(1)
+    dones_seen = 0
+    for _ in range(60):
+        actions = rng.uniform(-0.5, 0.5, (2, 28)).astype(np.float32)
+        adapter.step_async(actions)
+        obs, rewards, dones, infos = adapter.step_wait()
+        obs_d, rewards_d, dones_d, infos_d = dummy.step(actions)
+        assert_identical((obs, rewards, dones), (obs_d, rewards_d, dones_d))
+        for info, info_d in zip(infos, infos_d, strict=True):
+            assert info.keys() == info_d.keys()
+            for key in info:
+                _same_value(info[key], info_d[key])
+        dones_seen += int(dones.sum())
+    assert dones_seen >= 2
+    assert adapter.get_attr("push_force") == [400.0, 400.0]
+    adapter.close()
+    dummy.close()
+    vec = VecMonitor(
+        GymnasiumVecEnv(ETSCMarchVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **SHORT))
+    )
+    model = PPO("MlpPolicy", vec, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(128)
+    assert model.num_timesteps >= 128
+    vec.close()

@@ -49,6 +49,7 @@ def _train(
     """Steps/s (wall, CPU) of PPO learning `n_steps` env steps on `n_envs` envs of `env_id`."""
     import gymnasium
     import torch
+    from gymnasium.vector import AutoresetMode
     from stable_baselines3 import PPO
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
@@ -67,7 +68,7 @@ def _train(
         vec = DummyVecEnv([make])
     else:
         spec_kwargs = {**gymnasium.spec(env_id).kwargs, **kwargs}
-        envs = ETSCMarchVectorEnv(n_envs, autoreset_mode="same_step", **spec_kwargs)
+        envs = ETSCMarchVectorEnv(n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **spec_kwargs)
         vec = VecMonitor(GymnasiumVecEnv(envs))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

@@ -103,9 +103,9 @@ class ThreadedVecEnv(DummyVecEnv):
 class GymnasiumVecEnv(VecEnv):
     """SB3 ``VecEnv`` over a Gymnasium vector env with same-step autoreset (e.g. the batched one).
 
-    ``GymnasiumVecEnv(gymnasium.make_vec("ETSCMarch-v0", num_envs=2, autoreset_mode="same_step"))``
-    lets SB3 train on :class:`etsc_gym.envs.vector.ETSCMarchVectorEnv`, whose step of all the
-    envs is one compiled call. SB3's semantics from Gymnasium's same-step autoreset: a finished
+    ``GymnasiumVecEnv(ETSCMarchVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP))`` lets
+    SB3 train on :class:`etsc_gym.envs.vector.ETSCMarchVectorEnv`, whose step of all the envs
+    is one compiled call. SB3's semantics from Gymnasium's same-step autoreset: a finished
     env is reset in the same step and its new episode's first observation returned, the step's
     info (``info["final_info"]`` of the vector env) carries ``"terminal_observation"`` (its
     ``final_obs``) and ``"TimeLimit.truncated"``. The per-env info dicts are unbatched from the
@@ -124,8 +124,8 @@ class GymnasiumVecEnv(VecEnv):
         mode = env.metadata.get("autoreset_mode")
         if mode != gym.vector.AutoresetMode.SAME_STEP:
             raise ValueError(
-                "GymnasiumVecEnv needs a vector env with autoreset_mode='same_step' (SB3 resets "
-                f"a finished env in the same step), got {mode!r}"
+                "GymnasiumVecEnv needs a vector env with autoreset_mode=AutoresetMode.SAME_STEP "
+                f"('SameStep': SB3 resets a finished env in the same step), got {mode!r}"
             )
         self.env: Any = env
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
