@@ -285,10 +285,10 @@ def test_sb3_adapter_equals_dummy_vec_env_and_trains() -> None:
     assert adapter.get_attr("push_force") == [400.0, 400.0]
     adapter.close()
     dummy.close()
-    vec = VecMonitor(
+    monitored = VecMonitor(
         GymnasiumVecEnv(ETSCMarchVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **SHORT))
     )
-    model = PPO("MlpPolicy", vec, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model = PPO("MlpPolicy", monitored, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     assert model.num_timesteps >= 128
-    vec.close()
+    monitored.close()
