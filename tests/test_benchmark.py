@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -39,9 +40,9 @@ from etsc_gym.benchmark.scorecard import (
     wilson,
 )
 from etsc_gym.cli import main
-from etsc_gym.control.config import Gains
-from etsc_gym.control.presets import load_preset, preset_names
+from etsc_gym.control.presets import load_preset, preset_names, robot_nominal_gains
 from etsc_gym.envs.march.spaces import gains_from_action
+from etsc_gym.robots import has_example_robot_data
 from etsc_gym.sim.health import HEALTH_COLUMNS
 from etsc_gym.sim.randomization import Randomization
 
@@ -50,41 +51,67 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 # ------------------------------------------------------------------ protocol
-def test_grid_and_seeds_are_deterministic() -> None:
+#: Every registered protocol: push-v1's protocol tests run on each (the robot ones too).
+ALL_PROTOCOLS = sorted(PROTOCOLS)
+#: The robot protocols' episodes need the robots extra (G1 and Talos models).
+needs_robot_data = pytest.mark.skipif(
+    not has_example_robot_data(), reason="G1 and Talos need the robots extra"
+)
+
+
+@pytest.mark.parametrize("name", ALL_PROTOCOLS)
+def test_grid_and_seeds_are_deterministic(name: str) -> None:
     """The episode list of each split is the same from a new Protocol and on every call."""
-    again = Protocol(**{k: getattr(PUSH, k) for k in ("name", "version", "impulses_Ns")})
+    proto = get_protocol(name)
+    again = Protocol(
+        **{f.name: getattr(proto, f.name) for f in dataclasses.fields(proto) if f.init}
+    )
     for split in SPLITS:
-        assert PUSH.episodes(split) == PUSH.episodes(split) == again.episodes(split)
+        assert proto.episodes(split) == proto.episodes(split) == again.episodes(split)
 
 
-def test_every_cell_has_its_seeds_and_seeds_are_unique_within_a_split() -> None:
+@pytest.mark.parametrize("name", ALL_PROTOCOLS)
+def test_every_cell_has_its_seeds_and_seeds_are_unique_within_a_split(name: str) -> None:
     """Each grid cell appears seeds_per_cell times per split, with distinct seeds."""
+    proto = get_protocol(name)
     for split in SPLITS:
-        episodes = PUSH.episodes(split)
-        k = dict(PUSH.seeds_per_cell)[split]
+        episodes = proto.episodes(split)
+        k = dict(proto.seeds_per_cell)[split]
         cells = [e.cell for e in episodes]
-        assert sorted(cells) == sorted(list(range(PUSH.n_cells)) * k)
+        assert sorted(cells) == sorted(list(range(proto.n_cells)) * k)
         assert len({e.seed for e in episodes}) == len(episodes)
         assert [e.index for e in episodes] == list(range(len(episodes)))
         for e in episodes:
-            assert PUSH.cells()[e.cell] == (e.impulse_Ns, e.direction_deg, e.phase)
+            assert proto.cells()[e.cell] == (e.impulse_Ns, e.direction_deg, e.phase)
 
 
-def test_splits_are_disjoint_and_test_has_at_least_300_episodes() -> None:
-    """No seed is in both splits; the test split has >= 300 episodes."""
-    seeds = {s: {e.seed for e in PUSH.episodes(s)} for s in SPLITS}
+@pytest.mark.parametrize("name", ALL_PROTOCOLS)
+def test_splits_are_disjoint_and_test_covers_the_grid(name: str) -> None:
+    """No seed is in both splits; the test split has every cell (push-v1's: >= 300 episodes)."""
+    proto = get_protocol(name)
+    seeds = {s: {e.seed for e in proto.episodes(s)} for s in SPLITS}
     assert not seeds["validation"] & seeds["test"]
-    assert PUSH.n_episodes("test") >= 300
+    assert {e.cell for e in proto.episodes("test")} == set(range(proto.n_cells))
+    if proto.robot == "humanoid":
+        assert proto.n_episodes("test") >= 300
 
 
-def test_onsets_fall_in_their_planned_gait_phase() -> None:
+@pytest.mark.parametrize(
+    "name",
+    [
+        n if get_protocol(n).robot == "humanoid" else pytest.param(n, marks=needs_robot_data)
+        for n in ALL_PROTOCOLS
+    ],
+)
+def test_onsets_fall_in_their_planned_gait_phase(name: str) -> None:
     """At each phase's onset the plan is in double support / swing as the phase says."""
-    env = gym.make("ETSCMarch-v0", **PUSH.env_kwargs())
+    proto = get_protocol(name)
+    env = gym.make("ETSCMarch-v0", **proto.env_kwargs())
     env.reset(seed=0)
     unwrapped: Any = env.unwrapped
     planner = unwrapped.sim.planner
-    for phase in PUSH.phases:
-        contact = planner.reference(PUSH.onset_time(phase)).planned_contact
+    for phase in proto.phases:
+        contact = planner.reference(proto.onset_time(phase)).planned_contact
         assert all(contact) == (phase == "double_support"), phase
     env.close()
 
@@ -111,7 +138,7 @@ def test_unknown_protocol_and_split_are_clear_errors() -> None:
         get_protocol("push-v9")
     with pytest.raises(ValueError, match=r"unknown split 'train'.*validation"):
         PUSH.episodes("train")
-    assert sorted(PROTOCOLS) == ["push-latency-v1", "push-v1"]
+    assert {"push-latency-v1", "push-v1"} <= set(PROTOCOLS)
 
 
 def test_latency_protocol_is_push_v1_on_the_latency_variant() -> None:
@@ -209,24 +236,34 @@ def test_preset_gains_are_its_constant_gains_action(name: str) -> None:
     """A preset's gains are exactly gains_from_action of its action (float32-exact action)."""
     preset = load_preset(name)
     a = np.asarray(preset.action, dtype=np.float64)
-    assert preset.gains() == gains_from_action(a, Gains(), preset.gain_range)
+    nominal = robot_nominal_gains(preset.robot)
+    assert preset.gains() == gains_from_action(a, nominal, preset.gain_range)
     np.testing.assert_array_equal(a.astype(np.float32).astype(np.float64), a)
     assert preset.search is not None and "trials" in preset.search
 
 
-@pytest.mark.parametrize("name", preset_names())
+@pytest.mark.parametrize(
+    "name",
+    [
+        n if load_preset(n).robot == "humanoid" else pytest.param(n, marks=needs_robot_data)
+        for n in preset_names()
+    ],
+)
 def test_preset_zero_residual_equals_its_constant_gains(name: str) -> None:
-    """gains_preset=NAME with a zero residual is bitwise the gains action of the preset."""
+    """gains_preset=NAME with a zero residual is bitwise the gains action, on its robot."""
     preset = load_preset(name)
     kwargs: dict[str, Any] = {"controller": preset.controller, "push_force": 60.0}
+    if preset.robot != "humanoid":
+        kwargs["robot"] = preset.robot
     a = gym.make("ETSCMarch-v0", gains_preset=name, **kwargs)
     b = gym.make("ETSCMarch-v0", action_mode="gains", **kwargs)
     oa, _ = a.reset(seed=3)
     ob, _ = b.reset(seed=3)
     np.testing.assert_array_equal(oa, ob)
     action = np.asarray(preset.action, dtype=np.float32)
+    zero = np.zeros(a.action_space.shape or (), dtype=np.float32)
     for _ in range(40):
-        oa, ra, ta, _, ia = a.step(np.zeros(28, dtype=np.float32))
+        oa, ra, ta, _, ia = a.step(zero)
         ob, rb, tb, _, ib = b.step(action)
         np.testing.assert_array_equal(oa, ob)
         assert (ra, ta, ia["gains"]) == (rb, tb, ib["gains"])

@@ -36,6 +36,8 @@ __all__ = [
     "CallableAgent",
     "Policy",
     "PolicyAgent",
+    "agent_robot",
+    "check_agent_robot",
     "parse_agent",
     "seed_groups",
 ]
@@ -331,6 +333,45 @@ def seed_groups(names: list[str]) -> dict[str, list[str]]:
         if m:
             groups.setdefault(m.group(1), []).append(n)
     return {k: v for k, v in groups.items() if len(v) >= 2}
+
+
+def agent_robot(agent: Agent) -> str | None:
+    """The robot an agent is bound to, None for any robot.
+
+    An :class:`AnalyticAgent` with a gains preset is bound to the preset's robot, a
+    :class:`PolicyAgent` to its training env's (``robot`` of its env kwargs, else of the
+    registered id's, else the paper's humanoid); the others act on any robot.
+    """
+    if isinstance(agent, AnalyticAgent):
+        return None if agent.preset is None else load_preset(agent.preset).robot
+    if isinstance(agent, PolicyAgent):
+        from etsc_gym.model.described import PAPER_ROBOT
+
+        config = agent._config
+        robot = config.get("env_kwargs", {}).get("robot")
+        if robot is None and config.get("env_id"):
+            import gymnasium as gym
+
+            from etsc_gym.envs.registration import register_envs
+
+            register_envs()
+            try:
+                robot = gym.spec(str(config["env_id"])).kwargs.get("robot")
+            except gym.error.Error:
+                robot = None
+        return str(robot) if robot is not None else PAPER_ROBOT
+    return None
+
+
+def check_agent_robot(name: str, agent: Agent, robot: str) -> None:
+    """ValueError when the agent is bound to another robot than ``robot`` (:func:`agent_robot`)."""
+    bound = agent_robot(agent)
+    if bound is not None and bound != robot:
+        what = "its gains preset" if isinstance(agent, AnalyticAgent) else "its training env"
+        raise ValueError(
+            f"agent {name!r} acts on robot {bound!r} ({what}), but the protocol's robot is "
+            f"{robot!r}; score it on a protocol of robot {bound!r}"
+        )
 
 
 def agent_json(agent: Agent) -> str:

@@ -261,7 +261,9 @@ def register(subparsers: Any) -> None:
             "within --max-com-ratio of the nominal gains', with Optuna's CMA-ES sampler, the "
             "trials as Ray tasks (or --serial). Writes OUT/<controller>_tuned.json (a preset "
             "with its search record), or with several limits OUT/<controller>_tuned_c<100 R>"
-            ".json per limit; OUT/evaluations.jsonl lets an interrupted run resume."
+            ".json per limit; OUT/evaluations.jsonl lets an interrupted run resume. A robot "
+            "protocol (--protocol g1-push-v1) tunes that robot's gains: the names start with "
+            "<robot>_ (g1_osc_tuned) and the preset only loads in that robot's env."
         ),
     )
     t.add_argument(
@@ -273,7 +275,11 @@ def register(subparsers: Any) -> None:
     t.add_argument(
         "--split", choices=SPLITS, default="validation", help="the episodes the search runs on"
     )
-    t.add_argument("--protocol", default="push-v1", help=f"one of {sorted(PROTOCOLS)}")
+    t.add_argument(
+        "--protocol",
+        default="push-v1",
+        help=f"one of {sorted(PROTOCOLS)}; its robot is the preset's robot",
+    )
     t.add_argument(
         "--budget", type=positive_int, default=24, help="trials (the nominal gains included)"
     )

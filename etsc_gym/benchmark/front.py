@@ -29,9 +29,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from etsc_gym.benchmark.tune import preset_name
 from etsc_gym.control.config import CONTROLLERS, Gains
 from etsc_gym.control.presets import PRESET_DIR, GainPreset, load_preset, preset_names
 from etsc_gym.envs.march.spaces import GAIN_NAMES
+from etsc_gym.model.described import PAPER_ROBOT
 
 __all__ = [
     "FrontSettings",
@@ -47,20 +49,27 @@ __all__ = [
 ]
 
 
-def preset_limit(name: str, controller: str) -> float | None:
-    """The CoM limit N / 100 of a preset name ``<controller>_tuned_c<N>`` (None for another)."""
-    m = re.fullmatch(rf"{re.escape(controller)}_tuned_c(\d+)", name)
+def preset_limit(name: str, controller: str, robot: str = PAPER_ROBOT) -> float | None:
+    """The CoM limit N / 100 of a preset name ``<controller>_tuned_c<N>`` (None for another).
+
+    For another robot than the paper's the name is ``<robot>_<controller>_tuned_c<N>``
+    (:func:`etsc_gym.benchmark.tune.preset_name`).
+    """
+    stem = preset_name(controller, robot=robot)
+    m = re.fullmatch(rf"{re.escape(stem)}_c(\d+)", name)
     return None if m is None else int(m.group(1)) / 100.0
 
 
-def limit_presets(controller: str, directory: Path = PRESET_DIR) -> dict[str, float]:
+def limit_presets(
+    controller: str, directory: Path = PRESET_DIR, robot: str = PAPER_ROBOT
+) -> dict[str, float]:
     """The presets ``<controller>_tuned_c<N>`` of ``directory``: name -> CoM limit N / 100.
 
-    Sorted by the limit.
+    Those of ``robot`` (:func:`preset_limit`), sorted by the limit.
     """
     found = {}
     for name in preset_names(directory):
-        limit = preset_limit(name, controller)
+        limit = preset_limit(name, controller, robot)
         if limit is not None:
             found[name] = limit
     return dict(sorted(found.items(), key=lambda kv: (kv[1], kv[0])))
@@ -99,18 +108,24 @@ class FrontSettings:
         if lim is not None and (isinstance(lim, bool) or not isinstance(lim, int) or lim < 1):
             raise ValueError(f"FrontSettings.limit must be None or an int >= 1, got {lim!r}")
         object.__setattr__(self, "directory", Path(self.directory))
-        if not limit_presets(self.controller, self.directory):
+        robot = get_protocol(self.protocol).robot
+        if not limit_presets(self.controller, self.directory, robot):
+            stem = preset_name(self.controller, robot=robot)
             raise ValueError(
-                f"no {self.controller}_tuned_c<N> preset in {self.directory} (registered: "
+                f"no {stem}_c<N> preset in {self.directory} (registered: "
                 f"{list(preset_names(self.directory))}); make them with etsc-gym tune "
-                f"--controller {self.controller} --max-com-ratio R1 R2 ... --install"
+                f"--controller {self.controller} --protocol {self.protocol} --max-com-ratio "
+                "R1 R2 ... --install"
             )
 
     def presets(self) -> dict[str, GainPreset]:
-        """The front's presets by name, by increasing CoM limit."""
+        """The front's presets (of the protocol's robot) by name, by increasing CoM limit."""
+        from etsc_gym.benchmark.protocol import get_protocol
+
+        robot = get_protocol(self.protocol).robot
         return {
             name: load_preset(name, self.directory)
-            for name in limit_presets(self.controller, self.directory)
+            for name in limit_presets(self.controller, self.directory, robot)
         }
 
 

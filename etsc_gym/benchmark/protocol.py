@@ -15,6 +15,13 @@ in the episode's direction (world frame, 0 = +x, the robot's forward; 90 deg = +
 from the onset time of the episode's gait phase for ``push_duration`` seconds
 (:class:`ScheduledPush`, set as the env's ``randomization``). docs/benchmark.md defines the
 protocol in words and says how the impulse levels were calibrated.
+
+A protocol names its robot (``Protocol.robot``: the paper's ``"humanoid"``, or a shipped
+description, ``"g1"``, ``"talos"``): its episodes run ``ETSCMarch-v0`` with ``robot=`` that
+robot, the pushes act on the robot's ``push_body`` (the paper robot's chest) and the gait
+phases' onsets follow its plan's timing. ``g1-push-v1`` and ``talos-push-v1`` are push-v1's
+grid on G1 and Talos with their own calibrated impulse levels (docs/benchmark.md, "The robot
+protocols").
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from etsc_gym.control.planner import MarchConfig
+from etsc_gym.model.described import PAPER_ROBOT
 from etsc_gym.sim.randomization import N_BODIES, EpisodeDraw, Pushes, Randomization
 
 __all__ = [
@@ -35,13 +43,39 @@ __all__ = [
     "PHASES",
     "PROTOCOLS",
     "REALISM_KWARGS",
+    "ROBOT_IMPULSES_NS",
     "SPLITS",
     "BenchEpisode",
     "Protocol",
     "RandomPush",
     "ScheduledPush",
     "get_protocol",
+    "robot_plan",
 ]
+
+#: The push body of the paper robot (its description's ``push_body``).
+PAPER_PUSH_BODY = "chest"
+
+
+def robot_plan(robot: str) -> tuple[float, float, str]:
+    """(T_D [s], T_S [s], push body) of a robot: the paper's, or its description's.
+
+    ValueError naming the shipped robots for anything else. Reads the description file only
+    (no model is built, so it needs no ``robots`` extra).
+    """
+    from etsc_gym.robots.files import load_description, robot_names
+
+    if robot == PAPER_ROBOT:
+        defaults = MarchConfig()
+        return defaults.T_D, defaults.T_S, PAPER_PUSH_BODY
+    names = robot_names()
+    if not isinstance(robot, str) or robot not in names:
+        raise ValueError(f"Protocol.robot must be a shipped robot {list(names)}, got {robot!r}")
+    desc = load_description(robot, check=False)
+    if desc.push_body is None:
+        raise ValueError(f"Protocol.robot {robot!r}: its description names no push_body")
+    return desc.plan.T_D, desc.plan.T_S, desc.push_body
+
 
 #: The splits of a protocol: tuning / model selection, and reporting only.
 SPLITS: tuple[str, ...] = ("validation", "test")
@@ -103,8 +137,8 @@ class ScheduledPush(Randomization):
     """A :class:`Randomization` with one fixed push instead of drawn ones.
 
     The parent's fields draw the masses and the friction as usual (``push_force`` must stay
-    0); :meth:`draw` then adds the push: ``force`` [N] (world x, y, z) on the chest from
-    ``push_time`` [s] for ``push_duration`` [s].
+    0); :meth:`draw` then adds the push: ``force`` [N] (world x, y, z) on ``push_body`` (the
+    paper robot's chest) from ``push_time`` [s] for ``push_duration`` [s].
     """
 
     push_time: float = 1.0
@@ -135,7 +169,9 @@ class ScheduledPush(Randomization):
     ) -> EpisodeDraw:
         """The parent's draw (masses, friction) with the one scheduled push."""
         base = super().draw(rng, episode_duration, touchdown_velocity, n_bodies=n_bodies)
-        pushes = Pushes(np.array([self.push_time]), np.array([self.force]), self.push_duration)
+        pushes = Pushes(
+            np.array([self.push_time]), np.array([self.force]), self.push_duration, self.push_body
+        )
         return replace(base, pushes=pushes)
 
 
@@ -147,7 +183,7 @@ class RandomPush(Randomization):
     0); :meth:`draw` then draws, from the same generator (the env's seeded ``np_random``),
     the impulse ~ U(``impulse_range``) [N s], the direction ~ U(0, 360) [deg] (world frame,
     0 = +x) and the onset ~ U(``onset_range``) [s], and adds one force of magnitude
-    ``impulse / push_duration`` [N] on the chest from the onset for ``push_duration`` [s].
+    ``impulse / push_duration`` [N] on ``push_body`` from the onset for ``push_duration`` [s].
     """
 
     impulse_range: tuple[float, float] = (0.0, 0.0)
@@ -183,7 +219,7 @@ class RandomPush(Randomization):
         onset = float(rng.uniform(*self.onset_range))
         magnitude = impulse / self.push_duration
         force = (magnitude * math.cos(angle), magnitude * math.sin(angle), 0.0)
-        pushes = Pushes(np.array([onset]), np.array([force]), self.push_duration)
+        pushes = Pushes(np.array([onset]), np.array([force]), self.push_duration, self.push_body)
         return replace(base, pushes=pushes)
 
 
@@ -264,6 +300,9 @@ class Protocol:
             (e.g. ``(("action_delay_ticks", 2),)``; empty: the env's defaults, no latency). They
             change the env, not the episodes: a protocol differing from another only here has
             the same episodes (seeds, pushes, draws).
+        robot: the robot the episodes run (``"humanoid"``, the paper's, or a shipped
+            description's name: ``"g1"``, ``"talos"``); the pushes act on its ``push_body``
+            and the onsets follow its plan's T_D and T_S.
     """
 
     name: str
@@ -281,7 +320,9 @@ class Protocol:
     friction_range: tuple[float, float] = (0.5, 1.0)
     order_seed: int = 20261219
     realism: tuple[tuple[str, Any], ...] = ()
+    robot: str = PAPER_ROBOT
     _march: MarchConfig = field(init=False, repr=False, compare=False)
+    _push_body: str = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -299,8 +340,10 @@ class Protocol:
         if spans[0][1] > spans[1][0]:
             raise ValueError("Protocol.seed_base: the splits' seeds overlap")
         object.__setattr__(self, "realism", _realism(self.realism))
-        march = MarchConfig(duration=self.episode_duration)
+        t_d, t_s, push_body = robot_plan(self.robot)
+        march = replace(MarchConfig(duration=self.episode_duration), T_D=t_d, T_S=t_s)
         object.__setattr__(self, "_march", march)
+        object.__setattr__(self, "_push_body", push_body)
         last_onset = max(self.onset_time(p) for p in self.phases)
         if last_onset + self.push_duration > self.episode_duration - march.t_final:
             raise ValueError("Protocol: the pushes must end before the final standing phase")
@@ -324,7 +367,7 @@ class Protocol:
 
     def onset_time(self, phase: str) -> float:
         """The push onset of a gait phase [s] in the protocol's step (see :data:`PHASES`)."""
-        m = MarchConfig(duration=self.episode_duration)
+        m = self._march
         start = m.t_settle + self.step * m.step_period
         kind, frac = next((k, f) for name, k, f in PHASES if name == phase)
         t = start + frac * m.T_D if kind == "D" else start + m.T_D + frac * m.T_S
@@ -372,14 +415,24 @@ class Protocol:
 
     # ------------------------------------------------------------------ the env
     def env_kwargs(self) -> dict[str, Any]:
-        """The ``ETSCMarch-v0`` kwargs of every episode (the agent adds its own)."""
+        """The ``ETSCMarch-v0`` kwargs of every episode (the agent adds its own).
+
+        ``robot`` is among them for a robot other than the paper's (whose env is the default).
+        """
+        robot = {} if self.robot == PAPER_ROBOT else {"robot": self.robot}
         return {
             "episode_duration": self.episode_duration,
             "reset_noise_scale": self.reset_noise_scale,
             "mass_randomization": self.mass_randomization,
             "friction_range": self.friction_range,
             **dict(self.realism),
+            **robot,
         }
+
+    @property
+    def push_body(self) -> str:
+        """The MuJoCo body the pushes act on (the robot's ``push_body``)."""
+        return self._push_body
 
     def randomization(self, episode: BenchEpisode) -> ScheduledPush:
         """The env's `randomization` for an episode: the draws and its one push."""
@@ -391,6 +444,7 @@ class Protocol:
             friction_range=self.friction_range,
             push_time=episode.push_time_s,
             force=(magnitude * math.cos(angle), magnitude * math.sin(angle), 0.0),
+            push_body=self._push_body,
         )
 
     def training_randomization(self) -> RandomPush:
@@ -409,6 +463,7 @@ class Protocol:
             friction_range=self.friction_range,
             impulse_range=(self.impulses_Ns[0], self.impulses_Ns[-1]),
             onset_range=(min(onsets), max(onsets)),
+            push_body=self._push_body,
         )
 
     def min_split_seed(self) -> int:
@@ -420,11 +475,12 @@ class Protocol:
         return {
             "name": self.name,
             "version": self.version,
+            "robot": self.robot,
             "impulses_Ns": list(self.impulses_Ns),
             "directions_deg": list(self.direction_degs),
             "phases": {p: self.onset_time(p) for p in self.phases},
             "push_duration_s": self.push_duration,
-            "push_body": "chest",
+            "push_body": self._push_body,
             "episode_duration_s": self.episode_duration,
             "seeds_per_cell": dict(self.seeds_per_cell),
             "episodes": {s: self.n_episodes(s) for s in SPLITS},
@@ -446,11 +502,43 @@ LATENCY_KWARGS: tuple[tuple[str, Any], ...] = (
     ("observation_history", 2),
 )
 
+#: The robot protocols' seeds per cell: one per split, so that each split is one episode of
+#: every cell (160), to fit the compute of a 2-core machine (docs/benchmark.md).
+ROBOT_SEEDS_PER_CELL: tuple[tuple[str, int], ...] = (("validation", 1), ("test", 1))
+#: The robot protocols' impulse levels [N s], calibrated as push-v1's (docs/benchmark.md, "The
+#: robot protocols"; docs/benchmark/<protocol>/calibration.md).
+ROBOT_IMPULSES_NS: dict[str, tuple[float, ...]] = {
+    "g1": (2.0, 5.0, 8.0, 11.0, 14.0),
+    "talos": (10.0, 20.0, 30.0, 40.0, 50.0),
+}
+
+
+#: The robot protocols' joint noise at reset [rad, rad/s]: push-v1's 0.02 on G1; none on
+#: Talos, which it alone fells at its first lift-off in 15 of 192 calibration episodes, before
+#: any push (docs/benchmark.md, "The robot protocols").
+ROBOT_RESET_NOISE: dict[str, float] = {"g1": 0.02, "talos": 0.0}
+
+
+def _robot_protocol(robot: str) -> Protocol:
+    """``<robot>-push-v1``: push-v1's grid and draws on the robot, its own impulse levels."""
+    return replace(
+        _PUSH_V1,
+        name=f"{robot}-push-v1",
+        robot=robot,
+        impulses_Ns=ROBOT_IMPULSES_NS[robot],
+        seeds_per_cell=ROBOT_SEEDS_PER_CELL,
+        reset_noise_scale=ROBOT_RESET_NOISE[robot],
+    )
+
+
 #: The registered protocols by name. ``push-latency-v1`` is ``push-v1``'s episodes (the same
-#: seeds, pushes and draws) on the latency of ``ETSCMarchPushLatency-v0``.
+#: seeds, pushes and draws) on the latency of ``ETSCMarchPushLatency-v0``; ``g1-push-v1`` and
+#: ``talos-push-v1`` are push-v1's grid (directions, phases, draws, seeds) on G1 and Talos with
+#: their calibrated impulse levels and one seed per cell and split.
 PROTOCOLS: dict[str, Protocol] = {
     "push-v1": _PUSH_V1,
     "push-latency-v1": replace(_PUSH_V1, name="push-latency-v1", realism=LATENCY_KWARGS),
+    **{f"{robot}-push-v1": _robot_protocol(robot) for robot in ROBOT_IMPULSES_NS},
 }
 
 

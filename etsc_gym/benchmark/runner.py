@@ -21,7 +21,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from etsc_gym.benchmark.agents import Agent, agent_json
+from etsc_gym.benchmark.agents import Agent, agent_json, check_agent_robot
 from etsc_gym.benchmark.protocol import BenchEpisode, Protocol
 
 __all__ = ["ENV_ID", "METRIC_KEYS", "run_agents", "run_bench_episode", "safe_name"]
@@ -164,6 +164,8 @@ def run_agents(
         raise ValueError(f"episode indices must be in [0, {total}), got {indices!r}")
     if chunk < 1:
         raise ValueError(f"chunk must be >= 1, got {chunk!r}")
+    for name, agent in agents.items():
+        check_agent_robot(name, agent, protocol.robot)  # before any episode runs
     done: dict[str, dict[int, dict[str, Any]]] = {}
     headers: dict[str, dict[str, Any]] = {}
     jobs: list[tuple[Any, ...]] = []

@@ -41,6 +41,7 @@ from scipy.optimize import isotonic_regression
 
 from etsc_gym.benchmark.agents import seed_groups
 from etsc_gym.benchmark.protocol import Protocol
+from etsc_gym.model.described import PAPER_ROBOT
 from etsc_gym.reports import write_report_files
 from etsc_gym.sim.health import HEALTH_COLUMNS, aggregate_health
 
@@ -446,11 +447,13 @@ def markdown(card: dict[str, Any]) -> str:
     """The scorecard as Markdown tables."""
     proto = card["protocol_definition"]
     partial = " **(partial: --limit)**" if card["partial"] else ""
+    named = proto.get("robot", PAPER_ROBOT)
+    robot = "" if named == PAPER_ROBOT else f"robot `{named}`; "
     lines = [
         f"# Scorecard: protocol `{card['protocol']}` v{card['protocol_version']}, split "
         f"`{card['split']}`{partial}",
         "",
-        f"etsc-gym {card['package_version']}; {card['episodes']} of "
+        f"etsc-gym {card['package_version']}; {robot}{card['episodes']} of "
         f"{card['episodes_in_split']} episodes per agent. Fall rates in % with Wilson 95 % "
         "intervals; J50: the impulse at which half the episodes fall; metric means with 95 % "
         "bootstrap intervals.",

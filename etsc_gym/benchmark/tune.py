@@ -39,10 +39,12 @@ trial). If no trial is within the CoM limit (possible only for a limit below 1),
 the nominal gains, recorded as the fallback. Exponents are rounded to multiples of 1/256
 (exact in float32 and float64, so a preset replays bitwise through either path). The result
 is a :class:`~etsc_gym.control.presets.GainPreset` per limit holding the whole search record,
-named by :func:`preset_name`. Its action is the winner's with 0 for the gains the controller's
-gains action does not act on (:func:`inert_gains`: OSC's ``kd_null`` and ``ki_null``; the
-record keeps the searched action too): a gains preset's ``kd_null`` would set OSC's null
-damping κ, which the searched gains action never changed.
+named by :func:`preset_name` and bound to the protocol's robot (``--protocol g1-push-v1``
+tunes G1's gains into ``g1_<controller>_tuned``, which only G1's env takes). Its action is
+the winner's with 0 for the gains the controller's gains action does not act on
+(:func:`inert_gains`: OSC's ``kd_null`` and ``ki_null``; the record keeps the searched action
+too): a gains preset's ``kd_null`` would set OSC's null damping κ, which the searched gains
+action never changed.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ from typing import Any
 from etsc_gym.control.config import CONTROLLERS, OSC_KINDS
 from etsc_gym.control.presets import PRESET_DIR, GainPreset, write_preset
 from etsc_gym.envs.march.spaces import GAIN_NAMES
+from etsc_gym.model.described import PAPER_ROBOT
 
 __all__ = [
     "ALL_GAINS",
@@ -120,20 +123,25 @@ def parse_gains(names: str | Sequence[str]) -> tuple[str, ...]:
     return tuple(n for n in GAIN_NAMES if n in items)
 
 
-def preset_name(controller: str, max_com_ratio: float | None = None) -> str:
+def preset_name(
+    controller: str, max_com_ratio: float | None = None, robot: str = PAPER_ROBOT
+) -> str:
     """``<controller>_tuned``, or ``<controller>_tuned_c<100 R>`` for the CoM limit R.
 
-    ValueError unless 100 R is a whole number (the name must identify the limit).
+    For a robot other than the paper's the name starts with the robot's: ``g1_osc_tuned``,
+    ``talos_osc_tuned_c110``. ValueError unless 100 R is a whole number (the name must
+    identify the limit).
     """
+    stem = f"{controller}_tuned" if robot == PAPER_ROBOT else f"{robot}_{controller}_tuned"
     if max_com_ratio is None:
-        return f"{controller}_tuned"
+        return stem
     scaled = 100.0 * float(max_com_ratio)
     if not (math.isfinite(scaled) and scaled > 0 and abs(scaled - round(scaled)) < 1e-6):
         raise ValueError(
             "--max-com-ratio: a limit naming a preset must be a positive multiple of 0.01 "
-            f"(the name is {controller}_tuned_c<100 R>), got {max_com_ratio!r}"
+            f"(the name is {stem}_c<100 R>), got {max_com_ratio!r}"
         )
-    return f"{controller}_tuned_c{round(scaled)}"
+    return f"{stem}_c{round(scaled)}"
 
 
 @dataclass(frozen=True)
@@ -181,6 +189,13 @@ class TuneSettings:
             raise ValueError(f"--sigma0 must be a number in (0, 1], got {s0!r}")
         object.__setattr__(self, "sigma0", float(s0))
         object.__setattr__(self, "gains", parse_gains(self.gains))
+
+    @property
+    def robot(self) -> str:
+        """The protocol's robot: the robot the search's episodes run and the preset's."""
+        from etsc_gym.benchmark.protocol import get_protocol
+
+        return get_protocol(self.protocol).robot
 
     def candidates(self) -> list[int]:
         """The split's episodes at its inner impulse levels (not the lowest nor the highest)."""
@@ -492,6 +507,7 @@ def _record(
         "command": s.command(ratios, serial, limit_names),
         "package_version": __version__,
         "settings": asdict(s),
+        "robot": s.robot,
         "searched_gains": list(s.gains),
         "sampler": (
             f"optuna CmaEsSampler(x0=0, sigma0={s.sigma0:g}, popsize={s.popsize()}, "
@@ -567,8 +583,10 @@ def tune_limits(
 
     Each limit's winner is written as OUT/<name>.json after every round (``complete`` true
     after its last) and registered with ``install``. The names are ``preset_name(controller,
-    R)`` (``<controller>_tuned_c<100 R>``) with ``limit_names`` (default: with more than one
-    limit), else ``<controller>_tuned``. Returns (preset, path) per limit, in the given order.
+    R, robot)`` (``<controller>_tuned_c<100 R>``) with ``limit_names`` (default: with more
+    than one limit), else ``<controller>_tuned``, each prefixed ``<robot>_`` for a protocol of
+    another robot than the paper's; the preset records the protocol's robot. Returns (preset,
+    path) per limit, in the given order.
     """
     ratios = [float(r) for r in ratios]
     if not ratios:
@@ -576,10 +594,11 @@ def tune_limits(
     per_limit = [replace(settings, max_com_ratio=r) for r in ratios]  # validates each
     if limit_names is None:
         limit_names = len(ratios) > 1
+    robot = settings.robot
     if limit_names:
-        names = [preset_name(settings.controller, r) for r in ratios]
+        names = [preset_name(settings.controller, r, robot) for r in ratios]
     elif len(ratios) == 1:
-        names = [preset_name(settings.controller)]
+        names = [preset_name(settings.controller, robot=robot)]
     else:
         raise ValueError("several --max-com-ratio limits need their own preset names")
     if len(set(names)) != len(names):
@@ -614,7 +633,11 @@ def tune_limits(
             search, ratios, limit_names, serial, address, evaluations, time.perf_counter() - start
         )
         preset = GainPreset(
-            name=search.name, controller=settings.controller, action=action, search=record
+            name=search.name,
+            controller=settings.controller,
+            action=action,
+            search=record,
+            robot=robot,
         )
         write_preset(preset, out)
         return preset

@@ -372,8 +372,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     "python" (the readable reference); None reads `ETSC_GYM_BACKEND`, else native (Python,
     with a warning, when the compiled module cannot be loaded).
     `gains_preset` names a registered gains preset (`etsc_gym.control.presets`) of the
-    `controller`: its constant gains replace the nominal ones as the gains of the zero
-    action (residual mode: the zero residual is bitwise the preset; gains mode: the
+    `controller` and the `robot`: its constant gains replace the nominal ones as the gains of
+    the zero action (residual mode: the zero residual is bitwise the preset; gains mode: the
     multipliers scale the preset's gains); not with the select mode.
     A bad value raises `ValueError` naming the argument, the value and the valid values; an
     unknown argument is a `TypeError` (the former names `impact_velocity` and
@@ -680,7 +680,7 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return str(model.body(int(model.jnt_bodyid[0])).name)  # the root body
 
     def _base_gains(self, preset: str | None) -> Gains:
-        """The gains of the zero action: the robot's (`Gains()`), or a preset's."""
+        """The gains of the zero action: the robot's (`Gains()`), or a preset's of the robot."""
         if preset is None:
             return robot_gains(self.robot)
         from etsc_gym.control.presets import load_preset
@@ -692,7 +692,8 @@ class ETSCMarchEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                 f"needs controller={found.controller!r} and action_mode 'residual' or 'gains', "
                 f"got controller={self.controller_kind!r}, action_mode={self.action_mode!r}"
             )
-        return found.gains()
+        found.check_robot(self.robot.name)  # ValueError naming the preset's robot
+        return found.gains(robot_gains(self.robot))
 
     # ------------------------------------------------------------------ properties
     @property
