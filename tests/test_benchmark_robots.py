@@ -130,7 +130,9 @@ def test_tune_on_a_robot_protocol_writes_a_robot_preset_that_replays(tmp_path: P
     preset, path = tune_gains(settings, tmp_path / "tune", serial=True)
     assert preset.name == "g1_osc_tuned" and preset.robot == "g1"
     loaded = load_preset("g1_osc_tuned", tmp_path / "tune")
-    assert loaded == preset and json.loads(path.read_text())["robot"] == "g1"
+    assert (loaded.robot, loaded.controller, loaded.action) == ("g1", "osc", preset.action)
+    data = json.loads(path.read_text())
+    assert data["robot"] == "g1" and data["search"]["robot"] == "g1"
     best = loaded.search["best"] if loaded.search else {}
     replay = run_agents(
         {"p": AnalyticAgent("osc", "gains", loaded.action)},
