@@ -42,6 +42,12 @@ def test_instruction_mode_counts_a_short_run() -> None:
     # The env step does the floor's work and more; its Python glue is a fraction of it.
     assert 1.0 < counts["instr_floor_ratio"] < 3.0
     assert counts["instr_env_step"] == pytest.approx(counts["instr_floor_ratio"] * floor)
+    # A batched vector env's step (one compiled call for both envs) costs less per env than a
+    # single env's step, and not less than half of it (the ticks and mj_step are the same).
+    assert 0.5 < counts["instr_vector_vs_env_step"] < 1.0
+    assert counts["instr_vector_env_step"] == pytest.approx(
+        counts["instr_vector_vs_env_step"] * counts["instr_env_step"]
+    )
 
 
 def test_format_names_the_robot_and_reads_its_keys() -> None:

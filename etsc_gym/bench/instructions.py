@@ -17,10 +17,16 @@ zero action, from ``reset(seed=0)``):
   control tick, 10 per env step) of each controller at the recorded states;
 - ``mujoco``: the 20 ``mj_step`` of each env step (the native ``Stepper``, 2 per tick) with
   the recorded torques, from each step's recorded MuJoCo state; the state's restore
-  (``mj_setState`` + ``mj_forward``) is measured on its own (``restore``) and subtracted.
+  (``mj_setState`` + ``mj_forward``) is measured on its own (``restore``) and subtracted;
+- ``vector_step``: N steps of a 2-env ``ETSCMarchVectorEnv`` (batched, one thread: one
+  compiled call per vector step), counted per env step (``instr_vector_env_step``).
 
 The floor of an env step is 10 IDC ticks plus its 20 ``mj_step``, as in ``bench_floor``; the
-ratio env step / floor in instructions is the figure to read beside the timed one. Counts
+ratio env step / floor in instructions is the figure to read beside the timed one, and
+``instr_vector_vs_env_step`` (a batched vector env's instructions per env step over a single
+env's) what one compiled call per vector step saves. The floor's regions call the tick and
+``mj_step`` from Python, so the floor includes 30 binding calls per env step that a batched
+step does not make: a batched env step can cost less than that floor. Counts
 repeat to well under 1 % from run to run (the Python side too, with ``PYTHONHASHSEED=0``).
 """
 
@@ -50,6 +56,7 @@ _MARKER = "os_getppid"
 _TOTAL_RE = re.compile(r"^(?:summary|totals):\s+(\d+)", re.MULTILINE)
 _TICKS_PER_STEP = 10  # control ticks per env step (500 Hz under 50 Hz steps)
 _MJ_STEPS_PER_TICK = 2  # MuJoCo at 1 kHz
+_VECTOR_ENVS = 2  # the vector_step region's envs
 
 
 def valgrind_available() -> str | None:
@@ -93,6 +100,7 @@ def bench_instructions(n_steps: int = INSTRUCTION_STEPS, robot: str = "humanoid"
 
     keys = [f"instr_tick_{c}" for c in CONTROLLERS]
     keys += ["instr_env_step", "instr_mj_step", "instr_floor", "instr_floor_ratio"]
+    keys += ["instr_vector_env_step", "instr_vector_vs_env_step"]
     ok, why = native_available()
     if valgrind is None or not ok:
         reason = "valgrind is not installed (apt-get install valgrind)" if ok else why
@@ -134,6 +142,8 @@ def bench_instructions(n_steps: int = INSTRUCTION_STEPS, robot: str = "humanoid"
     result["instr_mj_step"] = mj
     result["instr_floor"] = floor
     result["instr_floor_ratio"] = result["instr_env_step"] / floor
+    result["instr_vector_env_step"] = counts["vector_step"] / (_VECTOR_ENVS * n_steps)
+    result["instr_vector_vs_env_step"] = result["instr_vector_env_step"] / result["instr_env_step"]
     if robot != "humanoid":
         result = {f"{key}_{robot}": value for key, value in result.items()}
     return result
@@ -157,6 +167,8 @@ def format_instructions(results: dict[str, Any], robot: str = "humanoid") -> lis
         f"  env step                 {_millions(get('instr_env_step'))}",
         f"  floor (10 IDC ticks + 20 mj_step) {_millions(get('instr_floor'))}",
         f"  env step / floor         {_ratio(get('instr_floor_ratio'))}",
+        f"  batched vector env step  {_millions(get('instr_vector_env_step'))} per env",
+        f"  batched / single env step  {_ratio(get('instr_vector_vs_env_step'))}",
     ]
     return lines
 
@@ -180,6 +192,7 @@ def _worker(n_steps: int, robot: str) -> list[str]:
     from etsc_gym.bench.floor import tick_inputs
     from etsc_gym.control.config import CONTROLLERS
     from etsc_gym.control.native import NativeController
+    from etsc_gym.envs.vector import ETSCMarchVectorEnv
 
     env = make_march_env("native", robot)
     sim = env.unwrapped.sim
@@ -214,6 +227,10 @@ def _worker(n_steps: int, robot: str) -> list[str]:
         c: NativeController(sim.robot, dataclasses.replace(sim.controller.config, kind=c))._core
         for c in CONTROLLERS
     }
+    vec = ETSCMarchVectorEnv(_VECTOR_ENVS, num_threads=1, backend="native", robot=robot)
+    actions = np.zeros((_VECTOR_ENVS, *action.shape), dtype=action.dtype)
+    vec.reset(seed=0)
+    vec.step(actions)
     names: list[str] = []
 
     def region(name: str) -> None:
@@ -241,7 +258,11 @@ def _worker(n_steps: int, robot: str) -> list[str]:
         for _ in range(_TICKS_PER_STEP):
             stepper.step(torques[k])
             k += 1
+    region("vector_step")
+    for _ in range(n_steps):
+        vec.step(actions)
     region("end")
+    vec.close()
     env.close()
     return names[:-1]
 

@@ -39,8 +39,8 @@ finishes the experiment.
 
 from __future__ import annotations
 
-import math
 import json
+import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
