@@ -55,9 +55,12 @@ def test_format_names_the_robot_and_reads_its_keys() -> None:
     from etsc_gym.bench.instructions import format_instructions
 
     keys = [f"instr_tick_{c}" for c in CONTROLLERS]
-    keys += ["instr_mj_step", "instr_env_step", "instr_floor"]
-    counts = {f"{k}_g1": 2e6 for k in keys} | {"instr_floor_ratio_g1": 1.5, "instr_steps_g1": 3}
+    keys += ["instr_mj_step", "instr_env_step", "instr_floor", "instr_vector_env_step"]
+    ratios = {"instr_floor_ratio_g1": 1.5, "instr_vector_vs_env_step_g1": 0.75}
+    counts = {f"{k}_g1": 2e6 for k in keys} | ratios | {"instr_steps_g1": 3}
     lines = format_instructions(counts, "g1")
     assert lines[0].startswith("instructions, g1") and "3 env steps" in lines[0]
-    assert all("2.000 M" in line for line in lines[1:-1]) and "1.500" in lines[-1]
+    counted = [line for line in lines[1:] if " M" in line]
+    assert len(counted) == len(keys) and all("2.000 M" in line for line in counted)
+    assert "1.500" in lines[-3] and "0.750" in lines[-1]
     assert "not run" in format_instructions(counts, "talos")[1]
