@@ -408,12 +408,13 @@ def test_bench_ppo_without_sb3_names_the_extra(monkeypatch: pytest.MonkeyPatch) 
     """Without stable-baselines3 every PPO figure says to install the rl extra."""
     import sys
 
-    from etsc_gym.bench.ppo import bench_ppo
+    from etsc_gym.bench.ppo import PPO_ENVS, PPO_KEYS, bench_ppo
 
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     res = bench_ppo(64)
     figures = {k: v for k, v in res.items() if k != "ppo_steps"}
-    assert len(figures) == 5
+    # Each PPO run's figures and the two ratios (to Humanoid-v5, 2 threaded envs to 1 env).
+    assert len(figures) == len(PPO_ENVS) * len(PPO_KEYS) + 2
     assert all("needs the rl extra" in v and "[rl]" in v for v in figures.values())
 
 
