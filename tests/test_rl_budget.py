@@ -187,6 +187,19 @@ def test_short_ppo_run_writes_lambda_trajectory(
     assert config_from_dict(saved) == config
 
 
+def test_budget_run_evaluates_within_the_run(tmp_path: Path) -> None:
+    """Under a budget the in-run evaluation syncs its normalization and records the env's reward."""
+    config = TrainConfig(
+        **{**TWO_ROLLOUTS, "eval_every": 256}, checkpoint_every=10**6, eval_episodes=1
+    )
+    out = train(config, tmp_path / "run", progress_bar=False)
+    evals = np.load(out / "eval" / "evaluations.npz")
+    assert list(evals["timesteps"]) == [256, 512]
+    # The evaluation's returns are unshaped: a standing ETSCMarch-v0 step earns at least 2.
+    assert np.all(evals["results"] >= 2.0 * evals["ep_lengths"])
+    assert (out / "best" / "best_model.zip").is_file()
+
+
 def test_invalid_budgets_raise_naming_the_field() -> None:
     """A bad budget setting raises a ValueError naming its field (CostBudget's, TrainConfig's)."""
     cases: list[tuple[dict[str, Any], str]] = [

@@ -571,6 +571,11 @@ def train(
         env = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=config.gamma)
         model = build_model(config, env, out)
         reset_num_timesteps = True
+    if shaping is not None:
+        # The evaluation env mirrors the training env's wrappers: SB3's EvalCallback syncs the
+        # normalization by walking both chains in step. Its returns are the Monitors' below,
+        # the env's own reward; its λ is the training's (read, never updated here).
+        eval_env = CostShapingVecEnv(eval_env, shaping.multiplier)
     eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
     per_env = max(1, config.n_envs)
     budget_callbacks: list[BaseCallback] = []
