@@ -219,7 +219,7 @@ def test_smoke_curve_and_selection(smoke: dict[str, Any]) -> None:
 def test_smoke_best_agent_and_aggregate(smoke: dict[str, Any]) -> None:
     """The best analytic agent is the validation-best candidate; P(improvement) is in its CI."""
     refs = smoke["references"]
-    best = smoke["best_analytic_agent"]
+    best = smoke["best_analytic_agent"]["name"]
     key = {
         n: (r["validation"]["falls"], r["validation"]["com_error_rms_m"]) for n, r in refs.items()
     }
@@ -262,10 +262,14 @@ def test_smoke_front_verdicts_are_the_paired_scores_of_the_test_records(
             expected = front_verdict(paired_scores(mine, load_records(test_dir, point), point))
             assert row["vs_front"][point] == expected
         assert row["front_met"] == all(v["met"] for v in row["vs_front"].values())
+    best = smoke["best_analytic_agent"]["name"]
     for point in front:
-        assert smoke["beats_references_every_seed"][point] == all(
-            r["vs_front"][point]["met"] for r in smoke["seeds"]
-        )
+        met = all(r["vs_front"][point]["met"] for r in smoke["seeds"])
+        assert smoke["front"]["points"][point]["met_every_seed"] == met
+        if point != best:
+            assert smoke["beats_references_every_seed"][point] == met
+    # The best analytic agent keeps the every-seed target even when it is a front point.
+    assert smoke["beats_references_every_seed"][best] == smoke["target_met_every_seed"]
     assert (Path(smoke["_out"]) / "front_position.png").is_file()
 
 

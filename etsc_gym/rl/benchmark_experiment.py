@@ -527,9 +527,10 @@ def run_benchmark_experiment(
         "aggregate": aggregate,
         "target_met": bool(target_every_seed and aggregate is not None and aggregate["above_half"]),
         "references": references,
+        # A front point that is also the best analytic agent keeps the stricter criterion.
         "beats_references_every_seed": {
-            best: target_every_seed,
             **{p: all(s["vs_front"][p]["met"] for s in seeds) for p in config.front},
+            best: target_every_seed,
         },
         "front": {
             "rule": (
@@ -542,6 +543,7 @@ def run_benchmark_experiment(
                     "spec": candidates[p].describe(),
                     "validation": val_candidates[p],
                     "test": card["agents"][p],
+                    "met_every_seed": all(s["vs_front"][p]["met"] for s in seeds),
                 }
                 for p in config.front
             },
