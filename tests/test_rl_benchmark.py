@@ -219,7 +219,7 @@ def test_smoke_curve_and_selection(smoke: dict[str, Any]) -> None:
 def test_smoke_best_agent_and_aggregate(smoke: dict[str, Any]) -> None:
     """The best analytic agent is the validation-best candidate; P(improvement) is in its CI."""
     refs = smoke["references"]
-    best = smoke["best_analytic_agent"]["name"]
+    best = smoke["best_analytic_agent"]
     key = {
         n: (r["validation"]["falls"], r["validation"]["com_error_rms_m"]) for n, r in refs.items()
     }
