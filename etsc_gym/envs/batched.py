@@ -1,4 +1,4 @@
-"""The batched vector step: N ``ETSCMarchEnv`` steps in one compiled call (issue 30).
+"""The batched vector step: N ``ETSCMarchEnv`` steps in one compiled call.
 
 :class:`BatchedSteps` drives ``etsc_gym._native.BatchStepper``: the N envs' actions go in as one
 (N, A) array and the observations, rewards, terminations, truncations and info values come back

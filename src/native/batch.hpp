@@ -1,4 +1,4 @@
-// One compiled call per vector step (issue 30): N environment steps of ETSCMarch-v0 on a pool of
+// One compiled call per vector step: N environment steps of ETSCMarch-v0 on a pool of
 // std::thread workers, without the GIL. For each env the twin of ETSCMarchEnv._step in
 // etsc_gym/envs/march/env.py for the configurations the batch takes (BatchEnvConfig): the action
 // clipped and mapped (residual, gains, select), the ticks and the step summary (run_ticks,
