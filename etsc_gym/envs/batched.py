@@ -343,7 +343,8 @@ class BatchedSteps:
             controller,
             noise,
         )
-        if skip.any():
+        skipped = True in skip.tolist()  # (ndarray.any costs 10x more on a few envs)
+        if skipped:
             stepped = ~skip
             self._terminated[stepped] = terminated[stepped]
             for i in np.flatnonzero(stepped).tolist():
@@ -361,7 +362,7 @@ class BatchedSteps:
             if not self._terminated[i] and not truncated[i]:
                 self.sync(i)
                 self._set_plan(i)
-        infos = None if skip.any() or errors else self._batched_infos()
+        infos = None if skipped or errors else self._batched_infos()
         return obs.copy(), rewards, terminated, truncated, infos
 
     def _failed_step(self, i: int, message: str, obs: np.ndarray, rewards: np.ndarray) -> None:
@@ -423,30 +424,26 @@ class BatchedSteps:
         rows of the compiled step's info arrays, and fresh arrays for the rest.
         """
         info_f, info_i, info_b, push, gains, controller, status = self._last
-        n = self.num_envs
-        masks = list(np.ones((len(self._layout) + len(GAIN_NAMES), n), dtype=np.bool_))
+        n_keys, n_gains = len(self._layout), len(GAIN_NAMES)
+        masks = list(np.ones((n_keys + n_gains, self.num_envs), dtype=np.bool_))
         kinds = self._kinds
         names = [kinds[i][c] for i, c in enumerate(controller.tolist())]
-        gain_values = list(gains.T.copy())
-        gain_masks = masks[len(self._layout) :]
-        gain_info = dict(
-            zip(
-                self._gain_keys,
-                [x for pair in zip(gain_values, gain_masks, strict=True) for x in pair],
-                strict=True,
-            )
-        )
+        gain_items: list[Any] = [None] * (2 * n_gains)  # value, mask, value, mask, ...
+        gain_items[0::2] = list(gains.T.copy())
+        gain_items[1::2] = masks[n_keys:]
         rows = [
             *info_f,
             *info_i,
             *info_b,
             np.array(status, dtype=object),
             np.array(names, dtype=object),
-            gain_info,
+            dict(zip(self._gain_keys, gain_items, strict=True)),
             push,
         ]
-        values = [x for j, m in zip(self._info_source, masks, strict=False) for x in (rows[j], m)]
-        return dict(zip(self._info_keys, values, strict=True))
+        items: list[Any] = [None] * (2 * n_keys)
+        items[0::2] = [rows[j] for j in self._info_source]
+        items[1::2] = masks[:n_keys]
+        return dict(zip(self._info_keys, items, strict=True))
 
     def env_info(self, i: int) -> dict[str, Any]:
         """Env i's info dict of the last step, as the env's own step returns it."""

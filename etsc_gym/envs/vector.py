@@ -320,7 +320,7 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise RuntimeError("step: call reset() before step()")
         skip = np.zeros((self.num_envs,), dtype=np.bool_)
         resets: dict[int, dict[str, Any]] = {}
-        if mode == AutoresetMode.NEXT_STEP and self._autoreset_envs.any():
+        if mode == AutoresetMode.NEXT_STEP and True in self._autoreset_envs.tolist():
             skip = self._autoreset_envs.copy()
             for i in np.flatnonzero(skip).tolist():
                 batch.sync(i)

@@ -714,8 +714,8 @@ class MarchSimulation:
     def _tick_plan(self, n: int) -> TickPlan:
         """The plan of the ticks from now on: the current one while it covers n more ticks.
 
-        Else a new one from now on (:func:`etsc_gym.sim.tick_plan.tick_plan`: max(n, 256) + 2
-        ticks, whatever the episode's length).
+        Else a new one from now on (:func:`etsc_gym.sim.tick_plan.tick_plan`: max(n,
+        PLAN_CHUNK) + 2 ticks, whatever the episode's length).
         """
         plan = self._plan
         if plan is not None and plan.covers(self._tick, n):

@@ -16,8 +16,10 @@ import numpy as np
 from etsc_gym.control.planner import MarchPlanner
 from etsc_gym.sim.randomization import Pushes
 
-#: Ticks a plan covers at least (0.5 s at 500 Hz).
-PLAN_CHUNK = 256
+#: Ticks a plan covers at least (about 2 s at 500 Hz, 102 env steps of 10 ticks). Making a plan
+#: costs about 0.13 ms plus 0.3 µs per tick in Python: a longer one is made less often, so it
+#: holds the GIL less per step (docs/speed.md); its 1,026 rows of references are 0.6 MB.
+PLAN_CHUNK = 1024
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,6 +11,7 @@
 #include <nanobind/stl/vector.h>
 
 #include "batch.hpp"
+#include "checked.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -20,42 +21,25 @@ const etsc::Stepper &stepper_of(nb::handle stepper);  // sim_bindings.cpp
 
 namespace {
 
-using Array1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Array2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using Array3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
-using Index1 = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Flags1 = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Flags2 = nb::ndarray<const uint8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using Bools1 = nb::ndarray<const bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using OutF2 = nb::ndarray<float, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using OutI2 = nb::ndarray<int64_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using OutB1 = nb::ndarray<bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using OutB2 = nb::ndarray<bool, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using OutC1 = nb::ndarray<int32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-
-void need(bool ok, const std::string &msg) {
-  if (!ok) throw std::invalid_argument(msg);
-}
-
-std::string str(size_t x) { return std::to_string(x); }
+using namespace etsc::checked;
 
 std::vector<double> finite_vector(const char *name, const Array1 &a, size_t size) {
-  need(a.shape(0) == size,
-       std::string(name) + " must have shape (" + str(size) + ",), got (" + str(a.shape(0)) + ",)");
+  ETSC_NEED(a.shape(0) == size,
+            std::string(name) + " must have shape (" + str(size) + ",), got (" + str(a.shape(0)) +
+                ",)");
   std::vector<double> out(a.data(), a.data() + size);
-  for (double x : out) need(std::isfinite(x), std::string(name) + " must be finite");
+  ETSC_NEED(all_finite(out.data(), size), std::string(name) + " must be finite");
   return out;
 }
 
 std::vector<int> index_vector(const char *name, const Index1 &a, size_t size, long limit) {
-  need(a.shape(0) == size,
-       std::string(name) + " must have shape (" + str(size) + ",), got (" + str(a.shape(0)) + ",)");
+  ETSC_NEED(a.shape(0) == size,
+            std::string(name) + " must have shape (" + str(size) + ",), got (" + str(a.shape(0)) +
+                ",)");
   std::vector<int> out(size);
   for (size_t k = 0; k < size; ++k) {
-    need(a.data()[k] >= 0 && a.data()[k] < limit,
-         std::string(name) + " must hold indices in [0, " + std::to_string(limit) + ")");
+    ETSC_NEED(a.data()[k] >= 0 && a.data()[k] < limit,
+              std::string(name) + " must hold indices in [0, " + std::to_string(limit) + ")");
     out[k] = static_cast<int>(a.data()[k]);
   }
   return out;
@@ -83,9 +67,9 @@ struct PyBatch {
       : batch(n, threads), keep_controllers(n), keep_stepper(n), keep_plan(n), has_plan(n, false) {}
 
   int env(int i) const {
-    need(i >= 0 && i < batch.num_envs(),
-         "env index must be in [0, " + std::to_string(batch.num_envs()) + "), got " +
-             std::to_string(i));
+    ETSC_NEED(i >= 0 && i < batch.num_envs(),
+              "env index must be in [0, " + std::to_string(batch.num_envs()) + "), got " +
+                  std::to_string(i));
     return i;
   }
 
@@ -97,13 +81,13 @@ struct PyBatch {
               const Array1 &low, const Array1 &high, int gait_at, int planned_at,
               int measured_at, const Index1 &joint_qpos, const Index1 &joint_qvel, int pelvis) {
     env(i);
-    need(action_mode >= 0 && action_mode <= 2,
-         "action_mode must be 0 (residual), 1 (gains) or 2 (select), got " +
-             std::to_string(action_mode));
+    ETSC_NEED(action_mode >= 0 && action_mode <= 2,
+              "action_mode must be 0 (residual), 1 (gains) or 2 (select), got " +
+                  std::to_string(action_mode));
     const size_t n_ctl = nb::len(cores);
-    need(action_mode == 2 ? n_ctl == 3 : n_ctl == 1,
-         "cores must hold 3 controllers (kdc, idc, osc) in select mode, else 1, got " +
-             str(n_ctl));
+    ETSC_NEED(action_mode == 2 ? n_ctl == 3 : n_ctl == 1,
+              "cores must hold 3 controllers (kdc, idc, osc) in select mode, else 1, got " +
+                  str(n_ctl));
     etsc::BatchEnvConfig C;
     std::vector<nb::object> keep;
     for (nb::handle core : cores) {
@@ -113,11 +97,11 @@ struct PyBatch {
     const etsc::Stepper &st = stepper_of(stepper);
     const etsc::RobotModel &robot = C.controllers[0]->robot();
     for (etsc::Controller *c : C.controllers) {
-      need(c->robot().nv() == robot.nv() && c->robot().n() == robot.n(),
-           "the controllers must be of one robot");
+      ETSC_NEED(c->robot().nv() == robot.nv() && c->robot().n() == robot.n(),
+                "the controllers must be of one robot");
     }
-    need(st.m->nu == robot.n() && st.m->nv == robot.nv() && st.m->nq == robot.model.nq,
-         "the controllers' robot is not the stepper's MjModel");
+    ETSC_NEED(st.m->nu == robot.n() && st.m->nv == robot.nv() && st.m->nq == robot.model.nq,
+              "the controllers' robot is not the stepper's MjModel");
     const int nv = robot.nv(), n = robot.n(), r = robot.r();
     C.stepper = &st;
     C.action_mode = action_mode;
@@ -125,19 +109,19 @@ struct PyBatch {
     C.residual_scales = finite_vector("residual_scales", residual_scales, nv);
     const std::vector<double> g = finite_vector("nominal_gains", nominal_gains, etsc::N_GAINS);
     std::copy(g.begin(), g.end(), C.nominal.begin());
-    need(std::isfinite(gain_range) && gain_range >= 1.0, "gain_range must be finite and >= 1");
+    ETSC_NEED(std::isfinite(gain_range) && gain_range >= 1.0, "gain_range must be finite and >= 1");
     C.gain_range = gain_range;
     const std::vector<int> kp = index_vector("kp_gain", kp_gain, 24, etsc::N_GAINS);
     const std::vector<int> kd = index_vector("kd_gain", kd_gain, 24, etsc::N_GAINS);
     std::copy(kp.begin(), kp.end(), C.kp_gain.begin());
     std::copy(kd.begin(), kd.end(), C.kd_gain.begin());
     C.tau_max = finite_vector("tau_max", tau_max, n);
-    for (double x : C.tau_max) need(x > 0.0, "tau_max must be > 0");
-    need(ticks_per_step >= 1, "ticks_per_step must be >= 1");
+    for (double x : C.tau_max) ETSC_NEED(x > 0.0, "tau_max must be > 0");
+    ETSC_NEED(ticks_per_step >= 1, "ticks_per_step must be >= 1");
     C.ticks_per_step = ticks_per_step;
-    need(n_steps >= 1, "n_steps must be >= 1");
+    ETSC_NEED(n_steps >= 1, "n_steps must be >= 1");
     C.n_steps = n_steps;
-    need(time_limit >= 0, "time_limit must be >= 0 (0: none)");
+    ETSC_NEED(time_limit >= 0, "time_limit must be >= 0 (0: none)");
     C.time_limit = time_limit;
     C.terminate_on_qp_failure = terminate_on_qp_failure;
     const std::vector<double> w = finite_vector("weights", weights, 6);
@@ -148,24 +132,25 @@ struct PyBatch {
     C.w_healthy = w[4];
     C.w_fall = w[5];
     C.saturated = saturated;
-    need(push_body >= -1 && push_body < st.m->nbody,
-         "push_body must be -1 (no pushes) or a body id < " + std::to_string(st.m->nbody));
+    ETSC_NEED(push_body >= -1 && push_body < st.m->nbody,
+              "push_body must be -1 (no pushes) or a body id < " + std::to_string(st.m->nbody));
     C.push_body = push_body;
     C.scaled_stop = 48 + 2 * r + 2 * n + 6;
     C.obs_dim = C.scaled_stop + 6;
     C.divisors = finite_vector("divisors", divisors, C.scaled_stop);
-    for (double x : C.divisors) need(x != 0.0, "divisors must not be 0");
+    for (double x : C.divisors) ETSC_NEED(x != 0.0, "divisors must not be 0");
     C.low = finite_vector("low", low, C.obs_dim);
     C.high = finite_vector("high", high, C.obs_dim);
-    need(gait_at == C.scaled_stop && planned_at == gait_at + 2 && measured_at == planned_at + 2,
-         "the observation's gait_phase, planned_contact and measured_contact must follow the "
-         "scaled fields (at " + std::to_string(C.scaled_stop) + ", +2, +4)");
+    ETSC_NEED(gait_at == C.scaled_stop && planned_at == gait_at + 2 &&
+                  measured_at == planned_at + 2,
+              "the observation's gait_phase, planned_contact and measured_contact must follow the "
+              "scaled fields (at " + std::to_string(C.scaled_stop) + ", +2, +4)");
     C.gait_at = gait_at;
     C.planned_at = planned_at;
     C.measured_at = measured_at;
     C.joint_qpos = index_vector("joint_qpos", joint_qpos, n, st.m->nq);
     C.joint_qvel = index_vector("joint_qvel", joint_qvel, n, st.m->nv);
-    need(pelvis >= 0 && pelvis < st.m->nbody, "pelvis must be a body id");
+    ETSC_NEED(pelvis >= 0 && pelvis < st.m->nbody, "pelvis must be a body id");
     C.pelvis = pelvis;
     batch.config(i) = std::move(C);
     keep_controllers[i] = std::move(keep);
@@ -181,24 +166,23 @@ struct PyBatch {
                 const Array3 &feet, const Array2 &push, const Flags1 &push_on,
                 const Array1 &gait_phase, long tick0) {
     env(i);
-    need(batch.attached(i), "env " + std::to_string(i) + " is not attached");
+    ETSC_NEED(batch.attached(i), "env " + std::to_string(i) + " is not attached");
     const size_t rows = times.shape(0);
-    need(rows >= 2, "the plan needs at least 2 rows");
-    need(refs.shape(0) == rows && refs.shape(1) == static_cast<size_t>(etsc::REF_SIZE),
-         "refs must have shape (" + str(rows) + ", " + std::to_string(etsc::REF_SIZE) + ")");
-    need(planned.shape(0) == rows && planned.shape(1) == 2,
-         "planned must have shape (" + str(rows) + ", 2)");
-    need(feet.shape(0) == rows && feet.shape(1) == 2 && feet.shape(2) == 3,
-         "feet must have shape (" + str(rows) + ", 2, 3)");
-    need(push.shape(0) == rows && push.shape(1) == 3, "push must have shape (" + str(rows) + ", 3)");
-    need(push_on.shape(0) == rows, "push_on must have shape (" + str(rows) + ",)");
-    need(gait_phase.shape(0) == rows, "gait_phase must have shape (" + str(rows) + ",)");
-    need(tick0 >= 0, "tick0 must be >= 0");
-    for (size_t k = 0; k < rows * etsc::REF_SIZE; ++k) {
-      need(std::isfinite(refs.data()[k]), "refs must be finite");
-    }
-    for (size_t k = 0; k < rows * 3; ++k) need(std::isfinite(push.data()[k]), "push must be finite");
-    for (size_t k = 0; k < rows * 6; ++k) need(std::isfinite(feet.data()[k]), "feet must be finite");
+    ETSC_NEED(rows >= 2, "the plan needs at least 2 rows");
+    ETSC_NEED(refs.shape(0) == rows && refs.shape(1) == static_cast<size_t>(etsc::REF_SIZE),
+              "refs must have shape (" + str(rows) + ", " + std::to_string(etsc::REF_SIZE) + ")");
+    ETSC_NEED(planned.shape(0) == rows && planned.shape(1) == 2,
+              "planned must have shape (" + str(rows) + ", 2)");
+    ETSC_NEED(feet.shape(0) == rows && feet.shape(1) == 2 && feet.shape(2) == 3,
+              "feet must have shape (" + str(rows) + ", 2, 3)");
+    ETSC_NEED(push.shape(0) == rows && push.shape(1) == 3,
+              "push must have shape (" + str(rows) + ", 3)");
+    ETSC_NEED(push_on.shape(0) == rows, "push_on must have shape (" + str(rows) + ",)");
+    ETSC_NEED(gait_phase.shape(0) == rows, "gait_phase must have shape (" + str(rows) + ",)");
+    ETSC_NEED(tick0 >= 0, "tick0 must be >= 0");
+    ETSC_NEED(all_finite(refs.data(), rows * etsc::REF_SIZE), "refs must be finite");
+    ETSC_NEED(all_finite(push.data(), rows * 3), "push must be finite");
+    ETSC_NEED(all_finite(feet.data(), rows * 6), "feet must be finite");
     etsc::BatchEnvState &S = batch.state(i);
     S.plan.times = times.data();
     S.plan.refs = refs.data();
@@ -217,16 +201,16 @@ struct PyBatch {
                    const Array2 &gains, const Index1 &failures0, std::optional<Array1> errors,
                    bool has_measured, bool left, bool right, const Array1 &wrenches) {
     env(i);
-    need(batch.attached(i), "env " + std::to_string(i) + " is not attached");
+    ETSC_NEED(batch.attached(i), "env " + std::to_string(i) + " is not attached");
     const etsc::BatchEnvConfig &C = batch.config(i);
     const size_t n_ctl = C.controllers.size();
     const int r = C.controllers[0]->robot().r();
-    need(tick >= 0 && steps >= 0, "tick and steps must be >= 0");
-    need(active >= 0 && static_cast<size_t>(active) < n_ctl,
-         "active must be in [0, " + str(n_ctl) + ")");
-    need(gains.shape(0) == n_ctl && gains.shape(1) == static_cast<size_t>(etsc::N_GAINS),
-         "gains must have shape (" + str(n_ctl) + ", " + std::to_string(etsc::N_GAINS) + ")");
-    need(failures0.shape(0) == n_ctl, "failures0 must have shape (" + str(n_ctl) + ",)");
+    ETSC_NEED(tick >= 0 && steps >= 0, "tick and steps must be >= 0");
+    ETSC_NEED(active >= 0 && static_cast<size_t>(active) < n_ctl,
+              "active must be in [0, " + str(n_ctl) + ")");
+    ETSC_NEED(gains.shape(0) == n_ctl && gains.shape(1) == static_cast<size_t>(etsc::N_GAINS),
+              "gains must have shape (" + str(n_ctl) + ", " + std::to_string(etsc::N_GAINS) + ")");
+    ETSC_NEED(failures0.shape(0) == n_ctl, "failures0 must have shape (" + str(n_ctl) + ",)");
     const std::vector<double> w = finite_vector("wrenches", wrenches, 12);
     etsc::BatchEnvState &S = batch.state(i);
     S.tick = tick;
@@ -241,8 +225,8 @@ struct PyBatch {
     S.has_errors = errors.has_value();
     S.errors.assign(48 + r, 0.0);
     if (errors) {
-      need(errors->shape(0) == static_cast<size_t>(48 + r),
-           "errors must have shape (" + std::to_string(48 + r) + ",)");
+      ETSC_NEED(errors->shape(0) == static_cast<size_t>(48 + r),
+                "errors must have shape (" + std::to_string(48 + r) + ",)");
       std::copy(errors->data(), errors->data() + 48 + r, S.errors.begin());
     }
     S.has_measured = has_measured;
@@ -271,15 +255,15 @@ struct PyBatch {
                  OutB1 terminated, OutB1 truncated, Out2 info_f, OutI2 info_i, OutB2 info_b,
                  Out2 push_force, Out2 gains, OutC1 controller, std::optional<Array2> noise) {
     const size_t N = batch.num_envs();
-    need(skip.shape(0) == N, "skip must have shape (" + str(N) + ",)");
+    ETSC_NEED(skip.shape(0) == N, "skip must have shape (" + str(N) + ",)");
     int dim = -1, obs_dim = -1;
     for (size_t i = 0; i < N; ++i) {
       if (skip.data()[i]) continue;
-      need(batch.attached(i) && has_plan[i],
-           "env " + str(i) + " has no configuration or plan (attach, set_plan)");
+      ETSC_NEED(batch.attached(i) && has_plan[i],
+                "env " + str(i) + " has no configuration or plan (attach, set_plan)");
       const etsc::BatchEnvConfig &C = batch.config(i);
-      need(dim < 0 || (dim == C.action_dim && obs_dim == C.obs_dim),
-           "the envs must have one action and observation size");
+      ETSC_NEED(dim < 0 || (dim == C.action_dim && obs_dim == C.obs_dim),
+                "the envs must have one action and observation size");
       dim = C.action_dim;
       obs_dim = C.obs_dim;
       const etsc::BatchEnvState &S = batch.state(i);
@@ -289,40 +273,40 @@ struct PyBatch {
       }
     }
     if (dim < 0) return nb::make_tuple(nb::list(), nb::list(), nb::list(), nb::list());
-    need(actions.shape(0) == N && actions.shape(1) == static_cast<size_t>(dim),
-         "actions must have shape (" + str(N) + ", " + std::to_string(dim) + "), got (" +
-             str(actions.shape(0)) + ", " + str(actions.shape(1)) + ")");
+    ETSC_NEED(actions.shape(0) == N && actions.shape(1) == static_cast<size_t>(dim),
+              "actions must have shape (" + str(N) + ", " + std::to_string(dim) + "), got (" +
+                  str(actions.shape(0)) + ", " + str(actions.shape(1)) + ")");
     for (size_t i = 0; i < N; ++i) {
       if (skip.data()[i]) continue;
       std::string bad;
       for (int k = 0; k < dim; ++k) {
         if (!std::isfinite(actions.data()[i * dim + k])) bad += (bad.empty() ? "" : ", ") + str(k);
       }
-      need(bad.empty(), "the action of env " + str(i) +
-                            " has non-finite values (NaN or inf) at indices [" + bad +
-                            "]; expected " + std::to_string(dim) + " finite values in [-1, 1]");
+      ETSC_NEED(bad.empty(), "the action of env " + str(i) +
+                                 " has non-finite values (NaN or inf) at indices [" + bad +
+                                 "]; expected " + std::to_string(dim) +
+                                 " finite values in [-1, 1]");
     }
-    need(obs.shape(0) == N && obs.shape(1) == static_cast<size_t>(obs_dim),
-         "obs must have shape (" + str(N) + ", " + std::to_string(obs_dim) + ")");
-    need(rewards.shape(0) == N && terminated.shape(0) == N && truncated.shape(0) == N &&
-             controller.shape(0) == N,
-         "rewards, terminated, truncated and controller must have shape (" + str(N) + ",)");
-    need(info_f.shape(0) == etsc::N_INFO_FLOAT && info_f.shape(1) == N,
-         "info_f must have shape (" + std::to_string(etsc::N_INFO_FLOAT) + ", " + str(N) + ")");
-    need(info_i.shape(0) == etsc::N_INFO_INT && info_i.shape(1) == N,
-         "info_i must have shape (" + std::to_string(etsc::N_INFO_INT) + ", " + str(N) + ")");
-    need(info_b.shape(0) == etsc::N_INFO_BOOL && info_b.shape(1) == N,
-         "info_b must have shape (" + std::to_string(etsc::N_INFO_BOOL) + ", " + str(N) + ")");
-    need(push_force.shape(0) == N && push_force.shape(1) == 3,
-         "push_force must have shape (" + str(N) + ", 3)");
-    need(gains.shape(0) == N && gains.shape(1) == static_cast<size_t>(etsc::N_GAINS),
-         "gains must have shape (" + str(N) + ", " + std::to_string(etsc::N_GAINS) + ")");
+    ETSC_NEED(obs.shape(0) == N && obs.shape(1) == static_cast<size_t>(obs_dim),
+              "obs must have shape (" + str(N) + ", " + std::to_string(obs_dim) + ")");
+    ETSC_NEED(rewards.shape(0) == N && terminated.shape(0) == N && truncated.shape(0) == N &&
+                  controller.shape(0) == N,
+              "rewards, terminated, truncated and controller must have shape (" + str(N) + ",)");
+    ETSC_NEED(info_f.shape(0) == etsc::N_INFO_FLOAT && info_f.shape(1) == N,
+              "info_f must have shape (" + std::to_string(etsc::N_INFO_FLOAT) + ", " + str(N) +
+                  ")");
+    ETSC_NEED(info_i.shape(0) == etsc::N_INFO_INT && info_i.shape(1) == N,
+              "info_i must have shape (" + std::to_string(etsc::N_INFO_INT) + ", " + str(N) + ")");
+    ETSC_NEED(info_b.shape(0) == etsc::N_INFO_BOOL && info_b.shape(1) == N,
+              "info_b must have shape (" + std::to_string(etsc::N_INFO_BOOL) + ", " + str(N) + ")");
+    ETSC_NEED(push_force.shape(0) == N && push_force.shape(1) == 3,
+              "push_force must have shape (" + str(N) + ", 3)");
+    ETSC_NEED(gains.shape(0) == N && gains.shape(1) == static_cast<size_t>(etsc::N_GAINS),
+              "gains must have shape (" + str(N) + ", " + std::to_string(etsc::N_GAINS) + ")");
     if (noise) {
-      need(noise->shape(0) == N && noise->shape(1) == static_cast<size_t>(obs_dim),
-           "noise must have shape (" + str(N) + ", " + std::to_string(obs_dim) + ")");
-      for (size_t k = 0; k < N * obs_dim; ++k) {
-        need(std::isfinite(noise->data()[k]), "noise must be finite");
-      }
+      ETSC_NEED(noise->shape(0) == N && noise->shape(1) == static_cast<size_t>(obs_dim),
+                "noise must have shape (" + str(N) + ", " + std::to_string(obs_dim) + ")");
+      ETSC_NEED(all_finite(noise->data(), N * obs_dim), "noise must be finite");
     }
     static_assert(sizeof(long) == sizeof(int64_t), "info_i is int64");
     etsc::BatchOutputs out;

@@ -8,6 +8,7 @@
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 
+#include "checked.hpp"
 #include "runner.hpp"
 #include "step_summary.hpp"
 
@@ -20,22 +21,7 @@ void bind_batch(nb::module_ &mod);                        // batch_bindings.cpp
 
 namespace {
 
-using Array1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Array2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using Flags1 = nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Flags2 = nb::ndarray<const uint8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-
-void need(bool ok, const std::string &msg) {
-  if (!ok) throw std::invalid_argument(msg);
-}
-
-std::string shape(size_t a, size_t b) {
-  return "(" + std::to_string(a) + ", " + std::to_string(b) + ")";
-}
-
-using Array3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
+using namespace etsc::checked;
 
 // The checked arguments of run_ticks (and run_step) as a TickPlan; `res` the residual or null.
 etsc::TickPlan checked_plan(const etsc::Controller &ctl, const etsc::Stepper &st,
@@ -44,41 +30,39 @@ etsc::TickPlan checked_plan(const etsc::Controller &ctl, const etsc::Stepper &st
                             int n, const std::optional<Array1> &residual, const Out2 &out,
                             const double *&res) {
   const etsc::RobotModel &robot = ctl.robot();
-  need(st.m->nu == robot.n() && st.m->nv == robot.nv() && st.m->nq == robot.model.nq,
-       "the controller's robot (nq " + std::to_string(robot.model.nq) + ", nv " +
-           std::to_string(robot.nv()) + ", n " + std::to_string(robot.n()) +
-           ") is not the stepper's MjModel (nq " + std::to_string(st.m->nq) + ", nv " +
-           std::to_string(st.m->nv) + ", nu " + std::to_string(st.m->nu) + ")");
+  ETSC_NEED(st.m->nu == robot.n() && st.m->nv == robot.nv() && st.m->nq == robot.model.nq,
+            "the controller's robot (nq " + std::to_string(robot.model.nq) + ", nv " +
+                std::to_string(robot.nv()) + ", n " + std::to_string(robot.n()) +
+                ") is not the stepper's MjModel (nq " + std::to_string(st.m->nq) + ", nv " +
+                std::to_string(st.m->nv) + ", nu " + std::to_string(st.m->nu) + ")");
   const int width = etsc::run_layout(robot.n(), robot.r()).width;
   const size_t rows = times.shape(0);
-  need(refs.shape(0) == rows && refs.shape(1) == static_cast<size_t>(etsc::REF_SIZE),
-       "refs must have shape " + shape(rows, etsc::REF_SIZE) + ", got " +
-           shape(refs.shape(0), refs.shape(1)));
-  need(planned.shape(0) == rows && planned.shape(1) == 2,
-       "planned must have shape " + shape(rows, 2));
-  need(push.shape(0) == rows && push.shape(1) == 3, "push must have shape " + shape(rows, 3));
-  need(push_on.shape(0) == rows, "push_on must have shape (" + std::to_string(rows) + ",)");
-  need(n >= 0, "n must be >= 0, got " + std::to_string(n));
-  need(row0 >= 0 && row0 + n < static_cast<long>(rows),
-       "the plan has rows 0.." + std::to_string(rows - 1) + "; ticks from row " +
-           std::to_string(row0) + " need rows up to " + std::to_string(row0 + n));
-  need(push_body >= -1 && push_body < st.m->nbody,
-       "push_body must be -1 (no pushes) or a body id < " + std::to_string(st.m->nbody));
-  need(out.shape(0) >= static_cast<size_t>(n) && out.shape(1) == static_cast<size_t>(width),
-       "out must have shape (>= " + std::to_string(n) + ", " + std::to_string(width) +
-           ") (run_columns(" + std::to_string(robot.n()) + ", " + std::to_string(robot.r()) +
-           ")), got " + shape(out.shape(0), out.shape(1)));
+  ETSC_NEED(refs.shape(0) == rows && refs.shape(1) == static_cast<size_t>(etsc::REF_SIZE),
+            "refs must have shape " + shape(rows, etsc::REF_SIZE) + ", got " +
+                shape(refs.shape(0), refs.shape(1)));
+  ETSC_NEED(planned.shape(0) == rows && planned.shape(1) == 2,
+            "planned must have shape " + shape(rows, 2));
+  ETSC_NEED(push.shape(0) == rows && push.shape(1) == 3, "push must have shape " + shape(rows, 3));
+  ETSC_NEED(push_on.shape(0) == rows, "push_on must have shape (" + std::to_string(rows) + ",)");
+  ETSC_NEED(n >= 0, "n must be >= 0, got " + std::to_string(n));
+  ETSC_NEED(row0 >= 0 && row0 + n < static_cast<long>(rows),
+            "the plan has rows 0.." + std::to_string(rows - 1) + "; ticks from row " +
+                std::to_string(row0) + " need rows up to " + std::to_string(row0 + n));
+  ETSC_NEED(push_body >= -1 && push_body < st.m->nbody,
+            "push_body must be -1 (no pushes) or a body id < " + std::to_string(st.m->nbody));
+  ETSC_NEED(out.shape(0) >= static_cast<size_t>(n) && out.shape(1) == static_cast<size_t>(width),
+            "out must have shape (>= " + std::to_string(n) + ", " + std::to_string(width) +
+                ") (run_columns(" + std::to_string(robot.n()) + ", " + std::to_string(robot.r()) +
+                ")), got " + shape(out.shape(0), out.shape(1)));
   // Finiteness of the plan rows used (the reference; the pushes).
-  for (long i = row0; i <= row0 + n; ++i) {
-    for (int c = 0; c < etsc::REF_SIZE; ++c) {
-      need(std::isfinite(refs.data()[etsc::REF_SIZE * i + c]), "refs must be finite");
-    }
-    for (int c = 0; c < 3; ++c) need(std::isfinite(push.data()[3 * i + c]), "push must be finite");
-  }
+  const size_t used = static_cast<size_t>(n) + 1;
+  ETSC_NEED(all_finite(refs.data() + etsc::REF_SIZE * row0, used * etsc::REF_SIZE),
+                 "refs must be finite");
+  ETSC_NEED(all_finite(push.data() + 3 * row0, used * 3), "push must be finite");
   res = nullptr;
   if (residual) {
-    need(residual->shape(0) == static_cast<size_t>(robot.nv()),
-         "xdd_residual must have shape (" + std::to_string(robot.nv()) + ",)");
+    ETSC_NEED(residual->shape(0) == static_cast<size_t>(robot.nv()),
+              "xdd_residual must have shape (" + std::to_string(robot.nv()) + ",)");
     res = residual->data();  // a non-finite residual ends the run as diverged
   }
   etsc::TickPlan plan;
@@ -125,18 +109,18 @@ nb::tuple run_step(nb::handle core, nb::handle stepper, const Array1 &times, con
   const etsc::TickPlan plan = checked_plan(ctl, st, times, refs, planned, push, push_on,
                                            push_body, row0, n, residual, out, res);
   const size_t rows = times.shape(0);
-  need(feet.shape(0) == rows && feet.shape(1) == 2 && feet.shape(2) == 3,
-       "feet must have shape (" + std::to_string(rows) + ", 2, 3)");
+  ETSC_NEED(feet.shape(0) == rows && feet.shape(1) == 2 && feet.shape(2) == 3,
+            "feet must have shape (" + std::to_string(rows) + ", 2, 3)");
   const int n_joints = ctl.robot().n();
-  need(tau_max.shape(0) == static_cast<size_t>(n_joints),
-       "tau_max must have shape (" + std::to_string(n_joints) + ",)");
+  ETSC_NEED(tau_max.shape(0) == static_cast<size_t>(n_joints),
+            "tau_max must have shape (" + std::to_string(n_joints) + ",)");
   for (int i = 0; i < n_joints; ++i) {
-    need(std::isfinite(tau_max.data()[i]) && tau_max.data()[i] > 0.0,
-         "tau_max must be finite and > 0");
+    ETSC_NEED(std::isfinite(tau_max.data()[i]) && tau_max.data()[i] > 0.0,
+              "tau_max must be finite and > 0");
   }
-  need(summary.shape(0) == static_cast<size_t>(etsc::SUMMARY_WIDTH),
-       "summary must have shape (" + std::to_string(etsc::SUMMARY_WIDTH) + ",), got (" +
-           std::to_string(summary.shape(0)) + ",)");
+  ETSC_NEED(summary.shape(0) == static_cast<size_t>(etsc::SUMMARY_WIDTH),
+            "summary must have shape (" + std::to_string(etsc::SUMMARY_WIDTH) + ",), got (" +
+                std::to_string(summary.shape(0)) + ",)");
   etsc::RunResult r;
   {
     nb::gil_scoped_release release;
@@ -160,8 +144,9 @@ void bind_runner(nb::module_ &mod) {
   mod.def(
       "run_columns",
       [](int n, int r) {
-        need(n > 18 && r == n - 18, "run_columns needs n > 18 joints and r = n - 18 null rows, "
-                                    "got n = " + std::to_string(n) + ", r = " + std::to_string(r));
+        ETSC_NEED(n > 18 && r == n - 18,
+                  "run_columns needs n > 18 joints and r = n - 18 null rows, got n = " +
+                      std::to_string(n) + ", r = " + std::to_string(r));
         nb::list cols;
         for (const etsc::RunColumn &c : etsc::run_layout(n, r).columns) {
           cols.append(nb::make_tuple(c.name, c.width));
