@@ -239,6 +239,18 @@ def test_batch_binding_rejects_misuse_with_clear_errors() -> None:
         batch.step(np.zeros((2, 28)), np.zeros(2, bool), *wrong_dtype, None)
     with pytest.raises(ValueError, match=r"actions must have shape \(2, 28\)"):
         batch.step(np.zeros((2, 27)), np.zeros(2, bool), *outputs(), None)
+    with pytest.raises(ValueError, match="noise must be finite"):
+        batch.step(np.zeros((2, 28)), np.zeros(2, bool), *outputs(), np.full((2, 112), np.nan))
+    plan = vec._batched.bases[0].sim._plan
+    assert plan is not None
+    arrays = [plan.times, plan.flat, plan.planned, np.ascontiguousarray(plan.foot_positions)]
+    arrays += [plan.push, plan.push_on, np.ascontiguousarray(plan.gait_phase)]
+    for k, name in ((1, "refs"), (3, "feet"), (4, "push")):  # a value in the last row
+        bad = list(arrays)
+        bad[k] = arrays[k].copy()
+        bad[k].reshape(len(plan.times), -1)[-1, -1] = np.inf
+        with pytest.raises(ValueError, match=f"{name} must be finite"):
+            batch.set_plan(0, *bad, plan.tick0)
     actions = np.zeros((2, 28), dtype=np.float32)
     actions[1, 4] = np.inf
     with pytest.raises(ValueError, match=r"env 1 has non-finite values .* \[4\]"):

@@ -170,7 +170,7 @@ def test_run_ticks_bad_input() -> None:
 
 @native
 def test_native_run_ticks_rejects_misuse() -> None:
-    """The compiled run_ticks checks every argument (types, shapes, rows) before running."""
+    """The compiled run_ticks checks every argument (types, shapes, the rows it reads) first."""
     mod = native_module()
     sim = MarchSimulation(log=False, backend="native")
     plan = sim._tick_plan(10)
@@ -201,6 +201,16 @@ def test_native_run_ticks_rejects_misuse() -> None:
     with pytest.raises(ValueError, match="finite"):
         call(arrays=(plan.times, bad_refs, *good[2:]))
     assert call()[0] == 10  # the good call still runs
+    # Only the rows a run reads (row0 .. row0 + n) are checked: the last one is, the next not.
+    bad_refs = plan.flat.copy()
+    bad_refs[25, -1] = np.nan
+    with pytest.raises(ValueError, match="refs must be finite"):
+        call(arrays=(plan.times, bad_refs, *good[2:]), row0=10, n=15)
+    bad_push = plan.push.copy()
+    bad_push[25, 2] = np.inf
+    with pytest.raises(ValueError, match="push must be finite"):
+        call(arrays=(*good[:3], bad_push, good[4]), row0=10, n=15)
+    assert call(arrays=(plan.times, bad_refs, *good[2:]), row0=10, n=14)[0] == 14
 
 
 @native
