@@ -47,47 +47,31 @@ def _timed_steps(step: Callable[[], None], n_steps: int) -> tuple[float, float]:
     return (time.perf_counter_ns() - t0) * 1e-9, (time.process_time_ns() - c0) * 1e-9
 
 
-class _TimedRunModule:
-    """``etsc_gym._native`` whose compiled calls add their CPU time to ``ns`` (the rest as is)."""
+class _CpuTimed:
+    """`target` whose methods named in `timed` add their calling thread's CPU time to ``ns``.
 
-    def __init__(self, module: Any) -> None:
-        self._module = module
+    Every other attribute is the target's. Wraps ``etsc_gym._native`` (``run_ticks``,
+    ``run_step``: one env's compiled calls) or a ``BatchStepper`` (``step``).
+    """
+
+    def __init__(self, target: Any, timed: tuple[str, ...]) -> None:
+        self._target = target
         self.ns = 0
+        for name in timed:  # instance attributes: found before __getattr__
+            setattr(self, name, self._timer(getattr(target, name)))
+
+    def _timer(self, method: Callable[..., Any]) -> Callable[..., Any]:
+        def call(*args: Any) -> Any:
+            t0 = time.thread_time_ns()
+            try:
+                return method(*args)
+            finally:
+                self.ns += time.thread_time_ns() - t0
+
+        return call
 
     def __getattr__(self, name: str) -> Any:
-        return getattr(self._module, name)
-
-    def run_ticks(self, *args: Any) -> Any:
-        t0 = time.thread_time_ns()
-        try:
-            return self._module.run_ticks(*args)
-        finally:
-            self.ns += time.thread_time_ns() - t0
-
-    def run_step(self, *args: Any) -> Any:
-        t0 = time.thread_time_ns()
-        try:
-            return self._module.run_step(*args)
-        finally:
-            self.ns += time.thread_time_ns() - t0
-
-
-class _TimedBatch:
-    """A ``BatchStepper`` whose ``step`` adds its calling thread's CPU time to ``ns``."""
-
-    def __init__(self, batch: Any) -> None:
-        self._batch = batch
-        self.ns = 0
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._batch, name)
-
-    def step(self, *args: Any) -> Any:
-        t0 = time.thread_time_ns()
-        try:
-            return self._batch.step(*args)
-        finally:
-            self.ns += time.thread_time_ns() - t0
+        return getattr(self._target, name)
 
 
 def free_thread_cores(n_threads: int = 2, megabytes: int = 16, rounds: int = 6) -> float:
@@ -137,7 +121,7 @@ def serial_fraction(n_steps: int) -> dict[str, float]:
         vec.reset(seed=0)
         actions = _zeros(vec.action_space)
         vec.step(actions)
-        timed = _TimedBatch(vec._batched._batch)
+        timed = _CpuTimed(vec._batched._batch, ("step",))
         vec._batched._batch = timed
         cpu = 0
         for _ in range(n_steps):
@@ -177,7 +161,7 @@ def _env_serial_fraction(n_steps: int) -> dict[str, float]:
     env.reset(seed=0)
     action = _zeros(env.action_space)
     env.step(action)
-    timed = _TimedRunModule(stepping.run_module())
+    timed = _CpuTimed(stepping.run_module(), ("run_ticks", "run_step"))
     saved = stepping._RUN_MODULE
     stepping._RUN_MODULE = timed
     steps, cpu = 0, 0.0
