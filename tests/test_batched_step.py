@@ -15,7 +15,7 @@ from etsc_gym.control.native import native_available
 from etsc_gym.envs.vector import ETSCMarchVectorEnv
 from etsc_gym.robots import has_example_robot_data
 from tests.conftest import assert_identical
-from tests.test_vector_env import _info_of, _same, _same_value
+from tests.test_vector_env import _same, _same_value, assert_lockstep
 
 pytestmark = pytest.mark.skipif(not native_available()[0], reason="needs etsc_gym._native")
 
@@ -73,29 +73,10 @@ def test_batched_step_is_n_single_envs_bitwise(case: str) -> None:
     vec = _make_vec(env_id, kwargs, n, num_threads=2)
     assert isinstance(vec, ETSCMarchVectorEnv) and vec.batched, vec.batch_reason
     singles = [_make(env_id, kwargs) for _ in range(n)]
-    obs, infos = vec.reset(seed=11)
-    for i, env in enumerate(singles):
-        obs_i, info_i = env.reset(seed=11 + i)
-        assert_identical(obs[i], obs_i)
-        _same_value(_info_of(infos, i), info_i)
     rng = np.random.default_rng(5)
-    pending = [False] * n
-    ends = 0
     dim = int(np.prod(vec.single_action_space.shape or (0,)))
-    for _ in range(n_steps):
-        actions = rng.uniform(-scale, scale, (n, dim)).astype(np.float32)
-        obs, rewards, terminated, truncated, infos = vec.step(actions)
-        for i, env in enumerate(singles):
-            if pending[i]:
-                obs_i, info_i = env.reset()
-                reward_i, term_i, trunc_i = 0.0, False, False
-            else:
-                obs_i, reward_i, term_i, trunc_i, info_i = env.step(actions[i])
-            pending[i] = term_i or trunc_i
-            ends += pending[i]
-            assert_identical(obs[i], obs_i)
-            assert (rewards[i], terminated[i], truncated[i]) == (reward_i, term_i, trunc_i)
-            _same_value(_info_of(infos, i), info_i)
+    actions = (rng.uniform(-scale, scale, (n, dim)).astype(np.float32) for _ in range(n_steps))
+    ends = assert_lockstep(vec, singles, 11, actions)
     assert ends >= 2, "the episodes must end and the envs reset"
     # The Python envs are brought up to the batch's state before they are read.
     assert vec.get_attr("_steps") == tuple(env.unwrapped._steps for env in singles)

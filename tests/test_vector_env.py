@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import gymnasium as gym
@@ -72,33 +73,43 @@ def _same_value(vector_value: Any, single_value: Any) -> None:
         assert vector_value == single_value or (vector_value != vector_value)  # NaN
 
 
+def assert_lockstep(vec: Any, singles: list[Any], seed: int, actions: Iterable[np.ndarray]) -> int:
+    """Step `vec` and its `singles` in lockstep (next-step autoreset); the number of episode ends.
+
+    `vec` is reset with `seed`, single env i with seed + i; at the reset and after every step
+    of `actions` (rows: the envs) the observations, rewards, ends and infos must be identical.
+    """
+    obs, infos = vec.reset(seed=seed)
+    for i, env in enumerate(singles):
+        obs_i, info_i = env.reset(seed=seed + i)
+        assert_identical(obs[i], obs_i)
+        _same_value(_info_of(infos, i), info_i)
+    pending = [False] * len(singles)
+    reward_i: Any
+    ends = 0
+    for rows in actions:
+        obs, rewards, terminated, truncated, infos = vec.step(rows)
+        for i, env in enumerate(singles):
+            if pending[i]:
+                obs_i, info_i = env.reset()
+                reward_i, term_i, trunc_i = 0.0, False, False
+            else:
+                obs_i, reward_i, term_i, trunc_i, info_i = env.step(rows[i])
+            pending[i] = term_i or trunc_i
+            ends += pending[i]
+            assert_identical(obs[i], obs_i)
+            assert (rewards[i], terminated[i], truncated[i]) == (reward_i, term_i, trunc_i)
+            _same_value(_info_of(infos, i), info_i)
+    return ends
+
+
 @pytest.mark.parametrize("num_threads", [1, 2])
 def test_vector_env_is_n_single_envs_bitwise(num_threads: int) -> None:
     """Observations, rewards, ends and infos are bitwise N separate envs with next-step resets."""
     vec = gym.make_vec(ENV_ID, num_envs=N_ENVS, num_threads=num_threads, **FAST)
     assert isinstance(vec, ETSCMarchVectorEnv) and vec.num_threads == num_threads
     singles = [gym.make(ENV_ID, **FAST) for _ in range(N_ENVS)]
-    obs, infos = vec.reset(seed=7)
-    for i, env in enumerate(singles):
-        obs_i, info_i = env.reset(seed=7 + i)
-        assert_identical(obs[i], obs_i)
-        _same_value(_info_of(infos, i), info_i)
-    pending = [False] * N_ENVS
-    reward_i: Any
-    ends = 0
-    for actions in _actions(0, N_ENVS, N_STEPS):
-        obs, rewards, terminated, truncated, infos = vec.step(actions)
-        for i, env in enumerate(singles):
-            if pending[i]:
-                obs_i, info_i = env.reset()
-                reward_i, term_i, trunc_i = 0.0, False, False
-            else:
-                obs_i, reward_i, term_i, trunc_i, info_i = env.step(actions[i])
-            pending[i] = term_i or trunc_i
-            ends += pending[i]
-            assert_identical(obs[i], obs_i)
-            assert rewards[i] == reward_i and terminated[i] == term_i and truncated[i] == trunc_i
-            _same_value(_info_of(infos, i), info_i)
+    ends = assert_lockstep(vec, singles, 7, _actions(0, N_ENVS, N_STEPS))
     assert ends >= 3  # the episodes ended and the envs were reset
     vec.close()
 
