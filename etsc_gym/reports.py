@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["write_report_files"]
+__all__ = ["errorbar_point", "save_figure", "write_report_files"]
 
 
 def write_report_files(
@@ -38,3 +38,39 @@ def write_report_files(
     except ImportError as exc:  # matplotlib is the "plots" extra
         print(f"figures skipped: {exc} (pip install 'etsc-gym[plots]')", file=sys.stderr)
     return paths
+
+
+def errorbar_point(
+    ax: Any,
+    x: float,
+    y: float,
+    x_ci: tuple[float, float],
+    y_ci: tuple[float, float],
+    label: str,
+    **style: Any,
+) -> tuple[float, float]:
+    """One labelled point at (x, y) on matplotlib axes `ax`, its intervals as error bars.
+
+    `x_ci`, `y_ci` are (low, high) in the axes' units; `style` goes to ``ax.errorbar`` (marker,
+    colour, ...). Returns (x, y).
+    """
+    ax.errorbar(
+        [x],
+        [y],
+        xerr=[[x - x_ci[0]], [x_ci[1] - x]],
+        yerr=[[y - y_ci[0]], [y_ci[1] - y]],
+        capsize=3,
+        **style,
+    )
+    ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8)
+    return x, y
+
+
+def save_figure(fig: Any, path: Path) -> Path:
+    """Lay out the matplotlib figure `fig`, save it to `path` (110 dpi) and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

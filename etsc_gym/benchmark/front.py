@@ -34,6 +34,7 @@ from etsc_gym.control.config import CONTROLLERS, Gains
 from etsc_gym.control.presets import PRESET_DIR, GainPreset, load_preset, preset_names
 from etsc_gym.envs.march.spaces import GAIN_NAMES
 from etsc_gym.model.described import PAPER_ROBOT
+from etsc_gym.reports import errorbar_point, save_figure
 
 __all__ = [
     "FrontSettings",
@@ -303,27 +304,21 @@ def plot_front(front: dict[str, Any], out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     on_front = set(front["non_dominated"])
     for p in front["points"]:
-        x = 1e3 * p["com_error_rms_m"]
-        y = 100 * p["fall_rate"]
-        xci = [1e3 * v for v in p["com_error_rms_m_ci"]]
-        yci = [100 * v for v in p["fall_rate_ci"]]
         nominal = p["kind"] == "nominal"
-        ax.errorbar(
-            [x],
-            [y],
-            xerr=[[x - xci[0]], [xci[1] - x]],
-            yerr=[[y - yci[0]], [yci[1] - y]],
+        color = "black" if nominal else "tab:blue"
+        errorbar_point(
+            ax,
+            1e3 * p["com_error_rms_m"],
+            100 * p["fall_rate"],
+            (1e3 * p["com_error_rms_m_ci"][0], 1e3 * p["com_error_rms_m_ci"][1]),
+            (100 * p["fall_rate_ci"][0], 100 * p["fall_rate_ci"][1]),
+            f"{p['name']} (nominal)" if nominal else f"{p['name']} (R = {p['limit']:g})",
             marker="*" if nominal else "o",
             markersize=13 if nominal else 7,
-            color="black" if nominal else "tab:blue",
-            capsize=3,
+            color=color,
             linestyle="none",
-            markerfacecolor=("black" if nominal else "tab:blue")
-            if p["name"] in on_front
-            else "white",
+            markerfacecolor=color if p["name"] in on_front else "white",
         )
-        label = f"{p['name']} (nominal)" if nominal else f"{p['name']} (R = {p['limit']:g})"
-        ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8)
     pts = sorted(
         (1e3 * p["com_error_rms_m"], 100 * p["fall_rate"])
         for p in front["points"]
@@ -340,11 +335,7 @@ def plot_front(front: dict[str, Any], out: Path) -> list[Path]:
         fontsize=9,
     )
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "front.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "front.png")]
 
 
 def write_front(front: dict[str, Any], card: dict[str, Any], out: Path) -> list[Path]:

@@ -20,6 +20,7 @@ from gymnasium.wrappers import TimeLimit
 
 from etsc_gym.envs.batched import BatchedSteps, batch_support
 from etsc_gym.envs.march.env import ETSCMarchEnv
+from etsc_gym.envs.march.spaces import number_array
 from etsc_gym.envs.thread_pool import EnvThreadPool, check_count
 
 __all__ = ["ENV_ARGUMENTS", "ETSCMarchVectorEnv"]
@@ -296,12 +297,7 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if type(actions) is np.ndarray and actions.dtype.kind == "f" and actions.shape == (n, d):
             return np.ascontiguousarray(actions, dtype=np.float64)
         expected = f"a number array of shape ({n}, {d}) (num_envs rows of the env's action)"
-        try:
-            raw = np.asarray(actions)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"step: actions must be {expected}, got {actions!r}") from exc
-        if raw.dtype.kind not in "iuf":
-            raise ValueError(f"step: actions must be {expected}, got dtype {raw.dtype}")
+        raw = number_array(actions, "step: actions", expected)
         if raw.ndim != 2 or raw.shape[0] != n:
             raise ValueError(
                 f"step: actions must have num_envs={n} rows (shape ({n}, {d})), got shape "

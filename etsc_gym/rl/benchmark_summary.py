@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from etsc_gym.reports import write_report_files
+from etsc_gym.reports import errorbar_point, save_figure, write_report_files
 
 __all__ = ["benchmark_markdown", "plot_benchmark", "write_benchmark_summary"]
 
@@ -270,20 +270,17 @@ def _plot_front_position(summary: dict[str, Any], out: Path, plt: Any) -> list[P
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
 
     def point(card: dict[str, Any], label: str, **style: Any) -> tuple[float, float]:
-        x = 1e3 * card["com_error_rms_m"]
-        y = 100 * card["falls"] / max(card["episodes"], 1)
         lo, hi = wilson(card["falls"], card["episodes"])
         cx = card.get("com_error_rms_m_ci") or [card["com_error_rms_m"]] * 2
-        ax.errorbar(
-            [x],
-            [y],
-            xerr=[[x - 1e3 * cx[0]], [1e3 * cx[1] - x]],
-            yerr=[[y - 100 * lo], [100 * hi - y]],
-            capsize=3,
+        return errorbar_point(
+            ax,
+            1e3 * card["com_error_rms_m"],
+            100 * card["falls"] / max(card["episodes"], 1),
+            (1e3 * cx[0], 1e3 * cx[1]),
+            (100 * lo, 100 * hi),
+            label,
             **style,
         )
-        ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8)
-        return x, y
 
     pts = sorted(
         point(p["test"], name, color="0.4", marker="o") for name, p in front["points"].items()
@@ -295,11 +292,7 @@ def _plot_front_position(summary: dict[str, Any], out: Path, plt: Any) -> list[P
     ax.set_ylabel("test fall rate [%] (Wilson 95 %)")
     ax.set_title(f"{summary['protocol']} test: the policies on the analytic front", fontsize=10)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "front_position.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "front_position.png")]
 
 
 def _plot_budget(summary: dict[str, Any], out: Path, plt: Any) -> list[Path]:
@@ -324,11 +317,7 @@ def _plot_budget(summary: dict[str, Any], out: Path, plt: Any) -> list[Path]:
     ax_cost.legend(fontsize=8)
     for a in (ax, ax_cost):
         a.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "budget.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "budget.png")]
 
 
 def write_benchmark_summary(summary: dict[str, Any], out: Path) -> list[Path]:

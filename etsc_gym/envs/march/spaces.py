@@ -35,6 +35,7 @@ __all__ = [
     "gains_from_action",
     "history_bounds",
     "history_structure",
+    "number_array",
     "observation_layout",
     "observation_vector",
     "residual_scales",
@@ -129,19 +130,28 @@ def check_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray
     return _checked_action(action, shape, action_mode)
 
 
+def number_array(value: Any, what: str, expected: str) -> np.ndarray:
+    """`value` as a NumPy array of numbers (int, uint or float dtype); else a ValueError.
+
+    The error says "`what` must be `expected`, got ..." (the value, or its dtype: bool, object
+    and string arrays are rejected).
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be {expected}, got {value!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(
+            f"{what} must be {expected}, got dtype {raw.dtype} (a number array is needed: "
+            f"bool, object and string arrays are rejected): {value!r}"
+        )
+    return raw
+
+
 def _checked_action(action: Any, shape: tuple[int], action_mode: str) -> np.ndarray:
     """:func:`check_action` for any input: the errors."""
     expected = f"an array of {shape[0]} floats (shape {shape}) for action_mode={action_mode!r}"
-    try:
-        raw = np.asarray(action)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action must be {expected}, got {action!r}") from exc
-    if raw.dtype.kind not in "iuf":
-        raise ValueError(
-            f"action must be {expected}, got dtype {raw.dtype} (a number array is needed: "
-            f"bool, object and string actions are rejected): {action!r}"
-        )
-    a = raw.astype(np.float64, copy=False)
+    a = number_array(action, "action", expected).astype(np.float64, copy=False)
     if a.shape != shape:
         raise ValueError(
             f"action has shape {a.shape}, expected {shape} for action_mode={action_mode!r}"
