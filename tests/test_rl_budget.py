@@ -239,13 +239,16 @@ def test_invalid_budgets_raise_naming_the_field() -> None:
             {"com_budget": 0.01, "budget_method": "pid", "budget_lr": 5.0},
             "TrainConfig.budget_lr",
         ),
+        ({"budget_lambda_max": 300.0}, "TrainConfig.budget_lambda_max needs com_budget"),
+        ({"com_budget": 0.01, "budget_lambda_max": 0.0}, "TrainConfig.budget_lambda_max"),
+        ({"com_budget": 0.01, "budget_lambda_max": math.inf}, "TrainConfig.budget_lambda_max"),
     ):
         with pytest.raises(ValueError, match=re.escape(field)):
             TrainConfig(**base, **kwargs)
 
 
 def test_budget_config_round_trips_json() -> None:
-    """A config with com_budget survives JSON; one without the keys loads with no budget."""
+    """A budget config survives JSON; one without the keys loads with no budget; λ_max caps λ."""
     config = TrainConfig(
         env_id="ETSCMarch-v0", com_budget=0.008, budget_method="pid", budget_gains=(100, 20, 0)
     )
@@ -254,9 +257,15 @@ def test_budget_config_round_trips_json() -> None:
     budget = again.cost_budget()
     assert budget == CostBudget(budget=0.008, method="pid", kp=100.0, ki=20.0, kd=0.0)
     old = _config_json(TrainConfig(env_id="ETSCMarch-v0"))
-    for key in ("com_budget", "budget_lr", "budget_method", "budget_gains"):
+    for key in ("com_budget", "budget_lr", "budget_method", "budget_gains", "budget_lambda_max"):
         del old[key]
     assert config_from_dict(old).cost_budget() is None
+    # The ceiling reaches the multiplier: λ stops at it.
+    capped = TrainConfig(env_id="ETSCMarch-v0", com_budget=0.005, budget_lambda_max=300)
+    budget = capped.cost_budget()
+    assert budget is not None and budget.lambda_max == 300.0
+    multiplier = LagrangeMultiplier(budget)
+    assert max(multiplier.update(0.05) for _ in range(100)) == 300.0
     # An rl-experiment config's "train" takes the key too.
     experiment = ExperimentConfig(train={"env_id": "ETSCMarch-v0", "com_budget": 0.01})
     assert config_from_dict(experiment.train).cost_budget() == CostBudget(budget=0.01)
@@ -281,6 +290,12 @@ def test_cli_budget_flags(capsys: pytest.CaptureFixture[str]) -> None:
         ["train", "--com-budget", "0.01", "--budget-method", "pid", "--budget-gains", "1", "2", "3"]
     )
     assert (args.com_budget, args.budget_method, args.budget_gains) == (0.01, "pid", [1, 2, 3])
+    assert main(["train", "--budget-lambda-max", "300"]) == 2
+    assert "--budget-lambda-max needs --com-budget" in capsys.readouterr().err
+    args = build_parser().parse_args(
+        ["train", "--com-budget", "0.01", "--budget-lambda-max", "300"]
+    )
+    assert args.budget_lambda_max == 300.0
     for method in BUDGET_METHODS:  # the CLI's choices are the budget module's methods
         assert build_parser().parse_args(["train", "--budget-method", method]).budget_method
     with pytest.raises(SystemExit):

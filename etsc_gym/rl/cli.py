@@ -47,6 +47,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 ("--budget-lr", args.budget_lr),
                 ("--budget-method", args.budget_method),
                 ("--budget-gains", args.budget_gains),
+                ("--budget-lambda-max", args.budget_lambda_max),
             )
             if value is not None
         ]
@@ -81,6 +82,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             budget_lr=args.budget_lr,
             budget_method=args.budget_method,
             budget_gains=None if args.budget_gains is None else tuple(args.budget_gains),
+            budget_lambda_max=args.budget_lambda_max,
         )
         if args.seeds is None and (
             args.address is not None or args.serial or args.cpus_per_seed is not None
@@ -358,6 +360,13 @@ def register(sub: Any) -> None:
         default=None,
         metavar=("KP", "KI", "KD"),
         help="with --budget-method pid: the PID's gains [reward/m^2] (default 5000 1000 0)",
+    )
+    tr.add_argument(
+        "--budget-lambda-max",
+        type=positive_float,
+        default=None,
+        metavar="L",
+        help="with --com-budget: λ's ceiling [reward/m] (default 100)",
     )
     tr.add_argument("--out", default="runs/residual", help="output directory")
     tr.add_argument("--resume", default=None, help="run directory or checkpoint .zip to resume")

@@ -131,7 +131,11 @@ class TrainConfig:
         budget_method: "rcpo" (dual ascent, Tessler et al. 2019) or "pid" (PID Lagrangian,
             Stooke et al. 2020); None: "rcpo".
         budget_gains: with "pid", (K_P, K_I, K_D) [reward / m²] (>= 0, not all 0; None:
-            `CostBudget`'s). The budget_* settings need `com_budget`.
+            `CostBudget`'s).
+        budget_lambda_max: λ's ceiling [reward / m] (finite, > 0; None: `CostBudget`'s 100,
+            which keeps the penalty of 2 cm of CoM error at 2 per step, below what a standing
+            step earns; above it a step far off the CoM can cost more than falling ends).
+            The budget_* settings need `com_budget`.
     """
 
     env_id: str = "ETSCMarchPush-v0"
@@ -172,6 +176,7 @@ class TrainConfig:
     budget_lr: float | None = None
     budget_method: str | None = None
     budget_gains: tuple[float, float, float] | None = None
+    budget_lambda_max: float | None = None
 
     def __post_init__(self) -> None:
         if self.initial_action is not None:
@@ -256,7 +261,7 @@ class TrainConfig:
         if self.com_budget is None:
             unused = [
                 name
-                for name in ("budget_lr", "budget_method", "budget_gains")
+                for name in ("budget_lr", "budget_method", "budget_gains", "budget_lambda_max")
                 if getattr(self, name) is not None
             ]
             if unused:
@@ -267,9 +272,10 @@ class TrainConfig:
         object.__setattr__(
             self, "com_budget", check_number("TrainConfig.com_budget", self.com_budget, 0.0, True)
         )
-        if self.budget_lr is not None:
-            lr = check_number("TrainConfig.budget_lr", self.budget_lr, 0.0, True)
-            object.__setattr__(self, "budget_lr", lr)
+        for name in ("budget_lr", "budget_lambda_max"):
+            if getattr(self, name) is not None:
+                value = check_number(f"TrainConfig.{name}", getattr(self, name), 0.0, True)
+                object.__setattr__(self, name, value)
         method = self._budget_method()
         if method not in BUDGET_METHODS:
             raise ValueError(
@@ -301,6 +307,8 @@ class TrainConfig:
         if self.budget_gains is not None:
             kp, ki, kd = self.budget_gains
             budget = dataclasses.replace(budget, kp=kp, ki=ki, kd=kd)
+        if self.budget_lambda_max is not None:
+            budget = dataclasses.replace(budget, lambda_max=self.budget_lambda_max)
         return budget
 
     def _check_protocol(self) -> None:
