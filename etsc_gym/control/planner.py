@@ -358,8 +358,8 @@ class MarchPlanner:
         P, W = np.asarray(self._P)[ks], np.asarray(self._W)[ks]
         w = self._omega
         tau = ti - t0
-        e_div = np.array([math.exp(x) for x in (-w * (t1 - ti)).tolist()])
-        e_conv = np.array([math.exp(x) for x in (-w * tau).tolist()])
+        e_div = np.array(list(map(math.exp, (-w * (t1 - ti)).tolist())), dtype=float)
+        e_conv = np.array(list(map(math.exp, (-w * tau).tolist())), dtype=float)
         p = np.asarray(self._p0)[ks] + s * tau
         y_in = p + (P * e_div + W * e_conv)
         y = np.full(n, self._yc)

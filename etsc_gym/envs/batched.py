@@ -429,7 +429,7 @@ class BatchedSteps:
         kinds = self._kinds
         names = [kinds[i][c] for i, c in enumerate(controller.tolist())]
         gain_items: list[Any] = [None] * (2 * n_gains)  # value, mask, value, mask, ...
-        gain_items[0::2] = list(gains.T.copy())
+        gain_items[0::2] = list(gains.T)  # a column of the fresh (N, 10) array per gain
         gain_items[1::2] = masks[n_keys:]
         rows = [
             *info_f,

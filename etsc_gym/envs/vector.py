@@ -143,6 +143,8 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._terminations = np.zeros((num_envs,), dtype=np.bool_)
         self._truncations = np.zeros((num_envs,), dtype=np.bool_)
         self._autoreset_envs = np.zeros((num_envs,), dtype=np.bool_)
+        self._step_all = np.zeros((num_envs,), dtype=np.bool_)
+        self._step_all.flags.writeable = False
         if batched not in (None, True, False):
             raise ValueError(f"{owner}: batched must be None, True or False, got {batched!r}")
         self._batched: BatchedSteps | None = None
@@ -314,7 +316,7 @@ class ETSCMarchVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         mode = self.autoreset_mode
         if not all(batch.started):
             raise RuntimeError("step: call reset() before step()")
-        skip = np.zeros((self.num_envs,), dtype=np.bool_)
+        skip = self._step_all  # (read-only: no env skipped)
         resets: dict[int, dict[str, Any]] = {}
         if mode == AutoresetMode.NEXT_STEP and True in self._autoreset_envs.tolist():
             skip = self._autoreset_envs.copy()
