@@ -496,6 +496,7 @@ def run_benchmark_experiment(
         for name in candidates
     }
     target_every_seed = all(s["target_met"] for s in seeds)
+    front_every_seed = {p: all(s["vs_front"][p]["met"] for s in seeds) for p in config.front}
     summary: dict[str, Any] = {
         "protocol": protocol.name,
         "protocol_version": protocol.version,
@@ -529,7 +530,7 @@ def run_benchmark_experiment(
         "references": references,
         # A front point that is also the best analytic agent keeps the stricter criterion.
         "beats_references_every_seed": {
-            **{p: all(s["vs_front"][p]["met"] for s in seeds) for p in config.front},
+            **front_every_seed,
             best: target_every_seed,
         },
         "front": {
@@ -543,7 +544,7 @@ def run_benchmark_experiment(
                     "spec": candidates[p].describe(),
                     "validation": val_candidates[p],
                     "test": card["agents"][p],
-                    "met_every_seed": all(s["vs_front"][p]["met"] for s in seeds),
+                    "met_every_seed": front_every_seed[p],
                 }
                 for p in config.front
             },
