@@ -138,16 +138,51 @@ def test_shipped_benchmark_configs_are_valid(name: str) -> None:
             "osc_tuned",
             "osc_full_tuned",
         }
-    if name in ("rl_benchmark_residual.json", "rl_benchmark_gains_budget.json"):
+    full_runs = ("rl_benchmark_residual.json", "rl_benchmark_residual_l300.json")
+    if name in (*full_runs, "rl_benchmark_gains_budget.json"):
         from etsc_gym.benchmark.front import limit_presets
 
         assert len(config.seeds) == 3 and config.train["timesteps"] >= 1_000_000
-        assert config.train["action_mode"] == (
-            "residual" if name == "rl_benchmark_residual.json" else "gains"
-        )
+        assert config.train["action_mode"] == ("residual" if name in full_runs else "gains")
         assert config.train["com_budget"] > 0 and config.validation_limit == 160
         assert config.test_limit is None
         assert set(config.front) == {"osc", *limit_presets("osc")}  # the whole front
+
+
+DOCS_RL = EXPERIMENTS.parent / "docs" / "rl"
+STORED_SUMMARIES = sorted(
+    p.parent.name for p in DOCS_RL.glob("*/summary.json") if "store" in json.loads(p.read_text())
+)
+
+
+@pytest.mark.parametrize("name", STORED_SUMMARIES)
+def test_committed_summary_follows_from_its_store(name: str) -> None:
+    """A committed summary's selections and verdicts follow from its store's curves and CIs."""
+    pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.selection import select_policy
+
+    summary = json.loads((DOCS_RL / name / "summary.json").read_text())
+    store = EXPERIMENTS.parent / summary["store"]["dir"]
+    limit = summary["selection"]["com_limit_m"]
+    assert limit == summary["best_analytic_agent"]["validation"]["com_error_rms_m"]
+    for seed in summary["seeds"]:
+        rows = json.loads((store / f"seed{seed['seed']}" / "curve.json").read_text())["rows"]
+        curve = seed["learning_curve"]
+        assert [{k: r[k] for k in c} for r, c in zip(rows, curve, strict=True)] == curve
+        assert select_policy(rows, limit) == seed["selected"]
+        assert (store / f"seed{seed['seed']}" / seed["selected"]["path"]).is_file()
+        fewer = seed["paired_falls_vs_best"]["ci"][1] < 0
+        com_ok = seed["paired_com_error_common_vs_best_m"]["ci"][0] <= 0
+        assert (seed["fewer_falls_resolved"], seed["com_not_resolvably_worse"]) == (fewer, com_ok)
+        for point in seed["vs_front"].values():
+            better = point["com_error_common_m"]["ci"][0] > 0
+            assert point["met"] == (point["falls_diff_ci"][1] < 0 or better)
+        front_met = all(p["met"] for p in seed["vs_front"].values())
+        assert seed["target_met"] == (fewer and com_ok and front_met)
+    every = all(s["target_met"] for s in summary["seeds"])
+    assert summary["target_met_every_seed"] == every
+    above = summary["aggregate"]["prob_improvement_ci"][0] > 0.5
+    assert summary["target_met"] == (every and above)
 
 
 @pytest.fixture(scope="module")
