@@ -185,6 +185,27 @@ def test_committed_summary_follows_from_its_store(name: str) -> None:
     assert summary["target_met"] == (every and above)
 
 
+def test_fresh_protocol_has_seeds_no_split_uses() -> None:
+    """experiments/fresh_test.py's episodes: the test grid on seeds disjoint from every split's."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fresh_test", EXPERIMENTS / "fresh_test.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    base = get_protocol("push-v1")
+    fresh = module.fresh_protocol(base, 3_000_000)
+    new, old = fresh.episodes("test"), base.episodes("test")
+    assert [(e.cell, e.impulse_Ns, e.direction_deg, e.phase) for e in new] == [
+        (e.cell, e.impulse_Ns, e.direction_deg, e.phase) for e in old
+    ]
+    used = {e.seed for split in ("validation", "test") for e in base.episodes(split)}
+    assert not used & {e.seed for e in new} and min(e.seed for e in new) >= base.min_split_seed()
+    for overlapping in (2_000_100, 999_000, 10):
+        with pytest.raises(ValueError, match="seed base"):
+            module.fresh_protocol(base, overlapping)
+
+
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     pytest.importorskip("stable_baselines3")
