@@ -5,13 +5,14 @@ r"""Score a stored benchmark experiment's selected policies on episodes no split
 
 An experiment's test split chose nothing within that experiment, but a series of experiments
 reads the same test split, and the next configuration is chosen after reading it. This runs
-the protocol's test grid (the same cells, pushes and draws, two seeds per cell) with the seed
-base ``--seed-base`` (default 3,000,000: training seeds stay below 1,000,000, validation starts
-at 1,000,000, test at 2,000,000), so its episodes are ones that no selection, summary or
-document has seen. Scored: each seed's selected checkpoint (from the summary and its store)
-and the summary's best analytic agent, as the experiment's test stage scores them; the
-scorecard (paired intervals against the best agent, the common-episode CoM, the probability
-of improvement) goes to ``--write``.
+the protocol's test grid (the same cells and pushes, two seeds per cell; new draws of the
+reset noise, masses and friction) with the seed base ``--seed-base`` (default 3,000,000:
+training seeds stay below 1,000,000, validation starts at 1,000,000, test at 2,000,000), so
+its episodes are ones that no selection, summary or document has seen. Scored, as the
+experiment's test stage scores them: each seed's selected checkpoint (from the summary and its
+store) and the summary's best analytic agent (built from the summary's config as the
+experiment builds it); the scorecard (paired intervals against the best agent, the
+common-episode CoM, the probability of improvement) goes to ``--write``.
 """
 
 from __future__ import annotations
@@ -21,10 +22,13 @@ import dataclasses
 import json
 from pathlib import Path
 
-from etsc_gym.benchmark.agents import Agent, PolicyAgent, parse_agent
+from etsc_gym.benchmark.agents import Agent, PolicyAgent
 from etsc_gym.benchmark.protocol import Protocol, get_protocol
 from etsc_gym.benchmark.runner import run_agents
 from etsc_gym.benchmark.scorecard import build_scorecard, write_scorecard
+from etsc_gym.rl.benchmark_experiment import POLICY_PREFIX, analytic_candidates
+from etsc_gym.rl.experiment_config import ExperimentConfig
+from etsc_gym.rl.experiment_store import stored_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,12 +63,14 @@ def main() -> None:
         parser.error(f"{args.summary} has no 'store' (only a stored experiment names its files)")
     protocol = fresh_protocol(get_protocol(summary["protocol"]), args.seed_base)
     store = ROOT / summary["store"]["dir"]
-    agents: dict[str, Agent] = {}
-    for s in summary["seeds"]:
-        checkpoint = store / f"seed{s['seed']}" / s["selected"]["path"]
-        agents[f"policy_seed{s['seed']}"] = PolicyAgent(str(checkpoint))
+    agents: dict[str, Agent] = {
+        f"{POLICY_PREFIX}{s['seed']}": PolicyAgent(
+            str(stored_run(store, s["seed"]) / s["selected"]["path"])
+        )
+        for s in summary["seeds"]
+    }
     best = summary["best_analytic_agent"]["name"]
-    agents[best] = parse_agent(summary["best_analytic_agent"]["spec"]["preset"] or best)[1]
+    agents[best] = analytic_candidates(ExperimentConfig(**summary["config"]))[best]
     records = run_agents(agents, protocol, "test", out=args.out, serial=args.serial)
     card = build_scorecard(
         protocol,

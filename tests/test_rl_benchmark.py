@@ -159,6 +159,7 @@ STORED_SUMMARIES = sorted(
 def test_committed_summary_follows_from_its_store(name: str) -> None:
     """A committed summary's selections and verdicts follow from its store's curves and CIs."""
     pytest.importorskip("stable_baselines3")
+    from etsc_gym.rl.experiment_store import stored_run
     from etsc_gym.rl.selection import select_policy
 
     summary = json.loads((DOCS_RL / name / "summary.json").read_text())
@@ -166,11 +167,12 @@ def test_committed_summary_follows_from_its_store(name: str) -> None:
     limit = summary["selection"]["com_limit_m"]
     assert limit == summary["best_analytic_agent"]["validation"]["com_error_rms_m"]
     for seed in summary["seeds"]:
-        rows = json.loads((store / f"seed{seed['seed']}" / "curve.json").read_text())["rows"]
+        run = stored_run(store, seed["seed"])
+        rows = json.loads((run / "curve.json").read_text())["rows"]
         curve = seed["learning_curve"]
         assert [{k: r[k] for k in c} for r, c in zip(rows, curve, strict=True)] == curve
         assert select_policy(rows, limit) == seed["selected"]
-        assert (store / f"seed{seed['seed']}" / seed["selected"]["path"]).is_file()
+        assert (run / seed["selected"]["path"]).is_file()
         fewer = seed["paired_falls_vs_best"]["ci"][1] < 0
         com_ok = seed["paired_com_error_common_vs_best_m"]["ci"][0] <= 0
         assert (seed["fewer_falls_resolved"], seed["com_not_resolvably_worse"]) == (fewer, com_ok)
